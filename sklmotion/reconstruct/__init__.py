@@ -1,0 +1,1 @@
+"""Shape reconstruction: part correction, stitching and rigid placement (METHOD.md step 5)."""

@@ -1,0 +1,300 @@
+"""Body-part segmentation with overlap bands.
+
+A segmentation splits one subject's mesh into parts arranged in a tree (the torso is the
+root; arms and legs are its children). Each joint between a parent part and a child part
+is given by two closed, disjoint vertex loops on the mesh, the *parent-side* loop and the
+*child-side* loop. Cutting the mesh along all loops leaves one region per part ("core")
+and one region per joint ("band"); the band, a cylinder between its two loops, belongs to
+both parts. This is the input format the paper's users give (its Figure 2).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+__all__ = ["Segmentation", "segment_from_curves", "mesh_edges"]
+
+
+@dataclass(frozen=True, eq=False)
+class Segmentation:
+    """Parts of one mesh topology, with their overlap bands and delimiting loops.
+
+    Attributes
+    ----------
+    n_vertices : int
+    faces : ndarray of shape (n_faces, 3)
+    parents : dict
+        Part name -> parent part name (``None`` for the root); the root comes first and
+        parents precede their children.
+    parts : dict
+        Part name -> sorted vertex indices, overlap bands included.
+    part_faces : dict
+        Part name -> indices into ``faces`` of the part's triangles.
+    bands : dict
+        Child part name -> sorted vertex indices of the band it shares with its parent.
+    band_faces : dict
+        Child part name -> indices into ``faces`` of the band's triangles.
+    loops : dict
+        Child part name -> ``(parent_side_loop, child_side_loop)``, ordered closed vertex
+        loops bounding the band.
+    """
+
+    n_vertices: int
+    faces: np.ndarray
+    parents: dict
+    parts: dict
+    part_faces: dict
+    bands: dict
+    band_faces: dict
+    loops: dict
+
+    @property
+    def names(self) -> list[str]:
+        """Part names, root first, parents before children."""
+        return list(self.parents)
+
+    @property
+    def root(self) -> str:
+        return next(n for n, p in self.parents.items() if p is None)
+
+    def children(self, name: str) -> list[str]:
+        return [n for n, p in self.parents.items() if p == name]
+
+    def submesh(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """The part as its own mesh: ``(vertex_indices, local_faces)``.
+
+        ``local_faces`` index into ``vertex_indices``.
+        """
+        idx = self.parts[name]
+        remap = np.full(self.n_vertices, -1, dtype=np.int64)
+        remap[idx] = np.arange(len(idx))
+        return idx, remap[self.faces[self.part_faces[name]]]
+
+    @classmethod
+    def whole_body(cls, n_vertices: int, faces: np.ndarray | None = None,
+                   name: str = "body") -> Segmentation:
+        """A one-part segmentation covering the whole mesh (no bands)."""
+        f = np.zeros((0, 3), np.int64) if faces is None else np.asarray(faces, np.int64)
+        return cls(int(n_vertices), f, {name: None},
+                   {name: np.arange(int(n_vertices))}, {name: np.arange(len(f))}, {}, {}, {})
+
+    def __repr__(self) -> str:
+        sizes = ", ".join(f"{n}={len(v)}" for n, v in self.parts.items())
+        return f"Segmentation(n_vertices={self.n_vertices}, parts: {sizes})"
+
+
+def mesh_edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unique undirected edges and, per face corner edge, its edge id.
+
+    Returns
+    -------
+    edges : ndarray of shape (n_edges, 2), sorted vertex pairs
+    face_edge : ndarray of shape (n_faces, 3), edge id of (v0,v1), (v1,v2), (v2,v0)
+    """
+    f = np.asarray(faces, dtype=np.int64)
+    half = np.stack([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]], axis=1).reshape(-1, 2)
+    half = np.sort(half, axis=1)
+    edges, inverse = np.unique(half, axis=0, return_inverse=True)
+    return edges, inverse.reshape(-1, 3)
+
+
+def _edge_lookup(edges: np.ndarray, n_vertices: int, pairs: np.ndarray) -> np.ndarray:
+    """Edge ids of vertex pairs; -1 where the pair is not an edge."""
+    key = edges[:, 0] * n_vertices + edges[:, 1]
+    p = np.sort(pairs, axis=1)
+    q = p[:, 0] * n_vertices + p[:, 1]
+    pos = np.searchsorted(key, q)
+    pos = np.clip(pos, 0, len(key) - 1)
+    return np.where(key[pos] == q, pos, -1)
+
+
+def _check_loop(loop, label: str, edges: np.ndarray, n_vertices: int) -> np.ndarray:
+    loop = np.asarray(loop)
+    if loop.ndim != 1 or len(loop) < 3:
+        raise ValueError(f"loop {label}: needs at least 3 vertices as a 1-D index array")
+    if not np.issubdtype(loop.dtype, np.integer):
+        raise ValueError(f"loop {label}: vertex indices must be integers")
+    loop = loop.astype(np.int64)
+    if loop.min() < 0 or loop.max() >= n_vertices:
+        raise ValueError(f"loop {label}: vertex index out of range [0, {n_vertices - 1}]")
+    if len(np.unique(loop)) != len(loop):
+        raise ValueError(f"loop {label}: not simple, it visits a vertex twice")
+    if loop[0] == loop[-1]:
+        raise ValueError(f"loop {label}: do not repeat the first vertex at the end")
+    pairs = np.stack([loop, np.roll(loop, -1)], axis=1)
+    ids = _edge_lookup(edges, n_vertices, pairs)
+    if np.any(ids < 0):
+        k = int(np.flatnonzero(ids < 0)[0])
+        raise ValueError(
+            f"loop {label}: not closed along mesh edges, vertices {pairs[k, 0]} and "
+            f"{pairs[k, 1]} (positions {k} and {(k + 1) % len(loop)}) are not adjacent"
+        )
+    return ids
+
+
+def segment_from_curves(
+    n_vertices: int,
+    faces: np.ndarray,
+    parents: dict,
+    curves: dict,
+) -> Segmentation:
+    """Segment a mesh into overlapping parts from two closed curves per joint.
+
+    Parameters
+    ----------
+    n_vertices : int
+    faces : array-like of shape (n_faces, 3)
+        A closed 2-manifold triangle mesh (genus 0 for the usual body tree).
+    parents : dict
+        Part name -> parent name, ``None`` for the single root.
+    curves : dict
+        Child part name -> ``(parent_side_loop, child_side_loop)``: two ordered closed
+        vertex loops (consecutive vertices, and last and first, joined by mesh edges; the
+        first vertex not repeated) that bound the band shared by the child and its parent.
+
+    Returns
+    -------
+    Segmentation
+
+    Raises
+    ------
+    ValueError
+        Naming the loop: not closed along edges, not simple, shared with another loop,
+        not separating the mesh, swapped sides, or a band that is not a cylinder.
+    """
+    faces = np.asarray(faces, dtype=np.int64)
+    n_vertices = int(n_vertices)
+    roots = [n for n, p in parents.items() if p is None]
+    if len(roots) != 1:
+        raise ValueError(f"the part tree needs exactly one root (parent None); got {roots}")
+    for child, par in parents.items():
+        if par is not None and par not in parents:
+            raise ValueError(f"part {child!r} has unknown parent {par!r}")
+    children = [n for n, p in parents.items() if p is not None]
+    if set(curves) != set(children):
+        raise ValueError(
+            f"curves must be given for exactly the child parts {sorted(children)}; "
+            f"got {sorted(curves)}"
+        )
+    order = _topological(parents)
+    edges, face_edge = mesh_edges(faces)
+    edge_faces = np.bincount(face_edge.ravel(), minlength=len(edges))
+    loop_ids: dict[tuple[str, int], np.ndarray] = {}
+    owner = np.full(n_vertices, -1)
+    labels = [(c, s) for c in children for s in (0, 1)]
+    for li, (c, s) in enumerate(labels):
+        label = f"{s} ({'parent' if s == 0 else 'child'} side) of part {c!r}"
+        ids = _check_loop(curves[c][s], label, edges, n_vertices)
+        if np.any(edge_faces[ids] != 2):
+            raise ValueError(f"loop {label}: runs along a boundary or non-manifold edge")
+        loop = np.asarray(curves[c][s], dtype=np.int64)
+        clash = owner[loop]
+        if np.any(clash >= 0):
+            oc, os_ = labels[int(clash[clash >= 0][0])]
+            raise ValueError(
+                f"loop {label} intersects loop {os_} of part {oc!r}: they share a vertex"
+            )
+        owner[loop] = li
+        loop_ids[(c, s)] = ids
+
+    # Face regions: faces joined across every edge that lies on no loop.
+    cut = np.zeros(len(edges), dtype=bool)
+    for ids in loop_ids.values():
+        cut[ids] = True
+    f_idx = np.repeat(np.arange(len(faces)), 3)
+    e_idx = face_edge.ravel()
+    keep = ~cut[e_idx]
+    inc = sp.csr_matrix((np.ones(keep.sum()), (f_idx[keep], e_idx[keep])),
+                        shape=(len(faces), len(edges)))
+    adj = inc @ inc.T
+    n_reg, region = connected_components(adj, directed=False)
+    expected = 2 * len(children) + 1
+    # Regions on each side of each loop.
+    edge_to_faces = sp.csr_matrix((np.ones(len(f_idx)), (e_idx, f_idx)),
+                                  shape=(len(edges), len(faces)))
+    sides = {}
+    for (c, s), ids in loop_ids.items():
+        regs = np.unique(region[edge_to_faces[ids].indices])
+        label = f"{s} ({'parent' if s == 0 else 'child'} side) of part {c!r}"
+        if len(regs) != 2:
+            raise ValueError(f"loop {label} does not separate the mesh into two sides")
+        sides[(c, s)] = set(regs.tolist())
+    if n_reg != expected:
+        raise ValueError(
+            f"cutting along the {len(labels)} loops gives {n_reg} regions, expected "
+            f"{expected}: a loop does not separate the mesh or two loops cross"
+        )
+    band_region = {}
+    for c in children:
+        common = sides[(c, 0)] & sides[(c, 1)]
+        if len(common) != 1:
+            raise ValueError(
+                f"the two loops of part {c!r} do not bound one band between them"
+            )
+        band_region[c] = common.pop()
+    core = {}
+    for c in children:
+        b = band_region[c]
+        for name, s in ((parents[c], 0), (c, 1)):
+            (other,) = sides[(c, s)] - {b}
+            if other in band_region.values():
+                raise ValueError(
+                    f"loop {s} of part {c!r} touches another band directly: give each "
+                    "joint's loops around its own part boundary"
+                )
+            if core.setdefault(name, other) != other:
+                raise ValueError(
+                    f"loops of part {c!r} are inconsistent with the part tree (check that "
+                    "each pair is given as (parent-side loop, child-side loop))"
+                )
+    faces_of = {r: np.flatnonzero(region == r) for r in range(n_reg)}
+    part_faces, parts, bands, band_faces = {}, {}, {}, {}
+    for name in order:
+        regs = [core[name]]
+        if parents[name] is not None:
+            regs.append(band_region[name])
+        regs += [band_region[c] for c in children if parents[c] == name]
+        fi = np.sort(np.concatenate([faces_of[r] for r in regs]))
+        part_faces[name] = fi
+        parts[name] = np.unique(faces[fi])
+    for c in children:
+        fi = faces_of[band_region[c]]
+        bf = faces[fi]
+        n_v = len(np.unique(bf))
+        n_e = len(np.unique(np.sort(np.concatenate(
+            [bf[:, [0, 1]], bf[:, [1, 2]], bf[:, [2, 0]]]), axis=1), axis=0))
+        if n_v - n_e + len(bf) != 0:
+            raise ValueError(
+                f"the band of part {c!r} between its two loops is not a cylinder "
+                f"(Euler characteristic {n_v - n_e + len(bf)}, expected 0)"
+            )
+        band_faces[c] = np.sort(fi)
+        bands[c] = np.unique(bf)
+    loops = {c: (np.asarray(curves[c][0], np.int64), np.asarray(curves[c][1], np.int64))
+             for c in children}
+    ordered_parents = {n: parents[n] for n in order}
+    return Segmentation(n_vertices, faces, ordered_parents, parts, part_faces, bands,
+                        band_faces, {c: loops[c] for c in order if c in loops})
+
+
+def _topological(parents: dict) -> list[str]:
+    order, seen = [], set()
+
+    def visit(n, stack=()):
+        if n in seen:
+            return
+        if n in stack:
+            raise ValueError(f"the part tree has a cycle through {n!r}")
+        p = parents[n]
+        if p is not None:
+            visit(p, stack + (n,))
+        seen.add(n)
+        order.append(n)
+
+    for n in parents:
+        visit(n)
+    return order
