@@ -1,0 +1,429 @@
+"""Per-body-part PCA of aligned meshes (METHOD.md step 2).
+
+:class:`BodyPartPCA` cuts every (already globally aligned) frame into the parts of a
+:class:`~sklmotion.segmentation.Segmentation`, overlap bands included, optionally aligns
+each part rigidly to its own reference shape, and reduces each part to a few PCA
+coefficients. Its output is a row of named column blocks::
+
+    [ rigid (pass-through) | part 1 | ... | part N | placement:<child> ... ]
+
+``blocks_`` maps each block name to its slice of the output columns; the regressor fits
+one model per block and source and target blocks are matched by name.
+"""
+
+from __future__ import annotations
+
+import numbers
+import warnings
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+from sklearn.base import BaseEstimator, TransformerMixin
+from sklearn.decomposition import PCA
+from sklearn.utils.validation import check_array, check_is_fitted, validate_data
+
+from sklmotion.procrustes import apply_rigid, generalized_procrustes, rigid_align
+from sklmotion.segmentation import Segmentation
+
+__all__ = ["BodyPartPCA"]
+
+_PLACEMENT = "placement:"
+
+
+class BodyPartPCA(TransformerMixin, BaseEstimator):
+    """PCA coefficients per body part, with an optional pass-through rigid block.
+
+    Parameters
+    ----------
+    segmentation : Segmentation or None, default=None
+        The subject's parts (vertex indices including overlap bands). ``None`` uses one
+        part named ``"body"`` covering every vertex (whole-body mode).
+    n_components : int or dict, default=20
+        PCA coefficients per part: one int for every part, or a dict giving an int for
+        each part name. Capped (with a warning naming the part) at ``n_frames - 1`` and at
+        the part's dimension ``3 * n_part_vertices``.
+    part_alignment : {"rigid", "none"}, default="rigid"
+        ``"rigid"``: every frame's part sub-mesh is rigidly aligned (rotation and
+        translation) to the part's reference shape, the generalized Procrustes mean of that
+        part over the training frames, before PCA (the paper). ``"none"``: parts are
+        kept in the body frame given by ``X``.
+    child_placement : bool, default=False
+        Only with ``part_alignment="rigid"``. When True, the rigid placement of each
+        non-root part relative to the root part becomes its own 6-column output block
+        ``"placement:<child>"``: translation then rotation vector of the map from the
+        child's reference coordinates to the root's reference coordinates (so it does not
+        change when the whole input moves rigidly). :meth:`inverse_transform_parts` then
+        puts each child back relative to the root instead of leaving it in its reference
+        placement. This is the alternative to recovering the placement from the overlap
+        bands at stitching time (METHOD.md step 2).
+    rigid_columns : int, default=6
+        Number of leading columns of ``X`` passed through unchanged as the ``"rigid"``
+        block: 6 for the output of ``RigidDisplacementEncoder``, 0 when ``X`` holds only
+        flattened vertices.
+    svd_solver : {"auto", "full", "covariance_eigh", "arpack", "randomized"}, default="auto"
+        Passed to :class:`sklearn.decomposition.PCA`.
+    random_state : int, RandomState instance or None, default=None
+        Passed to :class:`sklearn.decomposition.PCA` (randomized and arpack solvers).
+
+    Attributes
+    ----------
+    segmentation_ : Segmentation
+        The segmentation used (the whole-body one when ``segmentation=None``).
+    n_vertices_ : int
+        Vertices per frame.
+    n_components_ : dict
+        Part name -> number of PCA coefficients kept after capping.
+    pcas_ : dict
+        Part name -> fitted :class:`~sklearn.decomposition.PCA`.
+    references_ : dict
+        Part name -> reference shape ``(n_part_vertices, 3)`` the part is aligned to
+        (``part_alignment="rigid"`` only; empty otherwise).
+    blocks_ : dict
+        Block name -> ``slice`` of the output columns, in output order: ``"rigid"``
+        (when ``rigid_columns > 0``), then each part name in segmentation order, then
+        ``"placement:<child>"`` for each non-root part when ``child_placement=True``.
+    n_features_in_ : int
+    feature_names_in_ : ndarray of str
+        Only when ``X`` has string column names.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> X = rng.normal(size=(30, 6 + 3 * 40))   # 6 rigid numbers + 40 vertices
+    >>> pca = BodyPartPCA(n_components=5).fit(X)
+    >>> pca.blocks_
+    {'rigid': slice(0, 6, None), 'body': slice(6, 11, None)}
+    >>> Z = pca.transform(X)
+    >>> Z.shape, pca.inverse_transform(Z).shape
+    ((30, 11), (30, 126))
+    >>> pca.inverse_transform_parts(Z)["body"].shape
+    (30, 40, 3)
+    """
+
+    def __init__(
+        self,
+        segmentation: Segmentation | None = None,
+        n_components: int | dict = 20,
+        part_alignment: str = "rigid",
+        child_placement: bool = False,
+        rigid_columns: int = 6,
+        svd_solver: str = "auto",
+        random_state=None,
+    ):
+        self.segmentation = segmentation
+        self.n_components = n_components
+        self.part_alignment = part_alignment
+        self.child_placement = child_placement
+        self.rigid_columns = rigid_columns
+        self.svd_solver = svd_solver
+        self.random_state = random_state
+
+    # ------------------------------------------------------------------ fitting
+    def fit(self, X, y=None):
+        """Fit one PCA per part on the (aligned) part sub-meshes of all frames.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_frames, rigid_columns + 3 * n_vertices)
+            Rows are frames: ``rigid_columns`` pass-through numbers, then the frame's
+            vertices flattened in C order (x0, y0, z0, x1, ...).
+        y : None
+            Ignored.
+
+        Returns
+        -------
+        self
+        """
+        self._check_params()
+        X = validate_data(self, X, dtype=np.float64, ensure_min_samples=2)
+        n_frames = X.shape[0]
+        n_vertices = self._vertex_count(X.shape[1])
+        seg = self._resolve_segmentation(n_vertices)
+        k_requested = self._requested_components(seg)
+        vertices = X[:, self.rigid_columns:].reshape(n_frames, n_vertices, 3)
+
+        self.segmentation_ = seg
+        self.n_vertices_ = n_vertices
+        self.references_, self.pcas_, self.n_components_ = {}, {}, {}
+        for name in seg.names:
+            part = vertices[:, seg.parts[name]]
+            if self.part_alignment == "rigid":
+                self.references_[name] = generalized_procrustes(part)
+                part = apply_rigid(part, *rigid_align(part, self.references_[name]))
+            k = _capped_components(k_requested[name], n_frames, part[0].size, name)
+            pca = PCA(n_components=k, svd_solver=self.svd_solver,
+                      random_state=self.random_state)
+            self.pcas_[name] = pca.fit(part.reshape(n_frames, -1))
+            self.n_components_[name] = k
+        self.blocks_ = self._make_blocks(seg)
+        self._n_features_out = next(reversed(self.blocks_.values())).stop
+        return self
+
+    def _check_params(self) -> None:
+        if self.part_alignment not in ("rigid", "none"):
+            raise ValueError(
+                f"part_alignment must be 'rigid' or 'none'; got {self.part_alignment!r}"
+            )
+        if self.child_placement not in (True, False):
+            raise ValueError(f"child_placement must be a bool; got {self.child_placement!r}")
+        if self.child_placement and self.part_alignment != "rigid":
+            raise ValueError(
+                "child_placement=True needs part_alignment='rigid' (with 'none' the parts "
+                "already keep their placement in the body frame)"
+            )
+        rc = self.rigid_columns
+        if not isinstance(rc, numbers.Integral) or isinstance(rc, bool) or rc < 0:
+            raise ValueError(f"rigid_columns must be a non-negative int; got {rc!r}")
+        if self.segmentation is not None and not isinstance(self.segmentation, Segmentation):
+            raise TypeError(
+                "segmentation must be a sklmotion.segmentation.Segmentation or None; got "
+                f"{type(self.segmentation).__name__}"
+            )
+
+    def _vertex_count(self, n_features: int) -> int:
+        rc = self.rigid_columns
+        n_coords = n_features - rc
+        if n_coords <= 0 or n_coords % 3:
+            raise ValueError(
+                f"X has {n_features} feature(s): after the {rc} rigid column(s) "
+                f"(rigid_columns={rc}) the remaining {n_coords} must be x, y, z per vertex, "
+                "a positive multiple of 3"
+            )
+        return n_coords // 3
+
+    def _resolve_segmentation(self, n_vertices: int) -> Segmentation:
+        seg = self.segmentation
+        if seg is None:
+            return Segmentation.whole_body(n_vertices)
+        if seg.n_vertices != n_vertices:
+            raise ValueError(
+                f"X has {n_vertices} vertices per frame (after {self.rigid_columns} rigid "
+                f"columns) but the segmentation is for a mesh of {seg.n_vertices} vertices"
+            )
+        covered = np.zeros(n_vertices, dtype=bool)
+        for name, idx in seg.parts.items():
+            if len(idx) == 0:
+                raise ValueError(f"part {name!r} of the segmentation has no vertices")
+            covered[idx] = True
+        if not covered.all():
+            raise ValueError(
+                f"{int((~covered).sum())} vertices (e.g. vertex {int(np.argmin(covered))}) "
+                "belong to no part of the segmentation; the merged mesh needs every vertex"
+            )
+        return seg
+
+    def _requested_components(self, seg: Segmentation) -> dict:
+        nc = self.n_components
+        if isinstance(nc, dict):
+            missing = [n for n in seg.names if n not in nc]
+            unknown = [n for n in nc if n not in seg.parts]
+            if missing or unknown:
+                raise ValueError(
+                    f"n_components dict must give every part: missing {missing}, "
+                    f"unknown {unknown} (parts: {seg.names})"
+                )
+            requested = {n: nc[n] for n in seg.names}
+        else:
+            requested = dict.fromkeys(seg.names, nc)
+        for name, k in requested.items():
+            if not isinstance(k, numbers.Integral) or isinstance(k, bool) or k < 1:
+                raise ValueError(
+                    f"n_components for part {name!r} must be a positive int; got {k!r}"
+                )
+        return requested
+
+    def _make_blocks(self, seg: Segmentation) -> dict:
+        blocks, start = {}, 0
+        sizes = [("rigid", self.rigid_columns)] if self.rigid_columns else []
+        sizes += [(name, self.n_components_[name]) for name in seg.names]
+        if self.child_placement:
+            sizes += [(_PLACEMENT + name, 6) for name in seg.names if name != seg.root]
+        for name, size in sizes:
+            blocks[name] = slice(start, start + size)
+            start += size
+        return blocks
+
+    # ---------------------------------------------------------------- transform
+    def transform(self, X):
+        """Rigid pass-through, part PCA coefficients, then child placements.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_frames, rigid_columns + 3 * n_vertices)
+
+        Returns
+        -------
+        Z : ndarray of shape (n_frames, n_output_columns)
+            Columns as given by ``blocks_``.
+        """
+        check_is_fitted(self)
+        X = self._validate_X(X)
+        n_frames = X.shape[0]
+        vertices = X[:, self.rigid_columns:].reshape(n_frames, self.n_vertices_, 3)
+        Z = np.empty((n_frames, self._n_features_out))
+        if self.rigid_columns:
+            Z[:, self.blocks_["rigid"]] = X[:, :self.rigid_columns]
+        seg = self.segmentation_
+        alignments = {}
+        for name in seg.names:
+            part = vertices[:, seg.parts[name]]
+            if self.part_alignment == "rigid":
+                alignments[name] = rigid_align(part, self.references_[name])
+                part = apply_rigid(part, *alignments[name])
+            pca = self.pcas_[name]
+            Z[:, self.blocks_[name]] = (part.reshape(n_frames, -1) - pca.mean_) @ pca.components_.T
+        if self.child_placement:
+            R_root, t_root = alignments[seg.root]
+            for name in seg.names:
+                if name != seg.root:
+                    Z[:, self.blocks_[_PLACEMENT + name]] = _relative_placement(
+                        R_root, t_root, *alignments[name])
+        return Z
+
+    def _validate_X(self, X) -> np.ndarray:
+        shape = getattr(X, "shape", None)
+        n_cols = shape[1] if shape is not None and len(shape) == 2 else None
+        if n_cols is not None and n_cols != self.n_features_in_:
+            got = (f"{(n_cols - self.rigid_columns) / 3:g} vertices"
+                   if n_cols > self.rigid_columns else "no vertex columns")
+            raise ValueError(
+                f"X has {n_cols} features, but {type(self).__name__} is expecting "
+                f"{self.n_features_in_} features as input: {got} after "
+                f"{self.rigid_columns} rigid columns, while the fitted subject has "
+                f"{self.n_vertices_} vertices"
+            )
+        return validate_data(self, X, dtype=np.float64, reset=False)
+
+    # ---------------------------------------------------------------- inverse
+    def inverse_transform_parts(self, Z) -> dict:
+        """Each part's vertices from the coefficients, in the subject's aligned frame.
+
+        Parameters
+        ----------
+        Z : array-like of shape (n_frames, n_output_columns)
+
+        Returns
+        -------
+        parts : dict
+            Part name -> ndarray of shape ``(n_frames, n_part_vertices, 3)``, vertices in
+            the order of ``segmentation_.parts[name]``. With ``part_alignment="rigid"`` a
+            part comes back in its reference placement, except that with
+            ``child_placement=True`` the non-root parts are placed relative to the root
+            (the root stays in its reference placement). With ``"none"`` parts are in the
+            body frame of ``X``.
+        """
+        check_is_fitted(self)
+        Z = self._validate_Z(Z)
+        n_frames = Z.shape[0]
+        seg = self.segmentation_
+        parts = {}
+        for name in seg.names:
+            pca = self.pcas_[name]
+            flat = Z[:, self.blocks_[name]] @ pca.components_ + pca.mean_
+            parts[name] = flat.reshape(n_frames, -1, 3)
+        if self.child_placement:
+            for name in seg.names:
+                if name != seg.root:
+                    R, t = _placement_from_numbers(Z[:, self.blocks_[_PLACEMENT + name]])
+                    parts[name] = apply_rigid(parts[name], R, t)
+        return parts
+
+    def inverse_transform(self, Z):
+        """Merged whole mesh (overlap vertices averaged) with the rigid block passed back.
+
+        This is the paper's "raw output" before part correction and stitching.
+
+        Parameters
+        ----------
+        Z : array-like of shape (n_frames, n_output_columns)
+
+        Returns
+        -------
+        X : ndarray of shape (n_frames, rigid_columns + 3 * n_vertices)
+        """
+        parts = self.inverse_transform_parts(Z)
+        Z = np.asarray(Z, dtype=float)
+        n_frames = Z.shape[0]
+        seg = self.segmentation_
+        merged = np.zeros((n_frames, self.n_vertices_, 3))
+        counts = np.zeros(self.n_vertices_)
+        for name, verts in parts.items():
+            idx = seg.parts[name]
+            merged[:, idx] += verts  # indices are unique within a part
+            counts[idx] += 1.0
+        merged /= counts[:, None]
+        out = np.empty((n_frames, self.n_features_in_))
+        if self.rigid_columns:
+            out[:, :self.rigid_columns] = Z[:, self.blocks_["rigid"]]
+        out[:, self.rigid_columns:] = merged.reshape(n_frames, -1)
+        return out
+
+    def _validate_Z(self, Z) -> np.ndarray:
+        Z = check_array(Z, dtype=np.float64, input_name="Z")
+        if Z.shape[1] != self._n_features_out:
+            layout = ", ".join(f"{n} {s.stop - s.start}" for n, s in self.blocks_.items())
+            raise ValueError(
+                f"Z has {Z.shape[1]} columns; {type(self).__name__} produces "
+                f"{self._n_features_out} ({layout})"
+            )
+        return Z
+
+    # ------------------------------------------------------------ sklearn glue
+    def get_feature_names_out(self, input_features=None):
+        """Output column names: ``"<block>_<k>"`` (rigid names pass through if known).
+
+        Parameters
+        ----------
+        input_features : array-like of str or None
+            Input column names; only the first ``rigid_columns`` are used.
+
+        Returns
+        -------
+        ndarray of str objects
+        """
+        check_is_fitted(self)
+        from sklearn.utils.validation import _check_feature_names_in
+
+        names_in = _check_feature_names_in(self, input_features, generate_names=False)
+        names = []
+        for block, sl in self.blocks_.items():
+            if block == "rigid" and names_in is not None:
+                names += list(names_in[:self.rigid_columns])
+            else:
+                names += [f"{block}_{k}" for k in range(sl.stop - sl.start)]
+        return np.asarray(names, dtype=object)
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.transformer_tags.preserves_dtype = ["float64"]
+        return tags
+
+
+def _capped_components(requested: int, n_frames: int, dimension: int, name: str) -> int:
+    limit = min(n_frames - 1, dimension)
+    if requested <= limit:
+        return requested
+    why = (f"n_frames - 1 = {n_frames - 1}" if limit == n_frames - 1
+           else f"the part's dimension 3 * n_vertices = {dimension}")
+    warnings.warn(
+        f"BodyPartPCA: part {name!r}: n_components={requested} capped to {limit} ({why})",
+        UserWarning, stacklevel=3,
+    )
+    return limit
+
+
+def _relative_placement(R_root, t_root, R_child, t_child) -> np.ndarray:
+    """6 numbers per frame: the map from child reference to root reference coordinates.
+
+    ``rigid_align`` gives ``x_ref = R x_body + t`` for each part, so the child's
+    reference coordinates map to the root's by ``R_root R_child^T`` and
+    ``t_root - R_root R_child^T t_child``.
+    """
+    R = np.einsum("fab,fcb->fac", R_root, R_child)
+    t = t_root - np.einsum("fab,fb->fa", R, t_child)
+    return np.hstack([t, Rotation.from_matrix(R).as_rotvec()])
+
+
+def _placement_from_numbers(numbers_6: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return Rotation.from_rotvec(numbers_6[:, 3:]).as_matrix(), numbers_6[:, :3]
