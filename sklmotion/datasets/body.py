@@ -4,12 +4,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import igl
 import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+from scipy.sparse.linalg import spsolve
 
-from sklmotion.datasets.skeleton import Skeleton
-from sklmotion.segmentation import Segmentation
+from sklmotion.datasets._implicit import BodyModel, Ellipsoid, RoundCone, mesh_body
+from sklmotion.datasets.skeleton import DEFAULT_PROPORTIONS, Skeleton, make_skeleton
+from sklmotion.segmentation import Segmentation, mesh_edges, segment_from_curves
 
-__all__ = ["Subject"]
+__all__ = ["Subject", "make_subject", "make_subject_pair", "PART_PARENTS",
+           "SOURCE_PROPORTIONS", "TARGET_PROPORTIONS"]
 
 
 @dataclass(eq=False)
@@ -43,3 +49,349 @@ class Subject:
     def __repr__(self) -> str:
         return (f"Subject(name={self.name!r}, n_vertices={self.n_vertices}, "
                 f"n_faces={len(self.faces)}, height={self.skeleton.proportions['height']:.2f})")
+
+
+# ----------------------------------------------------------------------------------------
+# Generator
+# ----------------------------------------------------------------------------------------
+
+#: Part tree of every generated subject (root first).
+PART_PARENTS: dict[str, str | None] = {
+    "torso": None,
+    "left_arm": "torso",
+    "right_arm": "torso",
+    "left_leg": "torso",
+    "right_leg": "torso",
+}
+
+# Limb part -> (implicit group, joint the limb hangs from, next joint down the limb).
+_LIMBS = {
+    "left_arm": ("l_arm", "l_shoulder", "l_elbow"),
+    "right_arm": ("r_arm", "r_shoulder", "r_elbow"),
+    "left_leg": ("l_leg", "l_hip", "l_knee"),
+    "right_leg": ("r_leg", "r_hip", "r_knee"),
+}
+
+MIN_VERTICES = 800
+_RADIUS_NOISE = 0.03  # relative standard deviation of the per-primitive radius jitter
+_SKIN_SPREAD = 6e-4  # heat-diffusion time (m^2) smoothing the skinning weights
+_SKIN_TEMPERATURE = 0.01  # m, softness of the initial nearest-primitive weights
+_BAND_WIDTH = 0.065  # m, distance between the two loops of a joint, along the bone
+
+
+def _body_model(skeleton: Skeleton, rng: np.random.Generator | None) -> BodyModel:
+    """Primitives of the implicit body, sized from the skeleton's proportions."""
+    p = skeleton.proportions
+    pos = {n: skeleton.rest_positions[i] for i, n in enumerate(skeleton.names)}
+    g = p["girth"]
+    vs = p["height"] / 1.75
+
+    def jitter() -> float:
+        if rng is None:
+            return 1.0
+        return float(np.exp(_RADIUS_NOISE * np.clip(rng.standard_normal(), -2.0, 2.0)))
+
+    def ell(center, radii, joint, axes=None) -> Ellipsoid:
+        axes = np.eye(3) if axes is None else np.asarray(axes, float)
+        return Ellipsoid(np.asarray(center, float), axes,
+                         np.asarray(radii, float) * jitter(), skeleton.index(joint))
+
+    def cone(a, b, ra, rb, joint) -> RoundCone:
+        s = jitter()
+        return RoundCone(np.asarray(a, float), np.asarray(b, float), ra * s, rb * s,
+                         skeleton.index(joint))
+
+    hw = p["hip_width"] / 2
+    hs = p["head_size"]
+    up = np.array([0.0, 0.0, 1.0])
+    torso = [
+        (ell(pos["pelvis"] + [0, -0.01, 0.0], [hw + 0.07 * g, 0.10 * g, 0.12 * vs], "pelvis"),
+         0.0),
+        (ell(pos["spine"], [0.135 * g, 0.095 * g, 0.13 * vs], "spine"), 0.08),
+        (ell(pos["chest"] + [0, 0.005, 0.01], [0.16 * g, 0.105 * g, 0.14 * vs], "chest"),
+         0.08),
+        (cone(pos["l_clavicle"], pos["l_shoulder"], 0.055 * g, 0.05 * g, "l_clavicle"), 0.05),
+        (cone(pos["r_clavicle"], pos["r_shoulder"], 0.055 * g, 0.05 * g, "r_clavicle"), 0.05),
+        (cone(pos["neck"] - 0.03 * up, pos["head"] + 0.02 * up, 0.055 * g, 0.05 * g, "neck"),
+         0.04),
+        (ell(pos["head"] + [0, 0.015, 0.5 * hs * vs], [0.33 * hs, 0.41 * hs, 0.5 * hs * vs],
+             "head"), 0.03),
+    ]
+    groups = {"torso": torso}
+    for side in "lr":
+        sh, el, wr, ha = (pos[f"{side}_{n}"] for n in ("shoulder", "elbow", "wrist", "hand"))
+        hand_len = float(np.linalg.norm(ha - wr))
+        along = (ha - wr) / hand_len
+        across = np.array([0.0, 1.0, 0.0])  # palms face the thighs: the hand is wide in y
+        groups[f"{side}_arm"] = [
+            (cone(sh, el, 0.05 * g, 0.04 * g, f"{side}_shoulder"), 0.0),
+            (cone(el, wr, 0.039 * g, 0.028 * g, f"{side}_elbow"), 0.03),
+            (ell(wr + 0.5 * hand_len * along, [0.6 * hand_len, 0.042 * g, 0.02 * g],
+                 f"{side}_wrist", axes=np.stack([along, across, np.cross(along, across)])),
+             0.025),
+        ]
+        hip, knee, ank = (pos[f"{side}_{n}"] for n in ("hip", "knee", "ankle"))
+        foot = p["foot"]
+        groups[f"{side}_leg"] = [
+            (cone(hip, knee, 0.072 * g, 0.048 * g, f"{side}_hip"), 0.0),
+            (cone(knee, ank, 0.05 * g, 0.032 * g, f"{side}_knee"), 0.04),
+            (ell([ank[0], ank[1] + 0.25 * foot, 0.04], [0.045 * g, 0.6 * foot, 0.04],
+                 f"{side}_ankle"), 0.03),
+        ]
+    joins = [("l_arm", 0.04), ("r_arm", 0.04), (("l_leg", "r_leg"), 0.05)]
+    return BodyModel(groups, joins)
+
+
+def _grid_spacing(n_vertices: int, height: float) -> float:
+    # Marching cubes at 1 cm gives ~21600 vertices on a 1.75 m body; aim for at least 4x
+    # the requested count, and never coarser than 1.1 cm (hands and the gap between the
+    # thighs must stay resolved).
+    h = 0.01 * np.sqrt(21600.0 / (4.0 * n_vertices))
+    return float(min(h, 0.011) * height / 1.75)
+
+
+def skinning_weights(vertices: np.ndarray, faces: np.ndarray, model: BodyModel,
+                     n_joints: int) -> np.ndarray:
+    """Smooth LBS weights: soft nearest-primitive weights diffused over the surface.
+
+    Each primitive's joint gets ``exp(-(d - d_min) / T)`` (``d`` the signed distance to
+    the primitive), then the weights are smoothed by one implicit heat step
+    ``(M - t L) W = M W0`` (cotangent Laplacian ``L``, lumped mass ``M``), which spreads
+    them across each joint over a few centimetres; rows are renormalised to sum to one.
+    """
+    prims = model.primitives
+    d = np.stack([p.distance(vertices) for p in prims], axis=1)
+    soft = np.exp(-(d - d.min(axis=1, keepdims=True)) / _SKIN_TEMPERATURE)
+    joint_of = np.array([p.joint for p in prims])
+    w0 = np.zeros((len(vertices), n_joints))
+    np.add.at(w0.T, joint_of, soft.T)
+    w0 /= w0.sum(axis=1, keepdims=True)
+    lap = igl.cotmatrix(vertices, faces)
+    mass = igl.massmatrix(vertices, faces, igl.MASSMATRIX_TYPE_VORONOI)
+    w = spsolve((mass - _SKIN_SPREAD * lap).tocsc(), mass @ w0)
+    w = np.clip(np.asarray(w), 0.0, None)
+    w[w < 1e-6] = 0.0
+    return w / w.sum(axis=1, keepdims=True)
+
+
+def _face_adjacency(faces: np.ndarray) -> sp.csr_matrix:
+    _, face_edge = mesh_edges(faces)
+    n_f = len(faces)
+    inc = sp.csr_matrix((np.ones(3 * n_f), (np.repeat(np.arange(n_f), 3), face_edge.ravel())))
+    adj = (inc @ inc.T).tocsr()
+    adj.setdiag(0)
+    adj.eliminate_zeros()
+    return adj
+
+
+def _component_of(mask: np.ndarray, seed: int, adj: sp.csr_matrix) -> np.ndarray:
+    """Faces of ``mask`` edge-connected to face ``seed`` (which must be in ``mask``)."""
+    idx = np.flatnonzero(mask)
+    sub = adj[idx][:, idx]
+    _, lab = connected_components(sub, directed=False)
+    out = np.zeros(len(mask), bool)
+    out[idx[lab == lab[np.searchsorted(idx, seed)]]] = True
+    return out
+
+
+def _boundary_half_edges(faces: np.ndarray, inside: np.ndarray) -> np.ndarray:
+    """Directed edges (a, b) of ``inside`` faces whose opposite face is outside."""
+    f = faces[inside]
+    half = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    key = half[:, 0] * (faces.max() + 1) + half[:, 1]
+    rev = half[:, 1] * (faces.max() + 1) + half[:, 0]
+    return half[~np.isin(rev, key)]
+
+
+def _disc(faces: np.ndarray, adj: sp.csr_matrix, mask: np.ndarray, distal: int,
+          proximal: int) -> np.ndarray:
+    """Grow ``mask``'s component around face ``distal`` into a disc: hole-free, no pinch.
+
+    The face set is closed under "fill the holes" (everything not connected to face
+    ``proximal`` through the outside joins it) and under "absorb the fan of a vertex the
+    boundary passes twice"; on a genus-0 surface the result is a closed disc.
+    """
+    inside = _component_of(mask, distal, adj)
+    vertex_faces = sp.csr_matrix(
+        (np.ones(faces.size), (faces.ravel(), np.repeat(np.arange(len(faces)), 3))))
+    for _ in range(len(faces)):
+        if inside[proximal]:
+            raise RuntimeError("a limb region reached the torso")
+        inside = ~_component_of(~inside, proximal, adj)
+        half = _boundary_half_edges(faces, inside)
+        counts = np.bincount(half[:, 0], minlength=vertex_faces.shape[0])
+        pinched = np.flatnonzero(counts > 1)
+        if len(pinched) == 0:
+            return inside
+        inside[vertex_faces[pinched].indices] = True
+    raise RuntimeError("could not grow a limb region into a disc")
+
+
+def _order_loop(half: np.ndarray) -> np.ndarray:
+    nxt = dict(zip(half[:, 0].tolist(), half[:, 1].tolist(), strict=True))
+    start = int(half[0, 0])
+    loop = [start]
+    while (v := nxt[loop[-1]]) != start:
+        loop.append(v)
+        if len(loop) > len(half):
+            break
+    if len(loop) != len(half):
+        raise RuntimeError("the boundary of a limb region is not one simple loop")
+    return np.asarray(loop, dtype=np.int64)
+
+
+def limb_loops(vertices: np.ndarray, faces: np.ndarray, model: BodyModel,
+               skeleton: Skeleton) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Parent-side and child-side vertex loops around each limb near its joint.
+
+    A limb's region is the set of vertices nearest to one of its primitives; the loops
+    are the boundaries of the discs of limb faces beyond two planes orthogonal to the
+    first bone (at distance ``d`` and ``d + band width`` from the joint).
+    """
+    prims = model.primitives
+    groups = np.array(model.primitive_groups())
+    d = np.stack([p.distance(vertices) for p in prims], axis=1)
+    nearest_group = groups[np.argmin(d, axis=1)]
+    adj = _face_adjacency(faces)
+    edge_len = float(np.mean(np.linalg.norm(
+        vertices[faces[:, 0]] - vertices[faces[:, 1]], axis=1)))
+    rest = skeleton.rest_positions
+    scale = skeleton.proportions["height"] / 1.75
+    chest = rest[skeleton.index("chest")]
+    proximal = int(np.argmin(np.linalg.norm(vertices[faces].mean(axis=1) - chest, axis=1)))
+    loops = {}
+    for part, (group, joint, child) in _LIMBS.items():
+        a, b = rest[skeleton.index(joint)], rest[skeleton.index(child)]
+        axis = (b - a) / np.linalg.norm(b - a)
+        s = (vertices - a) @ axis
+        in_limb = nearest_group == group
+        face_ok = np.all(in_limb[faces], axis=1)
+        face_s = s[faces].min(axis=1)
+        distal = int(np.argmax(np.where(face_ok, s[faces].mean(axis=1), -np.inf)))
+        start = (0.14 if part.endswith("leg") else 0.11) * scale
+        width = _BAND_WIDTH * scale
+        for attempt in range(8):
+            d1 = start + 0.5 * edge_len * attempt
+            d2 = d1 + width + 0.5 * edge_len * attempt
+            child_disc = _disc(faces, adj, face_ok & (face_s > d2), distal, proximal)
+            parent_disc = _disc(faces, adj, (face_ok & (face_s > d1)) | child_disc,
+                                distal, proximal)
+            outer = _order_loop(_boundary_half_edges(faces, parent_disc))
+            inner = _order_loop(_boundary_half_edges(faces, child_disc))
+            if not np.intersect1d(outer, inner).size:
+                loops[part] = (outer, inner)
+                break
+        else:
+            raise RuntimeError(f"could not place two disjoint loops around {part!r}")
+    return loops
+
+
+def _check_proportions(proportions: dict | None) -> dict:
+    if proportions is None:
+        return {}
+    if not isinstance(proportions, dict):
+        raise TypeError(f"proportions must be a dict or None; got {type(proportions).__name__}")
+    unknown = sorted(set(proportions) - set(DEFAULT_PROPORTIONS))
+    if unknown:
+        raise ValueError(
+            f"unknown proportion(s) {unknown}; known: {sorted(DEFAULT_PROPORTIONS)}")
+    for key, value in proportions.items():
+        if not np.isfinite(value) or (key != "arm_angle" and value <= 0):
+            raise ValueError(f"proportion {key!r} must be a positive finite number; got {value}")
+    return dict(proportions)
+
+
+def make_subject(
+    n_vertices: int = 2700,
+    proportions: dict | None = None,
+    name: str = "subject",
+    random_state: int | np.random.Generator | None = None,
+) -> Subject:
+    """Generate a synthetic person: watertight genus-0 body mesh, skeleton, skinning, parts.
+
+    The body is the zero set of a smooth union of round cones (limbs, neck, shoulders) and
+    ellipsoids (trunk, head, hands, feet) placed on the skeleton's A-pose
+    (:func:`~sklmotion.datasets.skeleton.make_skeleton`), meshed by marching cubes,
+    decimated to exactly ``n_vertices`` vertices and relaxed onto the implicit surface.
+
+    Parameters
+    ----------
+    n_vertices : int, default=2700
+        Number of mesh vertices (at least 800).
+    proportions : dict, optional
+        Overrides of :data:`~sklmotion.datasets.skeleton.DEFAULT_PROPORTIONS` (height,
+        limb lengths, ``girth`` scaling all radii, ...).
+    name : str, default="subject"
+    random_state : int, numpy Generator or None
+        Seeds a small radius jitter of every primitive and the marching-cubes grid offset,
+        so that shapes and connectivity differ between seeds. ``None`` gives the
+        noise-free body on an unshifted grid. Same seed, identical arrays.
+
+    Returns
+    -------
+    Subject
+        With its 5-part segmentation (torso root; ``left_arm``, ``right_arm``,
+        ``left_leg``, ``right_leg``), built by
+        :func:`~sklmotion.segmentation.segment_from_curves` from two loops per limb.
+
+    Raises
+    ------
+    ValueError
+        For a too small ``n_vertices``, an unknown proportion, or proportions that make
+        the limbs touch (the surface would not be genus 0).
+
+    Examples
+    --------
+    >>> from sklmotion.datasets.body import make_subject
+    >>> s = make_subject(n_vertices=1500, random_state=0)
+    >>> s.n_vertices, s.segmentation.names
+    (1500, ['torso', 'left_arm', 'right_arm', 'left_leg', 'right_leg'])
+    >>> bool(np.allclose(s.skinning_weights.sum(axis=1), 1.0))
+    True
+    """
+    if isinstance(n_vertices, bool) or not isinstance(n_vertices, (int, np.integer)):
+        raise TypeError(f"n_vertices must be an int; got {type(n_vertices).__name__}")
+    if n_vertices < MIN_VERTICES:
+        raise ValueError(f"n_vertices must be at least {MIN_VERTICES}; got {n_vertices}")
+    skeleton = make_skeleton(_check_proportions(proportions))
+    rng = None if random_state is None else np.random.default_rng(random_state)
+    model = _body_model(skeleton, rng)
+    offset = np.zeros(3) if rng is None else rng.uniform(0.0, 1.0, 3)
+    h = _grid_spacing(int(n_vertices), skeleton.proportions["height"])
+    vertices, faces = mesh_body(model, int(n_vertices), h, offset)
+    weights = skinning_weights(vertices, faces, model, skeleton.n_joints)
+    curves = limb_loops(vertices, faces, model, skeleton)
+    segmentation = segment_from_curves(len(vertices), faces, PART_PARENTS, curves)
+    return Subject(name, vertices, faces, skeleton, weights, segmentation)
+
+
+#: Proportions of the default pair (source: shorter, stockier; target: taller, slimmer).
+SOURCE_PROPORTIONS: dict[str, float] = {
+    "height": 1.70, "leg_length": 0.82, "torso_length": 0.53, "girth": 1.08,
+    "hip_width": 0.19, "shoulder_width": 0.39, "upper_arm": 0.28, "forearm": 0.25,
+}
+TARGET_PROPORTIONS: dict[str, float] = {
+    "height": 1.86, "leg_length": 0.95, "torso_length": 0.52, "girth": 0.92,
+    "hip_width": 0.18, "shoulder_width": 0.40, "upper_arm": 0.31, "forearm": 0.28,
+    "head_size": 0.22, "foot": 0.18,
+}
+
+
+def make_subject_pair(random_state: int | None = 0) -> tuple[Subject, Subject]:
+    """The default source and target subjects: two different people.
+
+    Source: 2700 vertices, shorter and stockier (:data:`SOURCE_PROPORTIONS`); target:
+    5000 vertices, taller, slimmer, longer legs (:data:`TARGET_PROPORTIONS`).
+
+    Examples
+    --------
+    >>> from sklmotion.datasets.body import make_subject_pair
+    >>> src, tgt = make_subject_pair(random_state=0)  # doctest: +SKIP
+    >>> src.n_vertices, tgt.n_vertices  # doctest: +SKIP
+    (2700, 5000)
+    """
+    rng = np.random.default_rng(random_state)
+    seeds = rng.integers(0, 2**31 - 1, size=2)
+    source = make_subject(2700, SOURCE_PROPORTIONS, name="source", random_state=int(seeds[0]))
+    target = make_subject(5000, TARGET_PROPORTIONS, name="target", random_state=int(seeds[1]))
+    return source, target
