@@ -166,15 +166,9 @@ def segment_from_curves(
         Naming the loop: not closed along edges, not simple, shared with another loop,
         not separating the mesh, swapped sides, or a band that is not a cylinder.
     """
-    faces = np.asarray(faces, dtype=np.int64)
     n_vertices = int(n_vertices)
-    roots = [n for n, p in parents.items() if p is None]
-    if len(roots) != 1:
-        raise ValueError(f"the part tree needs exactly one root (parent None); got {roots}")
-    for child, par in parents.items():
-        if par is not None and par not in parents:
-            raise ValueError(f"part {child!r} has unknown parent {par!r}")
-    children = [n for n, p in parents.items() if p is not None]
+    faces = _check_faces(faces, n_vertices)
+    children = _check_tree(parents)
     if set(curves) != set(children):
         raise ValueError(
             f"curves must be given for exactly the child parts {sorted(children)}; "
@@ -186,8 +180,15 @@ def segment_from_curves(
     loop_ids: dict[tuple[str, int], np.ndarray] = {}
     owner = np.full(n_vertices, -1)
     labels = [(c, s) for c in children for s in (0, 1)]
+    for c in children:
+        try:
+            _, _ = curves[c]
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"curves[{c!r}] must be a pair (parent_side_loop, child_side_loop)"
+            ) from None
     for li, (c, s) in enumerate(labels):
-        label = f"{s} ({'parent' if s == 0 else 'child'} side) of part {c!r}"
+        label = _loop_label(c, s)
         ids = _check_loop(curves[c][s], label, edges, n_vertices)
         if np.any(edge_faces[ids] != 2):
             raise ValueError(f"loop {label}: runs along a boundary or non-manifold edge")
@@ -219,7 +220,7 @@ def segment_from_curves(
     sides = {}
     for (c, s), ids in loop_ids.items():
         regs = np.unique(region[edge_to_faces[ids].indices])
-        label = f"{s} ({'parent' if s == 0 else 'child'} side) of part {c!r}"
+        label = _loop_label(c, s)
         if len(regs) != 2:
             raise ValueError(f"loop {label} does not separate the mesh into two sides")
         sides[(c, s)] = set(regs.tolist())
@@ -236,21 +237,7 @@ def segment_from_curves(
                 f"the two loops of part {c!r} do not bound one band between them"
             )
         band_region[c] = common.pop()
-    core = {}
-    for c in children:
-        b = band_region[c]
-        for name, s in ((parents[c], 0), (c, 1)):
-            (other,) = sides[(c, s)] - {b}
-            if other in band_region.values():
-                raise ValueError(
-                    f"loop {s} of part {c!r} touches another band directly: give each "
-                    "joint's loops around its own part boundary"
-                )
-            if core.setdefault(name, other) != other:
-                raise ValueError(
-                    f"loops of part {c!r} are inconsistent with the part tree (check that "
-                    "each pair is given as (parent-side loop, child-side loop))"
-                )
+    core = _assign_cores(parents, children, sides, band_region, n_reg)
     faces_of = {r: np.flatnonzero(region == r) for r in range(n_reg)}
     part_faces, parts, bands, band_faces = {}, {}, {}, {}
     for name in order:
@@ -279,6 +266,120 @@ def segment_from_curves(
     ordered_parents = {n: parents[n] for n in order}
     return Segmentation(n_vertices, faces, ordered_parents, parts, part_faces, bands,
                         band_faces, {c: loops[c] for c in order if c in loops})
+
+
+def _loop_label(child: str, side: int) -> str:
+    return f"{side} ({'parent' if side == 0 else 'child'} side) of part {child!r}"
+
+
+def _check_faces(faces, n_vertices: int) -> np.ndarray:
+    f = np.asarray(faces)
+    if f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
+        raise ValueError(f"faces must have shape (n_faces, 3); got {f.shape}")
+    if not np.issubdtype(f.dtype, np.integer):
+        raise ValueError("faces must hold integer vertex indices")
+    f = f.astype(np.int64)
+    if f.min() < 0 or f.max() >= n_vertices:
+        raise ValueError(
+            f"faces index vertex {int(f.max()) if f.max() >= n_vertices else int(f.min())}, "
+            f"out of range for n_vertices={n_vertices}"
+        )
+    return f
+
+
+def _check_tree(parents: dict) -> list[str]:
+    """Validate the part tree; return the child (non-root) part names."""
+    if not isinstance(parents, dict) or not parents:
+        raise ValueError("parents must be a non-empty dict part name -> parent name or None")
+    roots = [n for n, p in parents.items() if p is None]
+    if len(roots) != 1:
+        raise ValueError(f"the part tree needs exactly one root (parent None); got {roots}")
+    for child, par in parents.items():
+        if par is not None and par not in parents:
+            raise ValueError(f"part {child!r} has unknown parent {par!r}")
+    _topological(parents)
+    return [n for n, p in parents.items() if p is not None]
+
+
+def _subtree_sizes(parents: dict) -> dict:
+    sizes = dict.fromkeys(parents, 1)
+    for name in reversed(_topological(parents)):
+        if parents[name] is not None:
+            sizes[parents[name]] += sizes[name]
+    return sizes
+
+
+def _region_component_size(start: int, blocked: int, adjacency: dict) -> int:
+    """Number of regions reachable from ``start`` without entering ``blocked``."""
+    seen, stack = {start}, [start]
+    while stack:
+        for nxt in adjacency[stack.pop()]:
+            if nxt != blocked and nxt not in seen:
+                seen.add(nxt)
+                stack.append(nxt)
+    return len(seen)
+
+
+def _assign_cores(parents, children, sides, band_region, n_regions) -> dict:
+    """Map each part to its core region, checking each joint's loop order.
+
+    Cutting along all loops gives a tree of regions (cores and bands) with the same
+    shape as the part tree. Removing a child's band splits it in two; the side holding
+    the child's subtree has ``2 * subtree_size - 1`` regions. When the two sides differ
+    in size that tells which loop is on the child side, so a swapped pair is reported on
+    the joint it belongs to (not on a later joint that merely disagrees with it).
+    """
+    adjacency: dict[int, set] = {r: set() for r in range(n_regions)}
+    for a, b in (tuple(v) for v in sides.values()):
+        adjacency[a].add(b)
+        adjacency[b].add(a)
+    subtree = _subtree_sizes(parents)
+    n_parts = len(parents)
+    outer = {}
+    for c in children:
+        b = band_region[c]
+        (out0,) = sides[(c, 0)] - {b}
+        (out1,) = sides[(c, 1)] - {b}
+        for s, other in ((0, out0), (1, out1)):
+            if other in band_region.values():
+                raise ValueError(
+                    f"loop {_loop_label(c, s)} touches another band directly: give each "
+                    "joint's loops around its own part boundary"
+                )
+        want_child = 2 * subtree[c] - 1
+        want_parent = 2 * (n_parts - subtree[c]) - 1
+        got0 = _region_component_size(out0, b, adjacency)
+        got1 = _region_component_size(out1, b, adjacency)
+        if (got0, got1) != (want_parent, want_child):
+            if (got0, got1) == (want_child, want_parent):
+                raise ValueError(
+                    f"the loops of part {c!r} are swapped: loop 0 must be on the side of "
+                    f"the parent {parents[c]!r} and loop 1 on the side of {c!r}; give "
+                    "curves as (parent_side_loop, child_side_loop)"
+                )
+            raise ValueError(
+                f"the loops of part {c!r} do not match the part tree: beyond its band the "
+                f"parent side holds {got0} regions and the child side {got1}, expected "
+                f"{want_parent} and {want_child}"
+            )
+        outer[c] = (out0, out1)
+    core: dict[str, int] = {}
+    for c in children:
+        for name, region in ((parents[c], outer[c][0]), (c, outer[c][1])):
+            if core.setdefault(name, region) != region:
+                raise ValueError(
+                    f"the loops of part {c!r} are inconsistent with the part tree: part "
+                    f"{name!r} would have two separate core regions (check that each pair "
+                    "is (parent-side loop, child-side loop) and that the tree is right)"
+                )
+    owners: dict[int, str] = {}
+    for name, region in core.items():
+        if owners.setdefault(region, name) != name:
+            raise ValueError(
+                f"parts {owners[region]!r} and {name!r} get the same core region: the "
+                "loops do not match the part tree"
+            )
+    return core
 
 
 def _topological(parents: dict) -> list[str]:
