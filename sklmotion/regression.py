@@ -1,0 +1,792 @@
+"""Pose mapping: one Gaussian process per feature block (METHOD.md step 4).
+
+:class:`MotionTransferRegressor` maps source pose features (the encoders' named column
+blocks: ``"rigid"`` then one block of PCA coefficients per body part) to target pose
+features, fitting one Gaussian process per block whose target columns share one kernel.
+:class:`AffineMappingRegressor` is the key-pose affine baseline of Baran et al. (2009)
+with the same block interface. :func:`conjugate_gradient` is the paper's optimiser with
+scikit-learn's optimizer signature.
+"""
+
+from __future__ import annotations
+
+import numbers
+import warnings
+from collections.abc import Callable, Mapping
+
+import numpy as np
+import scipy.optimize
+from joblib import Parallel, delayed
+from scipy.linalg import lapack, solve_triangular
+from scipy.special import expit, logit
+from sklearn.base import BaseEstimator, RegressorMixin, clone
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.gaussian_process.kernels import ConstantKernel, Kernel
+from sklearn.utils import check_random_state
+from sklearn.utils.validation import check_is_fitted, validate_data
+
+from sklmotion.kernels import ArcSine
+
+__all__ = [
+    "AffineMappingRegressor",
+    "MotionTransferRegressor",
+    "block_log_marginal_likelihood",
+    "conjugate_gradient",
+]
+
+WHOLE_BODY = "body"
+_OPTIMIZERS = ("fmin_l_bfgs_b", "cg")
+
+
+# ----------------------------------------------------------------------------- optimizers
+def conjugate_gradient(
+    obj_func: Callable,
+    initial_theta: np.ndarray,
+    bounds: np.ndarray | None = None,
+    *,
+    maxiter: int = 200,
+    gtol: float = 1e-5,
+) -> tuple[np.ndarray, float]:
+    """Minimise a GP objective by nonlinear conjugate gradients inside box bounds.
+
+    Has scikit-learn's optimizer signature, so it can be passed as
+    ``GaussianProcessRegressor(optimizer=conjugate_gradient)``. scipy's CG
+    (Polak-Ribiere, ``scipy.optimize.minimize(method="CG", jac=True)``) is
+    unconstrained, so the bounds are enforced by a smooth reparametrisation: each
+    finite box ``[lo, hi]`` is reached through ``theta = lo + (hi - lo) * expit(s)`` and
+    CG runs on ``s`` (half-bounded or unbounded coordinates are left as they are and
+    clipped to their bound at the end). The result therefore always lies inside the
+    bounds, and the gradient stays exact (chain rule).
+
+    Parameters
+    ----------
+    obj_func : callable
+        ``obj_func(theta, eval_gradient=True) -> (value, gradient)``, as passed by
+        scikit-learn (the negative log marginal likelihood in log-hyperparameters).
+    initial_theta : ndarray of shape (n_dims,)
+        Starting point.
+    bounds : ndarray of shape (n_dims, 2), default=None
+        Lower and upper bounds of ``theta``; None for unbounded.
+    maxiter : int, default=200
+        Maximum number of CG iterations.
+    gtol : float, default=1e-5
+        Gradient-norm tolerance of scipy's CG.
+
+    Returns
+    -------
+    theta_opt : ndarray of shape (n_dims,)
+        The minimiser found.
+    func_min : float
+        ``obj_func`` at ``theta_opt``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> f = lambda t, eval_gradient=True: (float(np.sum((t - 3.0) ** 2)), 2 * (t - 3.0))
+    >>> theta, value = conjugate_gradient(f, np.zeros(2), np.array([[-1.0, 2.0]] * 2))
+    >>> np.round(theta, 3), value > 1.99
+    (array([2., 2.]), True)
+    """
+    theta0 = np.asarray(initial_theta, dtype=float)
+    if bounds is None:
+        bounds = np.tile([-np.inf, np.inf], (theta0.size, 1))
+    bounds = np.asarray(bounds, dtype=float).reshape(theta0.size, 2)
+    lo, hi = bounds[:, 0], bounds[:, 1]
+    boxed = np.isfinite(lo) & np.isfinite(hi) & (hi > lo)
+    width = np.where(boxed, hi - lo, 1.0)
+
+    def to_theta(s):
+        theta = s.copy()
+        theta[boxed] = lo[boxed] + width[boxed] * expit(s[boxed])
+        return theta
+
+    def objective(s):
+        theta = to_theta(s)
+        value, grad = obj_func(np.clip(theta, lo, hi), eval_gradient=True)
+        if not np.isfinite(value):
+            return np.inf, np.zeros_like(s)
+        sig = expit(s[boxed])
+        grad = np.array(grad, dtype=float)
+        grad[boxed] *= width[boxed] * sig * (1.0 - sig)
+        return value, grad
+
+    frac = np.clip((theta0 - lo) / width, 1e-6, 1.0 - 1e-6)
+    s0 = np.where(boxed, logit(frac), theta0)
+    res = scipy.optimize.minimize(
+        objective, s0, method="CG", jac=True, options={"maxiter": maxiter, "gtol": gtol}
+    )
+    theta_opt = np.clip(to_theta(res.x), lo, hi)
+    return theta_opt, float(res.fun)
+
+
+def _lbfgs(obj_func, initial_theta, bounds):
+    res = scipy.optimize.minimize(
+        obj_func, initial_theta, method="L-BFGS-B", jac=True, bounds=bounds
+    )
+    return res.x, float(res.fun)
+
+
+def _get_optimizer(optimizer):
+    if callable(optimizer):
+        return optimizer
+    if optimizer == "fmin_l_bfgs_b":
+        return _lbfgs
+    if optimizer == "cg":
+        return conjugate_gradient
+    raise ValueError(
+        f"optimizer must be one of {_OPTIMIZERS}, a callable or None, got {optimizer!r}"
+    )
+
+
+# ------------------------------------------------------------------------ block GP core
+def _cholesky(K: np.ndarray):
+    """Lower Cholesky factor of K (overwritten), or None if K is not positive definite."""
+    c, info = lapack.dpotrf(K, lower=1, clean=1, overwrite_a=1)
+    return c if info == 0 else None
+
+
+def block_log_marginal_likelihood(
+    kernel: Kernel, X: np.ndarray, Y: np.ndarray, alpha: float, eval_gradient: bool = True
+):
+    """Log marginal likelihood of a multi-output GP whose outputs share one kernel.
+
+    Same model and value as ``GaussianProcessRegressor(kernel, alpha=alpha,
+    normalize_y=False).log_marginal_likelihood(kernel.theta)`` (outputs independent
+    given the kernel, likelihoods summed), computed leanly: one Cholesky (LAPACK
+    ``potrf``) and, for the gradient, ``potri`` and the ``n x n`` matrix
+    ``W = sum_k a_k a_k^T - n_outputs K^{-1}`` (``a_k = K^{-1} y_k``) contracted once with
+    each ``dK/dlog(theta_p)``. scikit-learn forms an ``(n, n, n_outputs)`` array there.
+
+    Parameters
+    ----------
+    kernel : Kernel
+        The kernel at the hyperparameters to evaluate.
+    X : ndarray of shape (n_samples, n_features)
+    Y : ndarray of shape (n_samples, n_outputs)
+    alpha : float
+        Noise variance added to the diagonal.
+    eval_gradient : bool, default=True
+
+    Returns
+    -------
+    lml : float
+        Log marginal likelihood (``-inf`` if ``K + alpha I`` is not positive definite).
+    grad : ndarray of shape (n_dims,)
+        Gradient w.r.t. ``kernel.theta``; only when ``eval_gradient``.
+    """
+    Y = Y.reshape(Y.shape[0], -1)
+    n, n_out = Y.shape
+    if eval_gradient:
+        K, dK = kernel(X, eval_gradient=True)
+    else:
+        K = kernel(X)
+    K[np.diag_indices_from(K)] += alpha
+    L = _cholesky(K)
+    if L is None:
+        return (-np.inf, np.zeros(kernel.theta.shape)) if eval_gradient else -np.inf
+    a, _ = lapack.dpotrs(L, Y, lower=1)
+    lml = (
+        -0.5 * np.einsum("ij,ij->", Y, a)
+        - n_out * np.log(np.diag(L)).sum()
+        - 0.5 * n * n_out * np.log(2 * np.pi)
+    )
+    if not eval_gradient:
+        return lml
+    if dK.shape[2] == 0:
+        return lml, np.zeros(0)
+    K_inv, _ = lapack.dpotri(L, lower=1, overwrite_c=1)
+    # potri fills the lower triangle only; W = a a^T - n_out K^-1 is symmetric and so is
+    # every dK_p, so sum_ij W_ij dK_ij = sum over the lower triangle with doubled
+    # off-diagonal weights.
+    W = a @ a.T
+    W *= np.tri(n, dtype=bool)
+    W -= n_out * np.tril(K_inv)
+    W *= 2.0
+    W[np.diag_indices_from(W)] *= 0.5
+    grad = 0.5 * (W.reshape(1, -1) @ dK.reshape(n * n, -1)).ravel()
+    return lml, grad
+
+
+class _BlockGP:
+    """A fitted GP of one block: normalised inputs -> normalised outputs (picklable)."""
+
+    def __init__(self, kernel, alpha, optimizer, n_restarts, seed):
+        self.kernel = kernel
+        self.alpha = alpha
+        self.optimizer = optimizer
+        self.n_restarts = n_restarts
+        self.seed = seed
+
+    def fit(self, X, Y):
+        kernel = clone(self.kernel)
+        if self.optimizer is not None and kernel.n_dims > 0:
+
+            def obj_func(theta, eval_gradient=True):
+                lml, grad = block_log_marginal_likelihood(
+                    kernel.clone_with_theta(theta), X, Y, self.alpha
+                )
+                return -lml, -grad
+
+            optimize = _get_optimizer(self.optimizer)
+            bounds = kernel.bounds
+            starts = [kernel.theta]
+            if self.n_restarts > 0:
+                if not np.isfinite(bounds).all():
+                    raise ValueError(
+                        "n_restarts_optimizer > 0 requires finite hyperparameter bounds"
+                    )
+                rng = np.random.RandomState(self.seed)
+                starts += [rng.uniform(bounds[:, 0], bounds[:, 1]) for _ in range(self.n_restarts)]
+            optima = [optimize(obj_func, theta0, bounds=bounds) for theta0 in starts]
+            best = int(np.argmin([value for _, value in optima]))
+            kernel = kernel.clone_with_theta(np.asarray(optima[best][0]))
+        self.kernel_ = kernel
+        K = kernel(X)
+        K[np.diag_indices_from(K)] += self.alpha
+        L = _cholesky(K)
+        if L is None:
+            raise ValueError(
+                "the kernel matrix plus noise is not positive definite at the fitted "
+                f"hyperparameters {kernel!r}; increase alpha"
+            )
+        self.L_ = L
+        self.dual_coef_, _ = lapack.dpotrs(L, Y, lower=1)
+        self.X_train_ = X
+        self.log_marginal_likelihood_ = block_log_marginal_likelihood(
+            kernel, X, Y, self.alpha, eval_gradient=False
+        )
+        return self
+
+    def predict(self, X, return_std=False):
+        K_star = self.kernel_(X, self.X_train_)
+        mean = K_star @ self.dual_coef_
+        if not return_std:
+            return mean, None
+        v = solve_triangular(self.L_, K_star.T, lower=True, check_finite=False)
+        var = self.kernel_.diag(X) - np.einsum("ij,ij->j", v, v)
+        return mean, np.sqrt(np.maximum(var, 0.0))
+
+
+# -------------------------------------------------------------------------------- blocks
+def _blocks_from(spec, what: str) -> dict | None:
+    """A block dict from a dict, a fitted encoder with ``blocks_``, or a Pipeline."""
+    if spec is None:
+        return None
+    if isinstance(spec, Mapping):
+        return dict(spec)
+    if hasattr(spec, "blocks_"):
+        return dict(spec.blocks_)
+    for _, step in reversed(getattr(spec, "steps", [])):
+        if hasattr(step, "blocks_"):
+            return dict(step.blocks_)
+    raise TypeError(
+        f"{what} must be None, a dict name -> slice or (start, stop), or a fitted encoder "
+        f"with a blocks_ attribute; got {type(spec).__name__}"
+    )
+
+
+def _as_slice(name: str, block, n_columns: int, what: str) -> slice:
+    if isinstance(block, slice):
+        if block.step not in (None, 1):
+            raise ValueError(f"{what} block {name!r}: slices must have step 1")
+        start = 0 if block.start is None else int(block.start)
+        stop = n_columns if block.stop is None else int(block.stop)
+    else:
+        try:
+            start, stop = (int(v) for v in block)
+        except (TypeError, ValueError):
+            raise TypeError(
+                f"{what} block {name!r} must be a slice or a (start, stop) pair, got {block!r}"
+            ) from None
+    if not 0 <= start < stop:
+        raise ValueError(f"{what} block {name!r} is empty or negative: columns {start}:{stop}")
+    if stop > n_columns:
+        raise ValueError(
+            f"{what} block {name!r} spans columns {start}:{stop} but the data has only "
+            f"{n_columns} columns; do the features match the fitted encoder?"
+        )
+    return slice(start, stop)
+
+
+def _resolve_blocks(source_spec, target_spec, n_source: int, n_target: int):
+    """Matched (names, source slices, target slices), target order; validated."""
+    source = _blocks_from(source_spec, "source_blocks")
+    target = _blocks_from(target_spec, "target_blocks")
+    if source is None:
+        source = {WHOLE_BODY: slice(0, n_source)} if target is None or len(target) == 1 \
+            else None
+    if target is None:
+        target = {WHOLE_BODY: slice(0, n_target)} if len(source) == 1 else None
+    if source is None or target is None:
+        raise ValueError(
+            "give both source_blocks and target_blocks (or neither for whole-body mode): "
+            "one side has several blocks and the other none"
+        )
+    if len(source) == 1 and len(target) == 1 and WHOLE_BODY in (*source, *target):
+        # whole-body mode on one side: the single block takes the other side's name
+        name = next(n for n in (*target, *source) if n != WHOLE_BODY) \
+            if set(source) | set(target) != {WHOLE_BODY} else WHOLE_BODY
+        source = {name: next(iter(source.values()))}
+        target = {name: next(iter(target.values()))}
+    missing_t = [name for name in source if name not in target]
+    missing_s = [name for name in target if name not in source]
+    if missing_t or missing_s:
+        raise ValueError(
+            "source and target blocks do not match by name: "
+            f"only in source {missing_t}, only in target {missing_s}"
+        )
+    names = list(target)
+    src = [_as_slice(name, source[name], n_source, "source") for name in names]
+    tgt = [_as_slice(name, target[name], n_target, "target") for name in names]
+    covered = np.zeros(n_target, dtype=int)
+    for sl in tgt:
+        covered[sl] += 1
+    if np.any(covered != 1):
+        bad = np.flatnonzero(covered != 1)
+        raise ValueError(
+            f"target blocks must cover each of the {n_target} target columns exactly once; "
+            f"columns {bad[:10].tolist()}{'...' if bad.size > 10 else ''} are "
+            "uncovered or overlapping"
+        )
+    return names, src, tgt
+
+
+def _common_scale(A: np.ndarray) -> float:
+    """Root of the mean column variance of a centred block (1 for a constant block)."""
+    scale = float(np.sqrt(np.mean(A * A)))
+    return scale if scale > 0 else 1.0
+
+
+def _block_encoder(encoder):
+    """The encoder itself, or the last Pipeline step exposing ``blocks_``."""
+    if hasattr(encoder, "blocks_") or not hasattr(encoder, "steps"):
+        return encoder
+    for _, step in reversed(encoder.steps):
+        if hasattr(step, "blocks_"):
+            return step
+    return encoder
+
+
+def _decode_vertices(encoder, Y: np.ndarray) -> np.ndarray:
+    """Target features -> flattened (aligned) target vertices (n, 3V)."""
+    if encoder is None:
+        return Y
+    decoder = _block_encoder(encoder)
+    out = np.asarray(decoder.inverse_transform(Y), dtype=float)
+    if out.ndim == 3:
+        return out.reshape(out.shape[0], -1)
+    n_rigid = int(getattr(decoder, "rigid_columns", 0) or 0)
+    return out[:, n_rigid:]
+
+
+def _has_blocks(encoder) -> bool:
+    return hasattr(encoder, "blocks_") or any(
+        hasattr(step, "blocks_") for _, step in getattr(encoder, "steps", [])
+    )
+
+
+# ---------------------------------------------------------------------------- estimators
+class _BlockwiseRegressor(RegressorMixin, BaseEstimator):
+    """Shared block handling: validation, per-block normalisation, decoding."""
+
+    def _validate_fit(self, X, y):
+        X, y = validate_data(
+            self, X, y, multi_output=True, y_numeric=True, ensure_min_samples=2,
+            dtype=np.float64,
+        )
+        self._y_1d = y.ndim == 1
+        Y = y.reshape(y.shape[0], -1)
+        self.n_targets_ = Y.shape[1]
+        names, src, tgt = _resolve_blocks(
+            self.source_blocks,
+            self.target_blocks if self.target_blocks is not None
+            else (self.target_encoder if self.target_encoder is not None
+                  and _has_blocks(self.target_encoder) else None),
+            X.shape[1],
+            Y.shape[1],
+        )
+        self.block_names_ = names
+        self.source_slices_ = src
+        self.target_slices_ = tgt
+        return X, Y
+
+    def _normalised_blocks(self, X, Y):
+        """Centre each block; divide by one common scale per block (inputs and targets)."""
+        self.x_mean_, self.x_scale_, self.y_mean_, self.y_scale_ = [], [], [], []
+        blocks = []
+        for src, tgt in zip(self.source_slices_, self.target_slices_, strict=True):
+            Xb, Yb = X[:, src], Y[:, tgt]
+            xm, ym = Xb.mean(axis=0), Yb.mean(axis=0)
+            xs, ys = _common_scale(Xb - xm), _common_scale(Yb - ym)
+            self.x_mean_.append(xm)
+            self.x_scale_.append(xs)
+            self.y_mean_.append(ym)
+            self.y_scale_.append(ys)
+            blocks.append(((Xb - xm) / xs, (Yb - ym) / ys))
+        return blocks
+
+    def _input_block(self, X, b):
+        return (X[:, self.source_slices_[b]] - self.x_mean_[b]) / self.x_scale_[b]
+
+    def _validate_predict(self, X):
+        check_is_fitted(self)
+        return validate_data(self, X, reset=False, dtype=np.float64)
+
+    def _assemble(self, parts):
+        Y = np.empty((parts[0].shape[0], self.n_targets_))
+        for b, part in enumerate(parts):
+            Y[:, self.target_slices_[b]] = part * self.y_scale_[b] + self.y_mean_[b]
+        return Y[:, 0] if self._y_1d else Y
+
+    def decode_vertices(self, Y) -> np.ndarray:
+        """Target features -> flattened target vertices ``(n_samples, 3 * n_vertices)``.
+
+        Decodes with ``target_encoder``, or with the last step of a ``target_encoder``
+        Pipeline that exposes ``blocks_`` (``BodyPartPCA``): its ``inverse_transform``
+        without its ``rigid_columns`` pass-through columns, i.e. the target shape in
+        the aligned (reference) frame. The global placement is not part of a single
+        frame's decoding: it integrates the rigid displacements over a sequence.
+        Without a target encoder the features are taken as flattened vertices.
+        """
+        Y = np.asarray(Y, dtype=float)
+        return _decode_vertices(self.target_encoder, Y.reshape(Y.shape[0], -1))
+
+    def predict_vertices(self, X) -> np.ndarray:
+        """Predict target features and decode them to flattened target vertices.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_source_features)
+
+        Returns
+        -------
+        vertices : ndarray of shape (n_samples, 3 * n_target_vertices)
+        """
+        return self.decode_vertices(self.predict(X))
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.target_tags.multi_output = True
+        return tags
+
+
+class MotionTransferRegressor(_BlockwiseRegressor):
+    """One Gaussian process per feature block, source block k -> target block k.
+
+    The pose mapping of the paper (sec. 5.2; METHOD.md step 4). Source and target
+    columns are split into named blocks (``"rigid"`` = the 6 displacement numbers, then
+    one block of PCA coefficients per body part), matched by name. Each block is an
+    independent zero-mean GP regression whose target columns share one kernel and one
+    set of hyperparameters (optimised by maximising the summed log marginal likelihood).
+
+    **Normalisation.** Per block, the inputs and the targets are each centred on their
+    training mean and divided by one common scale, the root of the mean column
+    variance ``sqrt(mean_j var(y_j))``. Columns are *not* standardised one by one
+    (that blows trailing PCA coefficients up into noise), so the relative sizes of the
+    coefficients are kept. After this, the average target column has unit variance
+    and ``alpha`` (default 0.1) is the noise variance in those units: 10% of the mean
+    per-coefficient variance of the block. The kernel's length scale likewise acts on
+    inputs whose mean column variance is 1.
+
+    Parameters
+    ----------
+    kernel : Kernel, dict of str to Kernel, or None, default=None
+        The kernel of every block, or a dict giving one per block name. None is
+        ``ConstantKernel(1.0, (1e-3, 1e3)) * ArcSine(1.0)`` (the paper's
+        :math:`s_f^2 \\arcsin(\\dots)`). ``DotProduct`` (linear) and ``RBF``
+        (squared exponential) give the paper's other baselines.
+    alpha : float, default=0.1
+        Noise variance added to the kernel diagonal, on normalised targets (above).
+    source_blocks : dict, fitted encoder or None, default=None
+        Column blocks of X: a dict name -> ``slice`` or ``(start, stop)``, or a fitted
+        encoder (or Pipeline) exposing ``blocks_`` (e.g. ``BodyPartPCA``). None with
+        one target block (or none) is whole-body mode: all columns form one block.
+    target_blocks : dict, fitted encoder or None, default=None
+        Column blocks of y, as ``source_blocks``; they must cover every target column
+        once. None reads ``target_encoder.blocks_`` when it exists, else one block.
+    target_encoder : fitted transformer or None, default=None
+        The target subject's encoder; ``predict_vertices`` and the vertex scorer decode
+        features with it (see :meth:`decode_vertices`).
+    optimizer : {"fmin_l_bfgs_b", "cg"}, callable or None, default="fmin_l_bfgs_b"
+        Maximiser of the log marginal likelihood. ``"cg"`` is
+        :func:`conjugate_gradient`, the paper's choice. L-BFGS-B is the default: on the
+        synthetic benchmark blocks both reach the same likelihood and L-BFGS-B needs
+        fewer likelihood evaluations (see ``asv_bench/compare_gpy.py``). None keeps
+        the kernel's hyperparameters.
+    n_restarts_optimizer : int, default=0
+        Extra optimiser runs per block from log-uniform random starts in the bounds.
+    n_jobs : int or None, default=None
+        Blocks fitted in parallel with joblib.
+    random_state : int, RandomState or None, default=None
+        Seeds the restarts (one derived seed per block, so results do not depend on
+        ``n_jobs``).
+
+    Attributes
+    ----------
+    block_names_ : list of str
+        Block names, in target column order.
+    source_slices_, target_slices_ : list of slice
+        Columns of each block in X and in y.
+    kernels_ : list of Kernel
+        Fitted kernel of each block.
+    log_marginal_likelihood_ : ndarray of shape (n_blocks,)
+        Log marginal likelihood of each block (on normalised data) at its kernel.
+    x_mean_, x_scale_, y_mean_, y_scale_ : list
+        Per-block centring vectors and common scales.
+    n_features_in_ : int
+    n_targets_ : int
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklmotion.regression import MotionTransferRegressor
+    >>> rng = np.random.RandomState(0)
+    >>> X = rng.normal(size=(60, 4))
+    >>> Y = np.column_stack([np.tanh(X[:, :2]), np.sin(X[:, 2:])])
+    >>> blocks = {"left": (0, 2), "right": (2, 4)}
+    >>> model = MotionTransferRegressor(source_blocks=blocks, target_blocks=blocks)
+    >>> mean, std = model.fit(X, Y).predict(X[:3], return_std=True)
+    >>> mean.shape, std.shape, model.block_names_
+    ((3, 4), (3, 2), ['left', 'right'])
+    """
+
+    def __init__(
+        self,
+        kernel=None,
+        *,
+        alpha: float = 0.1,
+        source_blocks=None,
+        target_blocks=None,
+        target_encoder=None,
+        optimizer="fmin_l_bfgs_b",
+        n_restarts_optimizer: int = 0,
+        n_jobs=None,
+        random_state=None,
+    ):
+        self.kernel = kernel
+        self.alpha = alpha
+        self.source_blocks = source_blocks
+        self.target_blocks = target_blocks
+        self.target_encoder = target_encoder
+        self.optimizer = optimizer
+        self.n_restarts_optimizer = n_restarts_optimizer
+        self.n_jobs = n_jobs
+        self.random_state = random_state
+
+    def _block_kernel(self, name: str) -> Kernel:
+        if self.kernel is None:
+            return ConstantKernel(1.0, (1e-3, 1e3)) * ArcSine(1.0)
+        if isinstance(self.kernel, Mapping):
+            if name not in self.kernel:
+                raise ValueError(
+                    f"kernel dict has no entry for block {name!r} "
+                    f"(blocks: {self.block_names_})"
+                )
+            kernel = self.kernel[name]
+        else:
+            kernel = self.kernel
+        if not isinstance(kernel, Kernel):
+            raise TypeError(f"kernel for block {name!r} must be a sklearn Kernel, got {kernel!r}")
+        return clone(kernel)
+
+    def _check_params(self):
+        if not isinstance(self.alpha, numbers.Real) or not self.alpha > 0:
+            raise ValueError(f"alpha must be a positive float, got {self.alpha!r}")
+        if not isinstance(self.n_restarts_optimizer, numbers.Integral) or \
+                self.n_restarts_optimizer < 0:
+            raise ValueError(
+                f"n_restarts_optimizer must be an int >= 0, got {self.n_restarts_optimizer!r}"
+            )
+        if self.optimizer is not None:
+            _get_optimizer(self.optimizer)
+
+    def fit(self, X, y):
+        """Fit one GP per block.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_pairs, n_source_features)
+            Source pose features.
+        y : array-like of shape (n_pairs, n_target_features) or (n_pairs,)
+            Target pose features of the matching frames.
+
+        Returns
+        -------
+        self : MotionTransferRegressor
+        """
+        self._check_params()
+        X, Y = self._validate_fit(X, y)
+        blocks = self._normalised_blocks(X, Y)
+        rng = check_random_state(self.random_state)
+        seeds = rng.randint(np.iinfo(np.int32).max, size=len(blocks))
+        models = [
+            _BlockGP(
+                self._block_kernel(name), float(self.alpha), self.optimizer,
+                self.n_restarts_optimizer, int(seed),
+            )
+            for name, seed in zip(self.block_names_, seeds, strict=True)
+        ]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            self.block_models_ = Parallel(n_jobs=self.n_jobs)(
+                delayed(model.fit)(Xb, Yb) for model, (Xb, Yb) in zip(models, blocks,
+                                                                        strict=True)
+            )
+        self.kernels_ = [model.kernel_ for model in self.block_models_]
+        self.log_marginal_likelihood_ = np.array(
+            [model.log_marginal_likelihood_ for model in self.block_models_]
+        )
+        return self
+
+    def predict(self, X, return_std: bool = False):
+        """Posterior mean of the target features, and optionally its standard deviation.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_source_features)
+        return_std : bool, default=False
+            Also return the posterior standard deviation of each block.
+
+        Returns
+        -------
+        y_mean : ndarray of shape (n_samples, n_target_features) or (n_samples,)
+            Predicted target features in the target column layout.
+        y_std : ndarray of shape (n_samples, n_blocks)
+            Only with ``return_std``: the latent posterior standard deviation of each
+            block (noise excluded), in target feature units. It is the same for every
+            column of a block (they share the kernel); it grows as a pose moves away
+            from the training poses.
+        """
+        X = self._validate_predict(X)
+        means, stds = [], []
+        for b, model in enumerate(self.block_models_):
+            mean, std = model.predict(self._input_block(X, b), return_std)
+            means.append(mean)
+            if return_std:
+                stds.append(std * self.y_scale_[b])
+        Y = self._assemble(means)
+        if return_std:
+            return Y, np.column_stack(stds)
+        return Y
+
+
+class AffineMappingRegressor(_BlockwiseRegressor):
+    """Key-pose affine mapping of semantic deformation transfer (Baran et al. 2009).
+
+    Per block, a source pose x is expressed as an affine combination of the training
+    source poses x_i, weights w with sum(w) = 1 minimising the regularised least squares
+
+    .. math:: \\|\\textstyle\\sum_i w_i x_i - x\\|^2 + \\lambda \\|w\\|^2,
+        \\qquad \\lambda = \\text{regularization} \\cdot \\tfrac{1}{n}
+        \\textstyle\\sum_i \\|x_i - \\bar x\\|^2,
+
+    and the prediction is the same combination of the training target poses,
+    sum_i w_i y_i. The ridge term makes the weights unique when there are more training
+    poses than input dimensions (the usual case) and spreads them over similar poses;
+    it is relative to the mean squared distance of the training poses from their mean,
+    so it does not depend on the units. Blocks, normalisation and decoding are as in
+    :class:`MotionTransferRegressor`.
+
+    Parameters
+    ----------
+    regularization : float, default=1e-3
+        Relative ridge weight (above).
+    source_blocks, target_blocks, target_encoder
+        As in :class:`MotionTransferRegressor`.
+
+    Attributes
+    ----------
+    block_names_, source_slices_, target_slices_, n_features_in_, n_targets_
+        As in :class:`MotionTransferRegressor`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklmotion.regression import AffineMappingRegressor
+    >>> rng = np.random.RandomState(0)
+    >>> X = rng.normal(size=(30, 3))
+    >>> A = rng.normal(size=(3, 2))
+    >>> Y = X @ A + 1.0
+    >>> model = AffineMappingRegressor(regularization=1e-9).fit(X, Y)
+    >>> X_new = rng.normal(size=(2, 3))
+    >>> bool(np.allclose(model.predict(X_new), X_new @ A + 1.0, atol=1e-3))
+    True
+    >>> model.affine_weights(X_new).sum(axis=1)
+    array([1., 1.])
+    """
+
+    def __init__(
+        self,
+        regularization: float = 1e-3,
+        *,
+        source_blocks=None,
+        target_blocks=None,
+        target_encoder=None,
+    ):
+        self.regularization = regularization
+        self.source_blocks = source_blocks
+        self.target_blocks = target_blocks
+        self.target_encoder = target_encoder
+
+    def fit(self, X, y):
+        """Store the training poses of each block and factor the weight system.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_pairs, n_source_features)
+        y : array-like of shape (n_pairs, n_target_features) or (n_pairs,)
+
+        Returns
+        -------
+        self : AffineMappingRegressor
+        """
+        if not isinstance(self.regularization, numbers.Real) or not self.regularization > 0:
+            raise ValueError(
+                f"regularization must be a positive float, got {self.regularization!r}"
+            )
+        X, Y = self._validate_fit(X, y)
+        self.block_models_ = []
+        for Xb, Yb in self._normalised_blocks(X, Y):
+            n = Xb.shape[0]
+            gram = Xb @ Xb.T
+            lam = self.regularization * max(np.trace(gram) / n, np.finfo(float).tiny)
+            gram[np.diag_indices(n)] += lam
+            L = _cholesky(gram)
+            ones_sol, _ = lapack.dpotrs(L, np.ones((n, 1)), lower=1)
+            self.block_models_.append((Xb, Yb, L, ones_sol[:, 0]))
+        return self
+
+    def affine_weights(self, X, block: int = 0) -> np.ndarray:
+        """Affine weights of each row of X over the training poses of one block.
+
+        Returns
+        -------
+        weights : ndarray of shape (n_samples, n_training_pairs)
+            Each row sums to one.
+        """
+        X = self._validate_predict(X)
+        return self._weights(self._input_block(X, block), block)
+
+    def _weights(self, Xb, b):
+        X_train, _, L, ones_sol = self.block_models_[b]
+        v, _ = lapack.dpotrs(L, X_train @ Xb.T, lower=1)  # (n_train, n_samples)
+        mu = (1.0 - v.sum(axis=0)) / ones_sol.sum()
+        return (v + ones_sol[:, None] * mu[None, :]).T
+
+    def predict(self, X):
+        """Apply the affine weights of each block to its training target poses.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_source_features)
+
+        Returns
+        -------
+        y_pred : ndarray of shape (n_samples, n_target_features) or (n_samples,)
+        """
+        X = self._validate_predict(X)
+        parts = [
+            self._weights(self._input_block(X, b), b) @ Yb
+            for b, (_, Yb, _, _) in enumerate(self.block_models_)
+        ]
+        return self._assemble(parts)
