@@ -125,16 +125,17 @@ class BodyModel:
             body = smooth_min(body, other, k)
         return body
 
+    def group_field(self, name: str, points: np.ndarray) -> np.ndarray:
+        """Field of one group alone at points of shape (n, 3)."""
+        acc = np.full(len(points), _FAR)
+        for prim, k in self.groups[name]:
+            acc = smooth_min(acc, prim.distance(points), k)
+        return acc
+
     def evaluate(self, points: np.ndarray) -> np.ndarray:
         """Signed field (negative inside) at arbitrary points of shape (n, 3)."""
         points = np.asarray(points, dtype=float)
-        fields = {}
-        for name, prims in self.groups.items():
-            acc = np.full(len(points), _FAR)
-            for prim, k in prims:
-                acc = smooth_min(acc, prim.distance(points), k)
-            fields[name] = acc
-        return self._compose(fields)
+        return self._compose({name: self.group_field(name, points) for name in self.groups})
 
     def gradient(self, points: np.ndarray, eps: float = 1e-4) -> np.ndarray:
         """Central-difference gradient of :meth:`evaluate`."""

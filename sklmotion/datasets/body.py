@@ -282,8 +282,22 @@ def limb_loops(vertices: np.ndarray, faces: np.ndarray, model: BodyModel,
                 loops[part] = (outer, inner)
                 break
         else:
-            raise RuntimeError(f"could not place two disjoint loops around {part!r}")
+            raise ValueError(
+                f"could not place two disjoint loops around {part!r}: the limb probably "
+                "touches another part; change the proportions")
     return loops
+
+
+def _check_limbs_apart(vertices: np.ndarray, model: BodyModel, tol: float) -> None:
+    """Raise if two limbs (or a limb and a non-adjacent body part) touch."""
+    limb_groups = [g for g in model.groups if g != model.root]
+    near = np.stack([model.group_field(g, vertices) < tol for g in limb_groups], axis=1)
+    both = near.sum(axis=1) > 1
+    if both.any():
+        pairs = sorted({tuple(np.asarray(limb_groups)[row].tolist()) for row in near[both]})
+        raise ValueError(
+            f"limbs touch each other ({pairs} at {int(both.sum())} vertices); change the "
+            "proportions (e.g. larger hip_width or shoulder_width, smaller girth)")
 
 
 def _check_proportions(proportions: dict | None) -> dict:
@@ -359,6 +373,7 @@ def make_subject(
     offset = np.zeros(3) if rng is None else rng.uniform(0.0, 1.0, 3)
     h = _grid_spacing(int(n_vertices), skeleton.proportions["height"])
     vertices, faces = mesh_body(model, int(n_vertices), h, offset)
+    _check_limbs_apart(vertices, model, h)
     weights = skinning_weights(vertices, faces, model, skeleton.n_joints)
     curves = limb_loops(vertices, faces, model, skeleton)
     segmentation = segment_from_curves(len(vertices), faces, PART_PARENTS, curves)

@@ -1,0 +1,236 @@
+"""Synthetic humanoid subjects: mesh topology, segmentation, skinning, determinism."""
+
+import igl
+import numpy as np
+import pytest
+import trimesh
+
+from sklmotion.datasets.body import PART_PARENTS, make_subject, make_subject_pair
+from sklmotion.segmentation import mesh_edges
+
+LIMBS = [name for name, parent in PART_PARENTS.items() if parent is not None]
+
+
+@pytest.fixture(scope="module")
+def pair():
+    return make_subject_pair(random_state=0)
+
+
+@pytest.fixture(scope="module")
+def small():
+    return make_subject(n_vertices=1500, random_state=7)
+
+
+@pytest.fixture(params=["source", "target", "small"])
+def subject(request, pair, small):
+    return {"source": pair[0], "target": pair[1], "small": small}[request.param]
+
+
+def _edge_face_counts(faces):
+    edges, face_edge = mesh_edges(faces)
+    return edges, np.bincount(face_edge.ravel(), minlength=len(edges))
+
+
+def _boundary_edges(faces):
+    """Undirected boundary edges (in exactly one face) of a face set, as a set of pairs."""
+    edges, counts = _edge_face_counts(faces)
+    return {tuple(e) for e in edges[counts == 1].tolist()}
+
+
+def _loop_edges(loop):
+    return {tuple(sorted(p)) for p in zip(loop.tolist(), np.roll(loop, -1).tolist(),
+                                          strict=True)}
+
+
+# -- mesh ----------------------------------------------------------------------------
+
+def test_mesh_is_closed_oriented_genus0_single_component(subject):
+    v, f = subject.vertices, subject.faces
+    assert v.dtype == np.float64 and f.dtype == np.int64
+    _, counts = _edge_face_counts(f)
+    assert np.all(counts == 2), "every edge must lie in exactly two faces"
+    assert igl.is_edge_manifold(f)[0]
+    assert np.all(igl.is_vertex_manifold(f))
+    assert igl.euler_characteristic(f) == 2
+    assert igl.facet_components(f)[0] == 1
+    assert len(np.unique(f)) == len(v), "no unreferenced vertices"
+    mesh = trimesh.Trimesh(v, f, process=False)
+    assert mesh.is_watertight and mesh.is_winding_consistent
+    assert mesh.volume > 0, "faces must be oriented outward"
+    # Outward: the normal at the top of the head points up.
+    top = np.argmax(v[:, 2])
+    assert mesh.vertex_normals[top, 2] > 0.8
+
+
+def test_vertex_count_matches_request(pair, small):
+    assert pair[0].n_vertices == 2700 and pair[1].n_vertices == 5000
+    assert small.n_vertices == 1500
+    for s in (*pair, small):
+        assert len(s.faces) == 2 * s.n_vertices - 4
+
+
+def test_triangles_are_well_shaped(subject):
+    angles = np.degrees(igl.internal_angles(subject.vertices, subject.faces))
+    assert angles.min() > 10.0
+    assert np.percentile(angles.min(axis=1), 5) > 30.0
+
+
+def test_default_subjects_differ(pair):
+    source, target = pair
+    assert (source.name, target.name) == ("source", "target")
+    h_s = np.ptp(source.vertices[:, 2])
+    h_t = np.ptp(target.vertices[:, 2])
+    assert h_t - h_s > 0.1, "the target is taller"
+    # Rest meshes reach the skeleton's height (head top) and stand on the floor.
+    for s in pair:
+        assert abs(s.vertices[:, 2].max() - s.skeleton.proportions["height"]) < 0.02
+        assert abs(s.vertices[:, 2].min()) < 0.02
+    vol_s = trimesh.Trimesh(source.vertices, source.faces, process=False).volume
+    vol_t = trimesh.Trimesh(target.vertices, target.faces, process=False).volume
+    assert vol_s / h_s**3 > 1.1 * vol_t / h_t**3, "the source is stockier"
+    leg_s = source.skeleton.proportions["leg_length"] / source.skeleton.proportions["height"]
+    leg_t = target.skeleton.proportions["leg_length"] / target.skeleton.proportions["height"]
+    assert leg_t > leg_s
+
+
+def test_body_is_left_right_and_faces_forward(pair):
+    for s in pair:
+        sk = s.skeleton
+        hands = s.skinning_weights[:, [sk.index("l_wrist"), sk.index("r_wrist")]]
+        left = s.vertices[hands[:, 0] > 0.9]
+        right = s.vertices[hands[:, 1] > 0.9]
+        assert left[:, 0].max() < -0.3 and right[:, 0].min() > 0.3
+        foot = s.skinning_weights[:, sk.index("l_ankle")] > 0.9
+        assert s.vertices[foot, 1].max() > 0.1, "toes point to +y"
+
+
+# -- segmentation -------------------------------------------------------------------------
+
+def test_parts_cover_every_vertex_and_face(subject):
+    seg = subject.segmentation
+    assert seg.names == list(PART_PARENTS)
+    assert seg.parents == PART_PARENTS
+    covered = np.zeros(subject.n_vertices, bool)
+    for idx in seg.parts.values():
+        covered[idx] = True
+    assert covered.all()
+    n_owners = np.zeros(len(subject.faces), int)
+    for fi in seg.part_faces.values():
+        n_owners[fi] += 1
+    assert n_owners.min() == 1
+    # Faces of two parts are exactly the band faces.
+    band = np.zeros(len(subject.faces), bool)
+    for fi in seg.band_faces.values():
+        band[fi] = True
+    np.testing.assert_array_equal(n_owners == 2, band)
+
+
+@pytest.mark.parametrize("limb", LIMBS)
+def test_band_is_cylinder_bounded_by_the_loops(subject, limb):
+    seg = subject.segmentation
+    band = subject.faces[seg.band_faces[limb]]
+    verts, local = np.unique(band, return_inverse=True)
+    local = local.reshape(band.shape)
+    assert igl.euler_characteristic(local) == 0
+    assert igl.is_edge_manifold(local)[0]
+    boundary = [verts[b] for b in igl.boundary_loop_all(local)]
+    assert len(boundary) == 2
+    outer, inner = seg.loops[limb]
+    # As vertex sets.
+    assert {frozenset(b.tolist()) for b in boundary} == {frozenset(outer.tolist()),
+                                                 frozenset(inner.tolist())}
+    # As edge cycles: consecutive loop vertices are exactly the band's boundary edges.
+    assert _boundary_edges(band) == _loop_edges(outer) | _loop_edges(inner)
+    for loop in (outer, inner):
+        assert len(np.unique(loop)) == len(loop) >= 6
+    # Parent side touches the torso core, child side the limb core.
+    torso_only = np.setdiff1d(seg.parts["torso"], seg.bands[limb])
+    limb_only = np.setdiff1d(seg.parts[limb], seg.bands[limb])
+    nbr = _neighbours(subject.faces, subject.n_vertices)
+    assert np.isin(nbr[outer].indices, torso_only).any()
+    assert not np.isin(nbr[outer].indices, limb_only).any()
+    assert np.isin(nbr[inner].indices, limb_only).any()
+    assert not np.isin(nbr[inner].indices, torso_only).any()
+
+
+def _neighbours(faces, n):
+    import scipy.sparse as sp
+
+    edges, _ = mesh_edges(faces)
+    a = sp.coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n, n))
+    return (a + a.T).tocsr()
+
+
+def test_loops_are_disjoint_and_separate_the_limbs(subject):
+    seg = subject.segmentation
+    loops = [np.asarray(loop) for c in LIMBS for loop in seg.loops[c]]
+    all_v = np.concatenate(loops)
+    assert len(np.unique(all_v)) == len(all_v)
+    # Limb parts share no vertex with each other (the hip loops go round one leg each).
+    for i, a in enumerate(LIMBS):
+        for b in LIMBS[i + 1:]:
+            assert np.intersect1d(seg.parts[a], seg.parts[b]).size == 0
+    # Each limb part lies on its side of the body.
+    for limb, sign in (("left_arm", -1), ("right_arm", 1), ("left_leg", -1),
+                       ("right_leg", 1)):
+        assert np.all(sign * subject.vertices[seg.parts[limb], 0] > 0)
+
+
+def test_band_width(subject):
+    seg = subject.segmentation
+    for limb in LIMBS:
+        outer, inner = seg.loops[limb]
+        gap = np.linalg.norm(subject.vertices[outer].mean(0) - subject.vertices[inner].mean(0))
+        assert 0.04 < gap < 0.15, (limb, gap)
+
+
+# -- skinning -------------------------------------------------------------------------------
+
+def test_skinning_weights_are_a_partition_of_unity(subject):
+    w = subject.skinning_weights
+    assert w.shape == (subject.n_vertices, subject.skeleton.n_joints)
+    assert np.all(w >= 0)
+    np.testing.assert_allclose(w.sum(axis=1), 1.0, atol=1e-12)
+    # End joints (no bone starts there) carry no weight.
+    sk = subject.skeleton
+    for end in ("head_top", "l_hand", "r_hand", "l_toe", "r_toe"):
+        assert w[:, sk.index(end)].max() == 0
+
+
+# -- determinism and arguments ----------------------------------------------------------------
+
+def test_same_seed_gives_identical_arrays(small):
+    again = make_subject(n_vertices=1500, random_state=7)
+    np.testing.assert_array_equal(again.vertices, small.vertices)
+    np.testing.assert_array_equal(again.faces, small.faces)
+    np.testing.assert_array_equal(again.skinning_weights, small.skinning_weights)
+    for limb in LIMBS:
+        for a, b in zip(again.segmentation.loops[limb], small.segmentation.loops[limb],
+                        strict=True):
+            np.testing.assert_array_equal(a, b)
+
+
+def test_other_seed_changes_shape_and_connectivity(small):
+    other = make_subject(n_vertices=1500, random_state=8)
+    assert other.n_vertices == small.n_vertices
+    assert not np.array_equal(other.faces, small.faces)
+    assert not np.allclose(other.vertices, small.vertices)
+
+
+def test_proportions_are_applied():
+    tall = make_subject(n_vertices=1000, proportions={"height": 1.95, "girth": 0.9})
+    assert abs(tall.vertices[:, 2].max() - 1.95) < 0.02
+    assert tall.skeleton.proportions["girth"] == 0.9
+
+
+@pytest.mark.parametrize("kwargs, error, match", [
+    ({"n_vertices": 100}, ValueError, "n_vertices must be at least"),
+    ({"n_vertices": 2700.0}, TypeError, "n_vertices must be an int"),
+    ({"proportions": {"heigth": 1.8}}, ValueError, "unknown proportion"),
+    ({"proportions": {"girth": -1.0}}, ValueError, "'girth' must be a positive"),
+    ({"proportions": {"hip_width": 0.02}}, ValueError, "limbs touch"),
+    ({"proportions": {"arm_angle": 88.0}}, ValueError, "genus-0|limbs touch"),
+])
+def test_bad_arguments_raise_clear_errors(kwargs, error, match):
+    with pytest.raises(error, match=match):
+        make_subject(**{"n_vertices": 1000, **kwargs})
