@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
+from scipy.sparse.csgraph import connected_components, dijkstra
 
-__all__ = ["Segmentation", "segment_from_curves", "mesh_edges"]
+__all__ = ["Segmentation", "segment_from_curves", "segment_from_labels", "mesh_edges"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -266,6 +266,293 @@ def segment_from_curves(
     ordered_parents = {n: parents[n] for n in order}
     return Segmentation(n_vertices, faces, ordered_parents, parts, part_faces, bands,
                         band_faces, {c: loops[c] for c in order if c in loops})
+
+
+def segment_from_labels(
+    n_vertices: int,
+    faces: np.ndarray,
+    labels,
+    parents: dict,
+    band_width: float = 1,
+    *,
+    vertices: np.ndarray | None = None,
+    labels_on: str = "auto",
+) -> Segmentation:
+    """Segment a mesh into overlapping parts from painted part labels.
+
+    For users who painted the parts in a 3D tool: each label region is one part, each
+    boundary between a child's region and its parent's region is one joint. The overlap
+    band is grown from that boundary by ``band_width`` on *both* sides; the two loops
+    bounding the band then go through :func:`segment_from_curves`, exactly like curves
+    given by hand.
+
+    Parameters
+    ----------
+    n_vertices : int
+    faces : array-like of shape (n_faces, 3)
+        A closed genus-0 triangle mesh.
+    labels : array-like of shape (n_vertices,) or (n_faces,)
+        Part per vertex or per face: part names (the keys of ``parents``) or integer
+        indices into ``list(parents)``. Per-vertex labels become per-face labels by
+        majority over the face's three corners; a face whose three corners all differ
+        takes the label of its corner that comes first in ``list(parents)``.
+    parents : dict
+        Part name -> parent name, ``None`` for the single root.
+    band_width : float, default=1
+        How far the band reaches into each of the two parts, measured from the label
+        boundary along mesh edges. Without ``vertices`` it counts edge rings: every
+        triangle with a corner fewer than ``band_width`` edges away from the boundary
+        joins the band, so ``band_width=1`` adds one ring of triangles on each side.
+        With ``vertices`` it is a distance in mesh units along edges (Dijkstra); the
+        triangles touching the boundary always join, so each side has at least one ring.
+    vertices : array-like of shape (n_vertices, 3), optional
+        Vertex positions; switches ``band_width`` to mesh units.
+    labels_on : {"auto", "vertices", "faces"}, default="auto"
+        Whether ``labels`` are per vertex or per face; "auto" decides by length.
+
+    Returns
+    -------
+    Segmentation
+
+    Raises
+    ------
+    ValueError
+        Naming the part: a label region painted in several pieces, two touching
+        regions that are not parent and child, a boundary with its parent that is
+        missing or not a single closed loop, or a band that swallows a part or reaches
+        another part.
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh
+    >>> mesh = trimesh.creation.uv_sphere(radius=1.0, count=[16, 16])
+    >>> labels = np.where(mesh.vertices[:, 2] > 0.3, "cap", "body")
+    >>> seg = segment_from_labels(len(mesh.vertices), mesh.faces, labels,
+    ...                           {"body": None, "cap": "body"}, band_width=1)
+    >>> seg.names, len(seg.loops["cap"])
+    (['body', 'cap'], 2)
+    """
+    n_vertices = int(n_vertices)
+    faces = _check_faces(faces, n_vertices)
+    children = _check_tree(parents)
+    if not (isinstance(band_width, (int, float, np.integer, np.floating))
+            and np.isfinite(band_width) and band_width > 0):
+        raise ValueError(f"band_width must be a positive number; got {band_width!r}")
+    names = list(parents)
+    face_label = _face_labels(labels, names, faces, n_vertices, labels_on)
+    edges, face_edge = mesh_edges(faces)
+    edge_faces = _edge_face_pairs(face_edge, len(edges))
+    for k, name in enumerate(names):
+        _check_region_connected(face_label == k, name, face_edge, len(edges))
+    _check_adjacency(face_label, edge_faces, edges, names, parents)
+    lengths = _edge_lengths(edges, vertices, n_vertices)
+    graph = sp.coo_matrix((lengths, (edges[:, 0], edges[:, 1])),
+                          shape=(n_vertices, n_vertices)).tocsr()
+    vertex_faces = sp.csr_matrix(
+        (np.ones(faces.size), (faces.ravel(), np.repeat(np.arange(len(faces)), 3))),
+        shape=(n_vertices, len(faces)))
+    curves = {}
+    for c in children:
+        p = parents[c]
+        ci, pi = names.index(c), names.index(p)
+        fl = face_label[edge_faces]
+        on_boundary = ((fl[:, 0] == ci) & (fl[:, 1] == pi)) | (
+            (fl[:, 0] == pi) & (fl[:, 1] == ci))
+        if not on_boundary.any():
+            raise ValueError(f"part {c!r} does not touch its parent {p!r} in the labels")
+        boundary = _order_cycle(edges[on_boundary],
+                                f"the label boundary between {p!r} and {c!r}")
+        dist = dijkstra(graph, directed=False, indices=boundary, min_only=True)
+        near = dist[faces].min(axis=1) < band_width  # boundary corners are at 0
+        side = _sides_of_cut(on_boundary, face_edge, len(edges), len(faces))
+        child_side = side == side[np.flatnonzero(face_label == ci)[0]]
+        loops = []
+        for label_idx, side_faces, who in ((pi, ~child_side, p), (ci, child_side, c)):
+            band = side_faces & near
+            loop, band = _band_outer_loop(band, side_faces, face_edge, len(edges),
+                                          edges, vertex_faces, c, who)
+            stray = np.unique(face_label[band & (face_label != label_idx)])
+            if len(stray):
+                raise ValueError(
+                    f"the band of part {c!r} on the {who!r} side reaches part "
+                    f"{names[int(stray[0])]!r}: lower band_width ({band_width})"
+                )
+            loops.append(loop)
+        curves[c] = tuple(loops)
+    return segment_from_curves(n_vertices, faces, parents, curves)
+
+
+def _face_labels(labels, names, faces, n_vertices, labels_on) -> np.ndarray:
+    """Labels as integer part indices per face."""
+    lab = np.asarray(labels)
+    if lab.ndim != 1:
+        raise ValueError(f"labels must be 1-D (one per vertex or per face); got {lab.shape}")
+    if labels_on == "auto":
+        if len(lab) == n_vertices == len(faces):
+            raise ValueError(
+                "labels has as many entries as vertices and faces; pass labels_on="
+                "'vertices' or 'faces'"
+            )
+        labels_on = ("vertices" if len(lab) == n_vertices
+                     else "faces" if len(lab) == len(faces) else None)
+    expected = {"vertices": n_vertices, "faces": len(faces)}
+    if labels_on not in expected:
+        raise ValueError(
+            f"labels has {len(lab)} entries: expected one per vertex ({n_vertices}) or per "
+            f"face ({len(faces)})" if labels_on is None else
+            f"labels_on must be 'auto', 'vertices' or 'faces'; got {labels_on!r}"
+        )
+    if len(lab) != expected[labels_on]:
+        raise ValueError(f"labels has {len(lab)} entries; expected {expected[labels_on]} "
+                         f"(one per {labels_on[:-1]})")
+    if np.issubdtype(lab.dtype, np.integer):
+        bad = (lab < 0) | (lab >= len(names))
+        if bad.any():
+            raise ValueError(
+                f"label {int(lab[bad][0])} is not a part index in [0, {len(names) - 1}] "
+                f"(parts: {names})"
+            )
+        idx = lab.astype(np.int64)
+    else:
+        lookup = {n: k for k, n in enumerate(names)}
+        unknown = sorted({str(v) for v in lab.tolist() if v not in lookup})
+        if unknown:
+            raise ValueError(f"labels name unknown parts {unknown[:5]} (parts: {names})")
+        idx = np.array([lookup[v] for v in lab.tolist()], dtype=np.int64)
+    if labels_on == "faces":
+        return idx
+    corner = np.sort(idx[faces], axis=1)
+    # The middle of three sorted labels is the majority when one exists; otherwise the
+    # smallest index (the part first in ``parents``) wins.
+    return np.where((corner[:, 0] == corner[:, 1]) | (corner[:, 1] == corner[:, 2]),
+                    corner[:, 1], corner[:, 0])
+
+
+def _edge_face_pairs(face_edge: np.ndarray, n_edges: int) -> np.ndarray:
+    """The two faces of each edge, ``(n_edges, 2)``; needs a closed manifold mesh."""
+    counts = np.bincount(face_edge.ravel(), minlength=n_edges)
+    if np.any(counts != 2):
+        bad = int(np.flatnonzero(counts != 2)[0])
+        raise ValueError(
+            f"the mesh must be closed and manifold: edge {bad} has {counts[bad]} faces"
+        )
+    order = np.argsort(face_edge.ravel(), kind="stable")
+    return (order // 3).reshape(n_edges, 2)
+
+
+def _face_components(mask: np.ndarray, face_edge: np.ndarray, n_edges: int,
+                     blocked_edges: np.ndarray | None = None) -> np.ndarray:
+    """Connected components of the faces in ``mask`` (across unblocked edges); -1 outside."""
+    f_idx = np.repeat(np.arange(len(face_edge)), 3)
+    e_idx = face_edge.ravel()
+    keep = mask[f_idx]
+    if blocked_edges is not None:
+        keep &= ~blocked_edges[e_idx]
+    inc = sp.csr_matrix((np.ones(keep.sum()), (f_idx[keep], e_idx[keep])),
+                        shape=(len(face_edge), n_edges))
+    _, comp = connected_components(inc @ inc.T, directed=False)
+    comp = comp.astype(np.int64)
+    comp[~mask] = -1
+    return comp
+
+
+def _check_region_connected(mask, name, face_edge, n_edges) -> None:
+    if not mask.any():
+        raise ValueError(f"part {name!r} has no faces in the labels")
+    comp = _face_components(mask, face_edge, n_edges)
+    n = len(np.unique(comp[mask]))
+    if n != 1:
+        raise ValueError(f"part {name!r} is painted in {n} disconnected pieces; paint it "
+                         "as one connected region")
+
+
+def _check_adjacency(face_label, edge_faces, edges, names, parents) -> None:
+    a, b = face_label[edge_faces[:, 0]], face_label[edge_faces[:, 1]]
+    for e in np.flatnonzero(a != b):
+        na, nb = names[a[e]], names[b[e]]
+        if parents[na] != nb and parents[nb] != na:
+            raise ValueError(
+                f"parts {na!r} and {nb!r} touch (along edge {tuple(edges[e].tolist())}) but "
+                "neither is the other's parent: each part may only touch its parent and "
+                "its children"
+            )
+
+
+def _edge_lengths(edges, vertices, n_vertices) -> np.ndarray:
+    if vertices is None:
+        return np.ones(len(edges))
+    v = np.asarray(vertices, dtype=float)
+    if v.shape != (n_vertices, 3) or not np.isfinite(v).all():
+        raise ValueError(f"vertices must be finite with shape ({n_vertices}, 3); got {v.shape}")
+    length = np.linalg.norm(v[edges[:, 0]] - v[edges[:, 1]], axis=1)
+    # Dijkstra on a sparse graph drops explicit zeros; keep coincident vertices connected.
+    return np.maximum(length, np.finfo(float).tiny)
+
+
+def _order_cycle(cycle_edges: np.ndarray, what: str) -> np.ndarray:
+    """Vertices of one simple closed loop given by its unordered edges."""
+    verts, deg = np.unique(cycle_edges, return_counts=True)
+    if np.any(deg != 2):
+        v = int(verts[np.flatnonzero(deg != 2)[0]])
+        raise ValueError(f"{what} is not a simple closed loop: vertex {v} has "
+                         f"{int(deg[verts == v][0])} boundary edges (expected 2)")
+    nbrs: dict[int, list[int]] = {}
+    for a, b in cycle_edges.tolist():
+        nbrs.setdefault(a, []).append(b)
+        nbrs.setdefault(b, []).append(a)
+    loop = [int(cycle_edges[0, 0])]
+    prev = None
+    while True:
+        cur = loop[-1]
+        nxt = nbrs[cur][0] if nbrs[cur][0] != prev else nbrs[cur][1]
+        if nxt == loop[0]:
+            break
+        prev = cur
+        loop.append(nxt)
+    if len(loop) != len(verts):
+        raise ValueError(f"{what} is not a single closed loop: it has several pieces "
+                         f"({len(loop)} of its {len(verts)} vertices form one loop)")
+    return np.asarray(loop, dtype=np.int64)
+
+
+def _sides_of_cut(cut_edges, face_edge, n_edges, n_faces) -> np.ndarray:
+    comp = _face_components(np.ones(n_faces, dtype=bool), face_edge, n_edges, cut_edges)
+    if len(np.unique(comp)) != 2:
+        raise ValueError("a label boundary does not split the mesh in two (is the mesh "
+                         "genus 0?)")
+    return comp
+
+
+def _band_outer_loop(band, side_faces, face_edge, n_edges, edges, vertex_faces,
+                     child, who):
+    """The loop between a grown band and the rest of its side, made simple.
+
+    The rest of the side is its largest connected piece outside the band (smaller pieces,
+    holes in the band, join the band). Where that piece touches itself at a vertex
+    (a pinch), its faces around the vertex join the band, until the loop is simple.
+    """
+    while True:
+        rest = side_faces & ~band
+        if not rest.any():
+            raise ValueError(
+                f"the band of part {child!r} covers the whole {who!r} side of the joint: "
+                "lower band_width"
+            )
+        comp = _face_components(rest, face_edge, n_edges)
+        far_id = np.bincount(comp[rest]).argmax()
+        far = comp == far_id
+        band = side_faces & ~far
+        # Edges with exactly one of their two faces in ``far`` bound it.
+        boundary = np.bincount(face_edge.ravel(), weights=far.repeat(3),
+                               minlength=n_edges) == 1
+        verts, deg = np.unique(edges[boundary], return_counts=True)
+        pinched = verts[deg > 2]
+        if len(pinched) == 0:
+            return _order_cycle(edges[boundary], f"the {who!r} side loop of part "
+                                f"{child!r}"), band
+        touching = np.zeros(len(band), dtype=bool)
+        touching[vertex_faces[pinched].indices] = True
+        band = band | (touching & far)
 
 
 def _loop_label(child: str, side: int) -> str:
