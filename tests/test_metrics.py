@@ -1,0 +1,47 @@
+"""vertex_rmse / vertex_errors / vertex_rmse_scorer."""
+
+import numpy as np
+import pytest
+from sklearn.dummy import DummyRegressor
+from sklearn.model_selection import GridSearchCV, cross_validate
+
+from sklmotion.metrics import vertex_errors, vertex_rmse, vertex_rmse_scorer
+from sklmotion.regression import MotionTransferRegressor
+
+
+def test_vertex_rmse_against_loop_reference():
+    rng = np.random.RandomState(0)
+    true = rng.normal(size=(4, 7, 3))
+    pred = true + rng.normal(size=(4, 7, 3)) * 0.1
+    squared = [np.sum((pred[f, v] - true[f, v]) ** 2) for f in range(4) for v in range(7)]
+    reference = np.sqrt(np.mean(squared))
+    assert vertex_rmse(true, pred) == pytest.approx(reference)
+    # flattened and 3-D layouts agree
+    assert vertex_rmse(true.reshape(4, -1), pred.reshape(4, -1)) == pytest.approx(reference)
+    assert vertex_errors(true, pred).shape == (4, 7)
+    # invariant: the RMSE of a uniform translation is the translation length
+    assert vertex_rmse(true, true + [0.0, 3.0, 4.0]) == pytest.approx(5.0)
+
+
+def test_vertex_rmse_bad_shapes():
+    with pytest.raises(ValueError, match="not a multiple of 3"):
+        vertex_rmse(np.zeros((2, 4)), np.zeros((2, 4)))
+    with pytest.raises(ValueError, match="different shapes"):
+        vertex_rmse(np.zeros((2, 6)), np.zeros((2, 9)))
+    with pytest.raises(ValueError, match="must have shape"):
+        vertex_rmse(np.zeros((2, 3, 2)), np.zeros((2, 3, 2)))
+
+
+def test_scorer_in_model_selection():
+    rng = np.random.RandomState(1)
+    X = rng.normal(size=(40, 3))
+    Y = np.column_stack([np.sin(X), np.cos(X)])  # 6 columns = 2 "vertices"
+    result = cross_validate(MotionTransferRegressor(), X, Y, cv=3, scoring=vertex_rmse_scorer)
+    dummy = cross_validate(DummyRegressor(), X, Y, cv=3, scoring=vertex_rmse_scorer)
+    assert np.all(result["test_score"] <= 0)
+    assert result["test_score"].mean() > dummy["test_score"].mean()
+    search = GridSearchCV(MotionTransferRegressor(), {"alpha": [0.01, 10.0]}, cv=3,
+                          scoring=vertex_rmse_scorer).fit(X, Y)
+    assert search.best_params_ == {"alpha": 0.01}
+    model = MotionTransferRegressor().fit(X, Y)
+    assert vertex_rmse_scorer(model, X, Y) == pytest.approx(-vertex_rmse(Y, model.predict(X)))
