@@ -202,6 +202,16 @@ def segment_from_curves(
         owner[loop] = li
         loop_ids[(c, s)] = ids
 
+    all_faces = np.ones(len(faces), dtype=bool)
+    for (c, s), ids in loop_ids.items():
+        alone = np.zeros(len(edges), dtype=bool)
+        alone[ids] = True
+        if len(np.unique(_face_components(all_faces, face_edge, len(edges), alone))) < 2:
+            raise ValueError(
+                f"loop {_loop_label(c, s)} does not separate the mesh into two sides "
+                "(on a mesh of genus > 0 a loop around a handle does not)"
+            )
+
     # Face regions: faces joined across every edge that lies on no loop.
     cut = np.zeros(len(edges), dtype=bool)
     for ids in loop_ids.values():
@@ -319,8 +329,8 @@ def segment_from_labels(
     ValueError
         Naming the part: a label region painted in several pieces, two touching
         regions that are not parent and child, a boundary with its parent that is
-        missing or not a single closed loop, or a band that swallows a part or reaches
-        another part.
+        missing or not a single closed loop, a band that swallows a part or reaches
+        another part, or two bands that overlap.
 
     Examples
     --------
@@ -352,6 +362,7 @@ def segment_from_labels(
         (np.ones(faces.size), (faces.ravel(), np.repeat(np.arange(len(faces)), 3))),
         shape=(n_vertices, len(faces)))
     curves = {}
+    band_owner = np.full(n_vertices, -1)
     for c in children:
         p = parents[c]
         ci, pi = names.index(c), names.index(p)
@@ -378,6 +389,14 @@ def segment_from_labels(
                     f"{names[int(stray[0])]!r}: lower band_width ({band_width})"
                 )
             loops.append(loop)
+            band_vertices = np.unique(faces[band])
+            other = band_owner[band_vertices]
+            if np.any((other >= 0) & (other != ci)):
+                raise ValueError(
+                    f"the bands of parts {names[int(other[other >= 0][0])]!r} and {c!r} "
+                    f"overlap or touch: lower band_width ({band_width})"
+                )
+            band_owner[band_vertices] = ci
         curves[c] = tuple(loops)
     return segment_from_curves(n_vertices, faces, parents, curves)
 
@@ -469,7 +488,7 @@ def _check_region_connected(mask, name, face_edge, n_edges) -> None:
 def _check_adjacency(face_label, edge_faces, edges, names, parents) -> None:
     a, b = face_label[edge_faces[:, 0]], face_label[edge_faces[:, 1]]
     for e in np.flatnonzero(a != b):
-        na, nb = names[a[e]], names[b[e]]
+        na, nb = names[min(a[e], b[e])], names[max(a[e], b[e])]
         if parents[na] != nb and parents[nb] != na:
             raise ValueError(
                 f"parts {na!r} and {nb!r} touch (along edge {tuple(edges[e].tolist())}) but "

@@ -1,0 +1,298 @@
+"""Segmentation from curves and from painted labels: structure, validation, errors."""
+
+import numpy as np
+import pytest
+from _tube import THREE_PARTS, ring, three_part_curves, three_part_tube, tube_mesh
+
+from sklmotion.segmentation import (
+    Segmentation,
+    _order_cycle,
+    mesh_edges,
+    segment_from_curves,
+    segment_from_labels,
+)
+
+N_RINGS, N_AROUND = 12, 8
+
+
+def rings(*ks):
+    return np.sort(np.concatenate([ring(k, N_AROUND) for k in ks]))
+
+
+@pytest.fixture(scope="module")
+def tube():
+    return tube_mesh(N_RINGS, N_AROUND)
+
+
+def test_tube_parts_bands_and_cover():
+    vertices, faces, seg = three_part_tube(N_RINGS, N_AROUND)
+    assert seg.names == ["torso", "top", "bottom"]
+    assert seg.root == "torso" and seg.children("torso") == ["top", "bottom"]
+    # top: loops ring 8 (parent side) and ring 10 (child side); bottom: rings 3 and 1
+    np.testing.assert_array_equal(seg.bands["top"], rings(8, 9, 10))
+    np.testing.assert_array_equal(seg.bands["bottom"], rings(1, 2, 3))
+    top_pole = len(vertices) - 1
+    np.testing.assert_array_equal(seg.parts["top"], np.append(rings(8, 9, 10, 11), top_pole))
+    np.testing.assert_array_equal(seg.parts["torso"], rings(*range(1, 11)))
+    # overlap of parent and child is exactly the band; the parts cover the mesh
+    np.testing.assert_array_equal(np.intersect1d(seg.parts["torso"], seg.parts["top"]),
+                                  seg.bands["top"])
+    covered = np.unique(np.concatenate(list(seg.parts.values())))
+    np.testing.assert_array_equal(covered, np.arange(len(vertices)))
+    # every face in exactly one part, except band faces which are in two
+    counts = np.bincount(np.concatenate(list(seg.part_faces.values())),
+                         minlength=len(faces))
+    band_faces = np.concatenate(list(seg.band_faces.values()))
+    assert np.all(counts[band_faces] == 2)
+    assert np.all(np.delete(counts, band_faces) == 1)
+    idx, local = seg.submesh("top")
+    np.testing.assert_array_equal(idx[local], faces[seg.part_faces["top"]])
+
+
+def test_whole_body_segmentation():
+    seg = Segmentation.whole_body(10)
+    assert seg.names == ["body"] and seg.root == "body"
+    np.testing.assert_array_equal(seg.parts["body"], np.arange(10))
+
+
+def test_mesh_edges_of_tube(tube):
+    vertices, faces = tube
+    edges, face_edge = mesh_edges(faces)
+    # closed genus-0 mesh: V - E + F = 2, every edge in two faces
+    assert len(vertices) - len(edges) + len(faces) == 2
+    assert np.all(np.bincount(face_edge.ravel()) == 2)
+
+
+def test_parents_given_in_any_order_come_out_root_first(tube):
+    vertices, faces = tube
+    parents = {"top": "torso", "bottom": "torso", "torso": None}
+    seg = segment_from_curves(len(vertices), faces, parents, three_part_curves(N_RINGS))
+    assert seg.names[0] == "torso"
+
+
+def test_chain_tree(tube):
+    vertices, faces = tube
+    parents = {"torso": None, "upper": "torso", "hand": "upper"}
+    curves = {"upper": (ring(4), ring(5)), "hand": (ring(8), ring(9))}
+    seg = segment_from_curves(len(vertices), faces, parents, curves)
+    np.testing.assert_array_equal(seg.parts["upper"], rings(*range(4, 10)))
+    np.testing.assert_array_equal(np.intersect1d(seg.parts["torso"], seg.parts["hand"]), [])
+
+
+@pytest.mark.parametrize("which", ["top", "bottom"])
+def test_swapped_pair_names_its_own_part(tube, which):
+    vertices, faces = tube
+    curves = three_part_curves(N_RINGS)
+    curves[which] = curves[which][::-1]
+    with pytest.raises(ValueError, match=f"loops of part '{which}' are swapped"):
+        segment_from_curves(len(vertices), faces, THREE_PARTS, curves)
+
+
+def test_swapped_pair_in_chain_names_its_part(tube):
+    vertices, faces = tube
+    parents = {"torso": None, "upper": "torso", "hand": "upper"}
+    curves = {"upper": (ring(5), ring(4)), "hand": (ring(8), ring(9))}
+    with pytest.raises(ValueError, match="part 'upper' are swapped"):
+        segment_from_curves(len(vertices), faces, parents, curves)
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda c: {**c, "top": (c["top"][0], c["top"][1][:-1])},
+         r"loop 1 \(child side\) of part 'top': not closed along mesh edges"),
+        (lambda c: {**c, "top": (c["top"][0], np.append(c["top"][1], c["top"][1][0]))},
+         r"loop 1 \(child side\) of part 'top': not simple"),
+        (lambda c: {**c, "top": (c["top"][0], c["top"][1][[0, 2, 1, 3, 4, 5, 6, 7]])},
+         r"loop 1 \(child side\) of part 'top': not closed"),
+        (lambda c: {**c, "bottom": (c["top"][0], c["bottom"][1])},
+         r"loop 0 \(parent side\) of part 'bottom' intersects loop 0 of part 'top'"),
+        (lambda c: {**c, "top": (c["top"][0], [1, 2])}, r"part 'top': needs at least 3"),
+        (lambda c: {**c, "top": (c["top"][0], c["top"][1] + 1000)}, "out of range"),
+        (lambda c: {"top": c["top"]}, "curves must be given for exactly the child parts"),
+        (lambda c: {**c, "top": c["top"][0]}, r"curves\['top'\] must be a pair"),
+    ],
+)
+def test_bad_loops_are_named(tube, edit, message):
+    vertices, faces = tube
+    curves = edit(three_part_curves(N_RINGS))
+    with pytest.raises(ValueError, match=message):
+        segment_from_curves(len(vertices), faces, THREE_PARTS, curves)
+
+
+def test_bad_tree_and_faces(tube):
+    vertices, faces = tube
+    curves = three_part_curves(N_RINGS)
+    with pytest.raises(ValueError, match="exactly one root"):
+        segment_from_curves(len(vertices), faces, {"a": None, "b": None}, {})
+    with pytest.raises(ValueError, match="unknown parent 'arm'"):
+        segment_from_curves(len(vertices), faces, {"torso": None, "top": "arm"}, curves)
+    with pytest.raises(ValueError, match="faces must have shape"):
+        segment_from_curves(len(vertices), faces[:, :2], THREE_PARTS, curves)
+    with pytest.raises(ValueError, match="out of range for n_vertices=50"):
+        segment_from_curves(50, faces, THREE_PARTS, curves)
+
+
+def torus_mesh(n=12, m=8):
+    """Grid torus; vertex (i, j) is i * m + j."""
+    i, j = np.meshgrid(np.arange(n), np.arange(m), indexing="ij")
+    a, b = i * m + j, ((i + 1) % n) * m + j
+    c, d = ((i + 1) % n) * m + (j + 1) % m, i * m + (j + 1) % m
+    faces = np.vstack([np.stack([a, b, c], -1).reshape(-1, 3),
+                       np.stack([a, c, d], -1).reshape(-1, 3)])
+    return n * m, faces
+
+
+def torus_link(i, j, n=12, m=8):
+    """Ordered 1-ring of vertex (i, j) of the grid torus (a small separating loop)."""
+    steps = [(1, 0), (1, 1), (0, 1), (-1, 0), (-1, -1), (0, -1)]
+    return np.array([((i + di) % n) * m + (j + dj) % m for di, dj in steps])
+
+
+def test_loop_that_does_not_separate():
+    n_v, faces = torus_mesh()
+    meridian = lambda i: i * 8 + np.arange(8)  # noqa: E731
+    with pytest.raises(ValueError,
+                       match=r"loop 0 \(parent side\) of part 'b' does not separate"):
+        segment_from_curves(n_v, faces, {"a": None, "b": "a"}, {"b": (meridian(0),
+                                                                       meridian(3))})
+
+
+def test_band_that_is_not_a_cylinder():
+    # two small loops far apart on a torus: the "band" between them holds the handle
+    n_v, faces = torus_mesh()
+    with pytest.raises(ValueError, match="band of part 'b' .* is not a cylinder"):
+        segment_from_curves(n_v, faces, {"a": None, "b": "a"},
+                            {"b": (torus_link(0, 0), torus_link(6, 4))})
+
+
+# ---------------------------------------------------------------- from labels
+L_RINGS = 16  # a longer tube for the label tests: room for bands of two rings
+
+
+@pytest.fixture(scope="module")
+def long_tube():
+    return tube_mesh(L_RINGS, N_AROUND, length=4.0)
+
+
+def tube_labels(faces, n_vertices, top_from=10, bottom_to=4):
+    """Per-face labels: 1 top (faces above ring top_from), 2 bottom (below bottom_to)."""
+    low = (faces.min(axis=1) - 1) // N_AROUND
+    high = np.where(faces.max(axis=1) == n_vertices - 1, L_RINGS,
+                    (faces.max(axis=1) - 1) // N_AROUND)
+    lab = np.zeros(len(faces), np.int64)
+    lab[low >= top_from] = 1
+    lab[(high <= bottom_to) | (faces.min(axis=1) == 0)] = 2
+    return lab
+
+
+@pytest.mark.parametrize("band_width", [1, 2])
+def test_labels_band_grows_rings_on_both_sides(long_tube, band_width):
+    vertices, faces = long_tube
+    lab = tube_labels(faces, len(vertices))
+    seg = segment_from_labels(len(vertices), faces, lab, THREE_PARTS, band_width=band_width)
+    # the label boundary of "top" is ring 10, of "bottom" ring 4
+    parent_loop, child_loop = seg.loops["top"]
+    assert set(parent_loop) == set(ring(10 - band_width))
+    assert set(child_loop) == set(ring(10 + band_width))
+    assert set(seg.loops["bottom"][0]) == set(ring(4 + band_width))
+    assert set(seg.loops["bottom"][1]) == set(ring(4 - band_width))
+    np.testing.assert_array_equal(seg.bands["top"],
+                                  rings(*range(10 - band_width, 10 + band_width + 1)))
+
+
+def test_labels_mesh_units_match_rings(long_tube):
+    vertices, faces = long_tube
+    lab = tube_labels(faces, len(vertices))
+    spacing = 4.0 / (L_RINGS - 1)
+    by_rings = segment_from_labels(len(vertices), faces, lab, THREE_PARTS, band_width=2)
+    by_units = segment_from_labels(len(vertices), faces, lab, THREE_PARTS,
+                                   band_width=1.5 * spacing, vertices=vertices)
+    for name in THREE_PARTS:
+        np.testing.assert_array_equal(by_rings.parts[name], by_units.parts[name])
+    tiny = segment_from_labels(len(vertices), faces, lab, THREE_PARTS,
+                               band_width=1e-6, vertices=vertices)
+    assert set(tiny.loops["top"][1]) == set(ring(11))  # at least one ring per side
+
+
+def test_labels_per_vertex_and_by_name(long_tube):
+    vertices, faces = long_tube
+    names = np.array(list(THREE_PARTS))
+    z = vertices[:, 2]
+    vertex_lab = np.where(z > 0.5, 1, np.where(z < -0.6, 2, 0))
+    by_index = segment_from_labels(len(vertices), faces, vertex_lab, THREE_PARTS)
+    by_name = segment_from_labels(len(vertices), faces, names[vertex_lab], THREE_PARTS)
+    for name in THREE_PARTS:
+        np.testing.assert_array_equal(by_index.parts[name], by_name.parts[name])
+    # the same split painted per face (majority of corners) gives the same segmentation
+    face_lab = np.sort(vertex_lab[faces], axis=1)[:, 1]
+    by_face = segment_from_labels(len(vertices), faces, face_lab, THREE_PARTS,
+                                  labels_on="faces")
+    for name in THREE_PARTS:
+        np.testing.assert_array_equal(by_index.parts[name], by_face.parts[name])
+
+
+def test_labels_errors(long_tube):
+    vertices, faces = long_tube
+    n = len(vertices)
+    lab = tube_labels(faces, n)
+    with pytest.raises(ValueError, match="covers the whole 'top' side"):
+        segment_from_labels(n, faces, tube_labels(faces, n, 13, 1), THREE_PARTS,
+                            band_width=4)
+    with pytest.raises(ValueError, match="band of part 'top' on the 'torso' side reaches "
+                                         "part 'bottom'"):
+        segment_from_labels(n, faces, lab, THREE_PARTS, band_width=7)
+    with pytest.raises(ValueError, match="bands of parts 'top' and 'bottom' overlap"):
+        segment_from_labels(n, faces, lab, THREE_PARTS, band_width=4)
+    split = lab.copy()
+    low = (faces.min(axis=1) - 1) // N_AROUND
+    split[(lab == 0) & (low == 6) & ((faces.min(axis=1) - 1) % N_AROUND < 2)] = 1
+    with pytest.raises(ValueError, match="part 'top' is painted in 2 disconnected pieces"):
+        segment_from_labels(n, faces, split, THREE_PARTS)
+    with pytest.raises(ValueError, match="parts 'top' and 'bottom' touch"):
+        strip = (lab == 0) & ((faces.min(axis=1) - 1) % N_AROUND < 2)
+        segment_from_labels(n, faces, np.where(strip, 1, lab), THREE_PARTS)
+    with pytest.raises(ValueError, match="part 'bottom' has no faces"):
+        segment_from_labels(n, faces, np.where(lab == 2, 0, lab), THREE_PARTS)
+    with pytest.raises(ValueError, match="unknown parts \\['leg'\\]"):
+        segment_from_labels(n, faces, np.array(["torso"] * (n - 1) + ["leg"]), THREE_PARTS)
+    with pytest.raises(ValueError, match="label 7 is not a part index"):
+        segment_from_labels(n, faces, np.full(n, 7), THREE_PARTS)
+    with pytest.raises(ValueError, match="expected one per vertex"):
+        segment_from_labels(n, faces, lab[:-1], THREE_PARTS)
+    with pytest.raises(ValueError, match="band_width must be a positive number"):
+        segment_from_labels(n, faces, lab, THREE_PARTS, band_width=0)
+    with pytest.raises(ValueError, match="mesh must be closed"):
+        segment_from_labels(n, faces[1:], lab[1:], THREE_PARTS)
+
+
+def test_order_cycle_rejects_pinches_and_pieces():
+    square = np.array([[0, 1], [1, 2], [2, 3], [0, 3]])
+    assert sorted(_order_cycle(square, "x").tolist()) == [0, 1, 2, 3]
+    eight = np.vstack([square, [[0, 4], [4, 5], [0, 5]]])
+    with pytest.raises(ValueError, match="vertex 0 has 4 boundary edges"):
+        _order_cycle(eight, "the boundary")
+    two = np.vstack([square, [[5, 6], [6, 7], [5, 7]]])
+    with pytest.raises(ValueError, match="several pieces"):
+        _order_cycle(two, "the boundary")
+
+
+def test_labels_on_synthetic_subject():
+    body = pytest.importorskip("sklmotion.datasets.body")
+    if not hasattr(body, "make_subject"):
+        pytest.skip("make_subject not available")
+    subject = body.make_subject(1500, random_state=0)
+    seg = subject.segmentation
+    labels = np.zeros(subject.n_vertices, np.int64)
+    for k, name in enumerate(seg.names[1:], 1):
+        labels[np.setdiff1d(seg.parts[name], seg.bands[name])] = k
+    out = segment_from_labels(subject.n_vertices, subject.faces, labels, seg.parents,
+                              band_width=2)
+    assert out.names == seg.names
+    for k, name in enumerate(seg.names):
+        painted = np.flatnonzero(labels == k)
+        # every painted vertex stays in its part; bands straddle the painted boundary
+        assert np.isin(painted, out.parts[name]).all()
+        if name != seg.root:
+            assert np.isin(out.bands[name], painted).any()
+            assert (~np.isin(out.bands[name], painted)).any()
