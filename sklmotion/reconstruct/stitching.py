@@ -1,0 +1,746 @@
+"""Seamless stitching of predicted body parts into one mesh (METHOD.md step 5.3, paper 6.2).
+
+Every part is predicted on its own, so a child part and its parent disagree on the band
+they share. Stitching, per frame:
+
+1. **Placement of the children** (optional, ``align_children=True``): each child instance
+   is rigidly aligned to its (already placed) parent on their shared band (Procrustes on
+   the band vertices, :func:`sklmotion.procrustes.rigid_align`). Off when the part model
+   already returns the children placed relative to the root (``BodyPartPCA(child_placement=
+   True)``).
+2. **Seam curve**: in each band, the closed vertex loop around the cylinder along which the
+   parent's and the child's instances differ least. Vertex cost = distance between the two
+   instances + ``epsilon`` (times the band's mean edge length, so that among equally good
+   loops the shortest wins). How the closed loop is found (:func:`cut_open_band`,
+   :func:`cheapest_closed_curve`): at ``fit`` the band is cut open along a fixed path
+   between its two boundary loops (the template-shortest one) and every vertex on that
+   path is duplicated, one copy per side of the cut (the band becomes a disk). A path in
+   the cut-open band from one copy of a cut vertex to its other copy is a closed loop in
+   the band that goes once around it. Per frame, Dijkstra (``scipy.sparse.csgraph``, node
+   costs turned into edge weights ``(c_a + c_b) / 2`` so that a loop costs the sum of its
+   vertex costs) runs from every cut vertex strictly inside the band to its copy, and the
+   cheapest of these loops is the seam. All cut vertices are tried (a band is a few
+   rings wide, so this is a handful of Dijkstra runs on a few hundred nodes). The
+   boundary loops themselves are excluded from the search graph, so the seam lies
+   strictly inside the band and separates its two boundaries. With positive costs the
+   minimum over all cut vertices is a simple loop (a loop through a vertex twice would
+   contain a cheaper loop through one of its cut vertices).
+3. **Poisson merge**: one least-squares gradient solve over the whole template. Each
+   triangle takes its target gradient from the part that owns it this frame: core
+   triangles from their part, band triangles from the parent on the parent's side of the
+   seam and from the child on the child's side. The seam vertices are Dirichlet
+   conditions, set to the average of the two instances there. All children are merged in
+   the same solve, so the result has the template's faces and no seam anywhere.
+
+Cost design (keeping factorisation out of the per-frame path). The normal equations are
+``L x = b`` with ``L`` the cotangent Laplacian of the template (fixed) and
+``b = sum_t K_t x^owner(t)_t`` (``K_t`` the triangle's 3x3 cotangent stiffness; this
+equals ``G^T A g`` for the owners' per-triangle gradients ``g``), so only ``b`` depends
+on the frame. The Dirichlet set (the seams) changes every frame, which would change the
+matrix. Instead, ``fit`` factorises once ``K0 = L`` without one anchor vertex ``a`` of
+the root's core (SPD) and precomputes ``Z = K0^{-1} E_Q^T``, the columns of the inverse
+for the set ``Q`` of all band-interior vertices (every possible seam vertex). A frame
+with seam set ``C`` (subset of ``Q``, values ``c``) is then solved exactly by the KKT
+system in Schur form: ``y = K0^{-1} b`` (one back substitution, 3 right-hand sides),
+then the small dense symmetric system ``[[Z_CC, -1], [-1^T, 0]] [lam; t] = [y_C - c; 0]``
+(``t`` is the free translation, the anchor's value, because ``L`` annihilates constants),
+then ``x = y + t - Z_{:,C} lam``. Per frame this is one back substitution, a dense solve
+of size ``|C| + 1`` and one product with ``Z``; no factorisation. ``fit`` costs one sparse
+LU plus ``|Q|`` back substitutions and keeps ``Z`` (``n_vertices x |Q|`` floats); both are
+dropped on pickling and rebuilt lazily.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import igl
+import numpy as np
+import scipy.linalg
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components, dijkstra
+from scipy.sparse.linalg import splu
+
+from sklmotion.procrustes import apply_rigid, rigid_align
+from sklmotion.segmentation import Segmentation
+
+__all__ = [
+    "PartStitcher",
+    "BandGraph",
+    "check_cylinder_band",
+    "cut_open_band",
+    "cheapest_closed_curve",
+    "band_sides",
+    "align_children",
+    "raw_merge",
+    "triangle_stiffness",
+]
+
+
+# --------------------------------------------------------------------------- template checks
+def _band_local_faces(seg: Segmentation, child: str) -> tuple[np.ndarray, np.ndarray]:
+    """Band vertex ids (global, sorted) and the band faces in band-local indices."""
+    bf = seg.faces[seg.band_faces[child]]
+    verts = np.unique(bf)
+    return verts, np.searchsorted(verts, bf)
+
+
+def _undirected_edges(local_faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unique sorted edges and how many band faces use each."""
+    half = np.sort(local_faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    edges, counts = np.unique(half, axis=0, return_counts=True)
+    return edges, counts
+
+
+def check_cylinder_band(seg: Segmentation, child: str) -> None:
+    """Raise ``ValueError`` unless the band of ``child`` is a cylinder bounded by its loops.
+
+    Checked: the band has triangles, is connected and manifold, has Euler characteristic
+    0, its boundary is exactly the two loops, and some vertex lies strictly inside it
+    (a seam curve needs a ring of vertices off both loops).
+    """
+    if child not in seg.band_faces or len(seg.band_faces[child]) == 0:
+        raise ValueError(f"segmentation: part {child!r} has no overlap band with its parent")
+    verts, lf = _band_local_faces(seg, child)
+    edges, counts = _undirected_edges(lf)
+    if np.any(counts > 2):
+        raise ValueError(f"the band of part {child!r} is not a cylinder: non-manifold edges")
+    adj = sp.coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])),
+                        shape=(len(verts),) * 2)
+    n_comp, _ = connected_components(adj, directed=False)
+    euler = len(verts) - len(edges) + len(lf)
+    if n_comp != 1 or euler != 0:
+        raise ValueError(
+            f"the band of part {child!r} is not a cylinder ({n_comp} connected pieces, "
+            f"Euler characteristic {euler}; expected 1 piece and 0)"
+        )
+    loops = [np.asarray(lp, np.int64) for lp in seg.loops[child]]
+    boundary = verts[np.unique(edges[counts == 1])]
+    loop_set = np.union1d(loops[0], loops[1])
+    if not np.array_equal(np.sort(boundary), loop_set) or (counts == 1).sum() != (
+        len(loops[0]) + len(loops[1])
+    ):
+        raise ValueError(
+            f"the band of part {child!r} is not a cylinder between its two loops: its "
+            "boundary is not exactly the parent-side and child-side loops"
+        )
+    if len(verts) == len(loop_set):
+        raise ValueError(
+            f"the band of part {child!r} has no vertex strictly between its two loops; a "
+            "seam curve needs at least one ring of vertices inside the band"
+        )
+
+
+# --------------------------------------------------------------------------- cut-open band
+@dataclass
+class BandGraph:
+    """Template-only search structures of one band (built by :func:`cut_open_band`).
+
+    Attributes
+    ----------
+    child, parent : str
+    vertices : ndarray (n_band,)
+        Global vertex ids of the band, sorted.
+    local_faces : ndarray (n_band_faces, 3)
+        Band faces in band-local vertex indices (same order as ``seg.band_faces[child]``).
+    wedge_vertex : ndarray (n_wedges,)
+        Band-local vertex of each node of the cut-open interior graph.
+    indptr, indices, entry_a, entry_b : ndarray
+        CSR structure of the cut-open interior graph (symmetric) and, per stored entry,
+        its two end nodes (so per-frame weights are ``(c[a] + c[b]) / 2``).
+    sources, targets : ndarray
+        The two copies of every cut vertex strictly inside the band.
+    cut_path : ndarray
+        Band-local vertices of the cut, from the parent-side to the child-side loop.
+    face_pairs, face_pair_edge : ndarray
+        Pairs of band faces sharing an edge, and that edge as ``min * n_band + max``.
+    parent_face, child_face : int
+        A band face on the parent-side loop and one on the child-side loop.
+    """
+
+    child: str
+    parent: str
+    vertices: np.ndarray
+    local_faces: np.ndarray
+    wedge_vertex: np.ndarray
+    indptr: np.ndarray
+    indices: np.ndarray
+    entry_a: np.ndarray
+    entry_b: np.ndarray
+    sources: np.ndarray
+    targets: np.ndarray
+    cut_path: np.ndarray
+    face_pairs: np.ndarray
+    face_pair_edge: np.ndarray
+    parent_face: int
+    child_face: int
+
+
+def _shortest_cut(adj: sp.csr_matrix, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+    """Shortest vertex path (edge-length weights) from any of ``start`` to any of ``end``."""
+    dist, pred, _ = dijkstra(adj, directed=False, indices=start, min_only=True,
+                             return_predecessors=True)
+    v = int(end[np.argmin(dist[end])])
+    path = [v]
+    while pred[v] >= 0:
+        v = int(pred[v])
+        path.append(v)
+    return np.array(path[::-1], dtype=np.int64)
+
+
+def _corner_wedges(local_faces: np.ndarray, n_verts: int, cut_keys: np.ndarray) -> np.ndarray:
+    """Wedge label of every face corner once the band is cut open along ``cut_keys`` edges.
+
+    Corners of a vertex are joined across the edges they share, except cut edges; each
+    cut vertex thus splits into two wedges (one per side of the cut), others stay one.
+    """
+    m = len(local_faces)
+    start = local_faces.ravel()                       # corner 3f+k is vertex F[f, k]
+    nxt = np.roll(local_faces, -1, axis=1).ravel()    # half-edge (F[f,k], F[f,k+1])
+    key = np.minimum(start, nxt) * n_verts + np.maximum(start, nxt)
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    same = np.flatnonzero(ks[1:] == ks[:-1])
+    h1, h2 = order[same], order[same + 1]
+    keep = ~np.isin(ks[same], cut_keys)
+    h1, h2 = h1[keep], h2[keep]
+    end1 = 3 * (h1 // 3) + (h1 % 3 + 1) % 3
+    end2 = 3 * (h2 // 3) + (h2 % 3 + 1) % 3
+    flipped = start[h1] != start[h2]
+    a = np.concatenate([h1, end1])
+    b = np.concatenate([np.where(flipped, end2, h2), np.where(flipped, h2, end2)])
+    link = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(3 * m, 3 * m))
+    _, label = connected_components(link, directed=False)
+    return label
+
+
+def cut_open_band(seg: Segmentation, child: str, reference_vertices: np.ndarray) -> BandGraph:
+    """Build the cut-open interior graph of a band, where seam curves are searched.
+
+    Parameters
+    ----------
+    seg : Segmentation
+    child : str
+        The child part whose band (shared with its parent) is cut.
+    reference_vertices : ndarray of shape (n_vertices, 3)
+        Template geometry; its edge lengths choose the cut (the shortest path between
+        the two loops).
+
+    Returns
+    -------
+    BandGraph
+
+    Raises
+    ------
+    ValueError
+        If the band is not a cylinder (:func:`check_cylinder_band`) or no closed curve
+        fits strictly inside it.
+    """
+    check_cylinder_band(seg, child)
+    verts, lf = _band_local_faces(seg, child)
+    n = len(verts)
+    edges, _ = _undirected_edges(lf)
+    ref = np.asarray(reference_vertices, float)[verts]
+    lengths = np.linalg.norm(ref[edges[:, 0]] - ref[edges[:, 1]], axis=1)
+    lengths = np.maximum(lengths, 1e-12 * max(lengths.max(), 1.0))
+    adj = sp.coo_matrix((lengths, (edges[:, 0], edges[:, 1])), shape=(n, n)).tocsr()
+    loop_p = np.searchsorted(verts, seg.loops[child][0])
+    loop_c = np.searchsorted(verts, seg.loops[child][1])
+    on_loop = np.zeros(n, bool)
+    on_loop[loop_p] = True
+    on_loop[loop_c] = True
+    path = _shortest_cut(adj, loop_p, loop_c)
+    if len(path) < 3:
+        raise ValueError(
+            f"the band of part {child!r} has an edge joining its two loops directly; no "
+            "closed curve fits strictly inside it (add a ring of vertices to the band)"
+        )
+    cut_keys = np.minimum(path[:-1], path[1:]) * n + np.maximum(path[:-1], path[1:])
+    label = _corner_wedges(lf, n, cut_keys)
+    n_w = label.max() + 1
+    wedge_vertex = np.empty(n_w, np.int64)
+    wedge_vertex[label] = lf.ravel()
+    # Graph of the cut-open band restricted to wedges off both loops.
+    corner = label.reshape(-1, 3)
+    we = np.sort(corner[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    we = np.unique(we, axis=0)
+    inside = ~on_loop[wedge_vertex]
+    we = we[inside[we[:, 0]] & inside[we[:, 1]]]
+    keep_w = np.flatnonzero(inside)
+    remap = np.full(n_w, -1)
+    remap[keep_w] = np.arange(len(keep_w))
+    we = remap[we]
+    k = len(keep_w)
+    both = np.concatenate([we, we[:, ::-1]])
+    g = sp.csr_matrix((np.arange(1, len(both) + 1, dtype=float), (both[:, 0], both[:, 1])),
+                      shape=(k, k))
+    entry = g.data.astype(np.int64) - 1
+    wv = wedge_vertex[keep_w]
+    sources, targets = [], []
+    for v in path[1:-1]:
+        pair = np.flatnonzero(wv == v)
+        if len(pair) == 2:
+            sources.append(pair[0])
+            targets.append(pair[1])
+    # Face adjacency inside the band, for splitting it along a seam.
+    start = lf.ravel()
+    nxt = np.roll(lf, -1, axis=1).ravel()
+    key = np.minimum(start, nxt) * n + np.maximum(start, nxt)
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    same = np.flatnonzero(ks[1:] == ks[:-1])
+    face_pairs = np.stack([order[same] // 3, order[same + 1] // 3], axis=1)
+    loop_edge = lambda lp: np.isin(key, np.minimum(lp, np.roll(lp, -1)) * n  # noqa: E731
+                                   + np.maximum(lp, np.roll(lp, -1)))
+    bg = BandGraph(
+        child=child, parent=seg.parents[child], vertices=verts, local_faces=lf,
+        wedge_vertex=wv, indptr=g.indptr.astype(np.int64), indices=g.indices.astype(np.int64),
+        entry_a=both[entry, 0], entry_b=both[entry, 1], sources=np.array(sources, np.int64),
+        targets=np.array(targets, np.int64), cut_path=path, face_pairs=face_pairs,
+        face_pair_edge=ks[same], parent_face=int(np.flatnonzero(loop_edge(loop_p))[0] // 3),
+        child_face=int(np.flatnonzero(loop_edge(loop_c))[0] // 3),
+    )
+    if len(bg.sources) == 0 or not np.isfinite(
+        cheapest_closed_curve(bg, np.ones(n))[1]
+    ):
+        raise ValueError(
+            f"no closed curve around the band of part {child!r} fits strictly inside it "
+            "(the band is too thin between its two loops)"
+        )
+    return bg
+
+
+def cheapest_closed_curve(band: BandGraph, vertex_costs: np.ndarray) -> tuple[np.ndarray, float]:
+    """The closed loop around the band with the least total vertex cost.
+
+    Parameters
+    ----------
+    band : BandGraph
+    vertex_costs : ndarray of shape (n_band,)
+        Positive cost per band vertex (band-local order).
+
+    Returns
+    -------
+    loop : ndarray
+        Band-local vertex indices of the loop, in order (first vertex not repeated).
+    cost : float
+        Sum of the loop's vertex costs (``inf`` if no loop exists).
+    """
+    cw = np.asarray(vertex_costs, float)[band.wedge_vertex]
+    k = len(band.wedge_vertex)
+    g = sp.csr_matrix((0.5 * (cw[band.entry_a] + cw[band.entry_b]), band.indices, band.indptr),
+                      shape=(k, k))
+    dist, pred = dijkstra(g, directed=True, indices=band.sources, return_predecessors=True)
+    closing = dist[np.arange(len(band.sources)), band.targets]
+    i = int(np.argmin(closing))
+    if not np.isfinite(closing[i]):
+        return np.zeros(0, np.int64), float("inf")
+    node, path = int(band.targets[i]), []
+    while node != band.sources[i]:
+        node = int(pred[i, node])
+        path.append(node)
+    return band.wedge_vertex[np.array(path[::-1])], float(closing[i])
+
+
+def band_sides(band: BandGraph, loop: np.ndarray) -> np.ndarray:
+    """Which band faces lie on the child's side of a closed loop (boolean per band face).
+
+    The band's faces are split along the loop's edges; the loop must separate the two
+    boundary loops (``RuntimeError`` otherwise, which would be a bug).
+    """
+    n = len(band.vertices)
+    nxt = np.roll(loop, -1)
+    keys = np.minimum(loop, nxt) * n + np.maximum(loop, nxt)
+    keep = ~np.isin(band.face_pair_edge, keys)
+    pairs = band.face_pairs[keep]
+    m = len(band.local_faces)
+    link = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(m, m))
+    n_comp, label = connected_components(link, directed=False)
+    if n_comp != 2 or label[band.parent_face] == label[band.child_face]:
+        raise RuntimeError(
+            f"seam of part {band.child!r} does not split its band in two ({n_comp} pieces)"
+        )
+    return label != label[band.parent_face]
+
+
+# --------------------------------------------------------------------------- part placement
+def _positions_in(part_vertices: np.ndarray, global_ids: np.ndarray) -> np.ndarray:
+    """Indices into a part's (sorted) vertex list of the given global vertex ids."""
+    return np.searchsorted(part_vertices, global_ids)
+
+
+def align_children(parts: dict, seg: Segmentation) -> dict:
+    """Place every child on its parent by rigid Procrustes on their shared band.
+
+    Parents are placed before their children (the root stays where it is), so a chain
+    of parts is placed along the tree.
+
+    Parameters
+    ----------
+    parts : dict
+        Part name -> ndarray ``(n_frames, n_part_vertices, 3)`` in ``seg.parts`` order.
+    seg : Segmentation
+
+    Returns
+    -------
+    dict
+        The same parts, children moved.
+    """
+    placed = {seg.root: parts[seg.root]}
+    for child in seg.names:
+        par = seg.parents[child]
+        if par is None:
+            continue
+        band = seg.bands[child]
+        src = parts[child][:, _positions_in(seg.parts[child], band)]
+        dst = placed[par][:, _positions_in(seg.parts[par], band)]
+        R, t = rigid_align(src, dst)
+        placed[child] = apply_rigid(parts[child], R, t)
+    return placed
+
+
+def raw_merge(parts: dict, seg: Segmentation) -> np.ndarray:
+    """One mesh from the parts, overlap vertices averaged (the paper's raw output).
+
+    Returns
+    -------
+    ndarray of shape (n_frames, n_vertices, 3)
+    """
+    n_frames = next(iter(parts.values())).shape[0]
+    out = np.zeros((n_frames, seg.n_vertices, 3))
+    count = np.zeros(seg.n_vertices)
+    for name in seg.names:
+        out[:, seg.parts[name]] += parts[name]
+        count[seg.parts[name]] += 1.0
+    return out / np.maximum(count, 1.0)[:, None]
+
+
+# --------------------------------------------------------------------------- Poisson operators
+def triangle_stiffness(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, int]:
+    """Per-triangle 3x3 cotangent stiffness ``K_t`` (``sum_t K_t`` = minus igl.cotmatrix).
+
+    Non-finite or huge cotangents (degenerate template triangles) are clipped; the number
+    clipped is returned so the caller can warn.
+    """
+    C = igl.cotmatrix_entries(np.ascontiguousarray(vertices, float),
+                              np.ascontiguousarray(faces, np.int64))  # edges [1,2],[2,0],[0,1]
+    bad = ~np.isfinite(C) | (np.abs(C) > 1e4)
+    C = np.clip(np.nan_to_num(C, nan=0.0), -1e4, 1e4)
+    K = np.zeros((len(faces), 3, 3))
+    for e, (i, j) in enumerate(((1, 2), (2, 0), (0, 1))):
+        K[:, i, j] = K[:, j, i] = -C[:, e]
+    K[:, [0, 1, 2], [0, 1, 2]] = -K.sum(axis=2)
+    return K, int(bad.any(axis=1).sum())
+
+
+def _corner_operator(K: np.ndarray, faces: np.ndarray, n_vertices: int) -> sp.csr_matrix:
+    """Sparse ``M`` (n_vertices x 3 n_faces) with ``M @ corners = sum_t scatter(K_t x_t)``."""
+    f = len(faces)
+    rows = np.repeat(faces, 3, axis=1).ravel()           # (f, i, j) -> vertex F[f, i]
+    cols = (3 * np.arange(f)[:, None, None] + np.arange(3)[None, None, :]).repeat(3, 1)
+    return sp.csr_matrix((K.ravel(), (rows, cols.ravel())), shape=(n_vertices, 3 * f))
+
+
+class _MergeSolver:
+    """Factorisation of the anchored Laplacian and the precomputed inverse columns."""
+
+    def __init__(self, L: sp.csr_matrix, anchor: int, candidates: np.ndarray):
+        n = L.shape[0]
+        keep = np.delete(np.arange(n), anchor)
+        K0 = L[keep][:, keep].tocsc()
+        self.lu = splu(K0, permc_spec="MMD_AT_PLUS_A",
+                       options={"SymmetricMode": True})
+        self.to_reduced = np.full(n, -1)
+        self.to_reduced[keep] = np.arange(n - 1)
+        self.candidates = self.to_reduced[candidates]
+        if len(candidates):
+            E = np.zeros((n - 1, len(candidates)))
+            E[self.candidates, np.arange(len(candidates))] = 1.0
+            self.Z = self.lu.solve(E)
+            self.Zq = np.ascontiguousarray(self.Z[self.candidates])
+        else:
+            self.Z = np.zeros((n - 1, 0))
+            self.Zq = np.zeros((0, 0))
+
+
+# --------------------------------------------------------------------------- the stitcher
+class PartStitcher:
+    """Merge per-part meshes into one seamless mesh of the template topology.
+
+    Parameters
+    ----------
+    align_children : bool, default=True
+        Rigidly align each child to its parent on their band first (the paper). Set to
+        False when the children already come placed relative to the root.
+    epsilon : float, default=1e-3
+        Added to every vertex cost of the seam search, in units of the band's mean
+        template edge length (breaks ties toward short loops; keeps costs positive).
+
+    Attributes
+    ----------
+    segmentation_ : Segmentation
+    bands_ : dict
+        Child name -> :class:`BandGraph`.
+    anchor_ : int
+        Root-core vertex whose value is eliminated from the factorised system.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklmotion.reconstruct.stitching import PartStitcher, _tube_example
+    >>> V, F, seg = _tube_example()
+    >>> st = PartStitcher().fit(V, seg)
+    >>> parts = {n: V[seg.parts[n]][None] for n in seg.names}
+    >>> out = st.stitch(parts)
+    >>> bool(np.allclose(out[0], V))
+    True
+    """
+
+    def __init__(self, align_children: bool = True, epsilon: float = 1e-3):
+        self.align_children = align_children
+        self.epsilon = epsilon
+
+    # ---------------------------------------------------------------- fit
+    def fit(self, reference_vertices: np.ndarray, segmentation: Segmentation) -> PartStitcher:
+        """Build every template-only structure and factorise the merge system once.
+
+        Parameters
+        ----------
+        reference_vertices : ndarray of shape (n_vertices, 3)
+            Template geometry for the cotangent weights (e.g. the mean training frame).
+        segmentation : Segmentation
+            Its bands must be cylinders (``ValueError`` naming the part otherwise).
+        """
+        seg = segmentation
+        if not isinstance(seg, Segmentation):
+            raise TypeError(f"segmentation must be a Segmentation; got {type(seg).__name__}")
+        V = np.asarray(reference_vertices, float)
+        if V.shape != (seg.n_vertices, 3) or not np.all(np.isfinite(V)):
+            raise ValueError(
+                f"reference_vertices must be finite with shape ({seg.n_vertices}, 3); got "
+                f"{V.shape}"
+            )
+        if not self.epsilon > 0:
+            raise ValueError(f"epsilon must be > 0; got {self.epsilon!r}")
+        faces = np.asarray(seg.faces, np.int64)
+        self.segmentation_ = seg
+        self.bands_ = {c: cut_open_band(seg, c, V) for c in seg.names if seg.parents[c]}
+        self._build_slots(seg, faces)
+        K, n_bad = triangle_stiffness(V, faces)
+        if n_bad:
+            warnings.warn(f"PartStitcher: {n_bad} degenerate template triangles; their "
+                          "cotangent weights were clipped", RuntimeWarning, stacklevel=2)
+        self.corner_operator_ = _corner_operator(K, faces, seg.n_vertices)
+        rows = np.repeat(faces, 3, axis=1).ravel()
+        cols = np.tile(faces, (1, 3)).ravel()
+        self.laplacian_ = sp.csr_matrix((K.ravel(), (rows, cols)),
+                                        shape=(seg.n_vertices,) * 2)
+        in_band = np.zeros(seg.n_vertices, bool)
+        for c in self.bands_:
+            in_band[seg.bands[c]] = True
+        core = np.setdiff1d(seg.parts[seg.root], np.flatnonzero(in_band))
+        self.anchor_ = int(core[0]) if len(core) else int(np.flatnonzero(~in_band)[0])
+        self.candidates_ = np.concatenate(
+            [bg.vertices[np.unique(bg.wedge_vertex)] for bg in self.bands_.values()]
+        ).astype(np.int64) if self.bands_ else np.zeros(0, np.int64)
+        self.candidate_pos_ = np.full(seg.n_vertices, -1)
+        self.candidate_pos_[self.candidates_] = np.arange(len(self.candidates_))
+        self.cost_scale_ = {c: self.epsilon * _mean_edge(V, bg) for c, bg in self.bands_.items()}
+        self._solver = None
+        self._get_solver()
+        return self
+
+    def _build_slots(self, seg: Segmentation, faces: np.ndarray) -> None:
+        """Where each face corner reads its position in the stacked part instances."""
+        offsets, start = {}, 0
+        for name in seg.names:
+            offsets[name] = start
+            start += len(seg.parts[name])
+        self.part_offsets_ = offsets
+        self.n_slots_ = start
+        owner = np.full(len(faces), -1)
+        names = seg.names
+        for i, name in enumerate(names):
+            owner[seg.part_faces[name]] = np.where(owner[seg.part_faces[name]] < 0, i,
+                                                   owner[seg.part_faces[name]])
+        band_of_face = {}
+        for c in self.bands_:
+            band_of_face[c] = seg.band_faces[c]
+            owner[seg.band_faces[c]] = names.index(seg.parents[c])
+        slots = np.empty(faces.shape, np.int64)
+        for i, name in enumerate(names):
+            fi = np.flatnonzero(owner == i)
+            slots[fi] = offsets[name] + np.searchsorted(seg.parts[name], faces[fi])
+        self.base_slots_ = slots.ravel()
+        self.band_corner_index_ = {}
+        self.band_child_slots_ = {}
+        for c, fi in band_of_face.items():
+            self.band_corner_index_[c] = (3 * fi[:, None] + np.arange(3)).ravel()
+            self.band_child_slots_[c] = (offsets[c] + np.searchsorted(seg.parts[c],
+                                                                      faces[fi])).ravel()
+        self.band_slots_ = {
+            c: (offsets[seg.parents[c]] + np.searchsorted(seg.parts[seg.parents[c]], bg.vertices),
+                offsets[c] + np.searchsorted(seg.parts[c], bg.vertices))
+            for c, bg in self.bands_.items()
+        }
+
+    def _get_solver(self) -> _MergeSolver:
+        if getattr(self, "_solver", None) is None:
+            self._solver = _MergeSolver(self.laplacian_, self.anchor_, self.candidates_)
+        return self._solver
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_solver"] = None  # SuperLU handle and the dense inverse columns: rebuilt lazily
+        return state
+
+    # ---------------------------------------------------------------- per frame
+    def _check_parts(self, parts: dict) -> dict:
+        if not hasattr(self, "segmentation_"):
+            raise RuntimeError("PartStitcher is not fitted; call fit first")
+        seg = self.segmentation_
+        missing = [n for n in seg.names if n not in parts]
+        if missing:
+            raise ValueError(f"parts: missing part(s) {missing}; expected {seg.names}")
+        out, n_frames = {}, None
+        for name in seg.names:
+            p = np.asarray(parts[name], float)
+            if p.ndim == 2:
+                p = p[None]
+            if p.ndim != 3 or p.shape[1:] != (len(seg.parts[name]), 3):
+                raise ValueError(
+                    f"parts[{name!r}] must have shape (n_frames, {len(seg.parts[name])}, 3); "
+                    f"got {np.shape(parts[name])}"
+                )
+            if n_frames is None:
+                n_frames = p.shape[0]
+            elif p.shape[0] != n_frames:
+                raise ValueError(f"parts[{name!r}] has {p.shape[0]} frames, others {n_frames}")
+            if not np.all(np.isfinite(p)):
+                raise ValueError(f"parts[{name!r}] contains NaN or infinite coordinates")
+            out[name] = p
+        return out
+
+    def place(self, parts: dict) -> dict:
+        """The parts with the children aligned to their parents (if ``align_children``)."""
+        parts = self._check_parts(parts)
+        return align_children(parts, self.segmentation_) if self.align_children else parts
+
+    def raw_merge(self, parts: dict) -> np.ndarray:
+        """Placed parts merged by averaging overlap vertices: ``(n_frames, n_vertices, 3)``."""
+        return raw_merge(self.place(parts), self.segmentation_)
+
+    def stitch(self, parts: dict, return_curves: bool = False):
+        """Seamless merge of the parts, frame by frame.
+
+        Parameters
+        ----------
+        parts : dict
+            Part name -> ``(n_frames, n_part_vertices, 3)`` (or one frame, 2-D).
+        return_curves : bool, default=False
+            Also return, per frame, child name -> seam loop (global vertex ids, ordered).
+
+        Returns
+        -------
+        vertices : ndarray of shape (n_frames, n_vertices, 3)
+        curves : list of dict, only if ``return_curves``
+        """
+        placed = self.place(parts)
+        seg = self.segmentation_
+        stacked = np.concatenate([placed[n] for n in seg.names], axis=1)
+        n_frames = stacked.shape[0]
+        solver = self._get_solver()
+        slots = np.broadcast_to(self.base_slots_, (n_frames, len(self.base_slots_))).copy()
+        seams = [[] for _ in range(n_frames)]   # per frame: (global ids, values)
+        curves = [{} for _ in range(n_frames)]
+        for c, bg in self.bands_.items():
+            p_slot, c_slot = self.band_slots_[c]
+            pp, cc = stacked[:, p_slot], stacked[:, c_slot]
+            costs = np.linalg.norm(pp - cc, axis=2) + self.cost_scale_[c]
+            for f in range(n_frames):
+                loop, _ = cheapest_closed_curve(bg, costs[f])
+                child_side = band_sides(bg, loop)
+                corner_child = np.repeat(child_side, 3)
+                idx = self.band_corner_index_[c]
+                slots[f, idx] = np.where(corner_child, self.band_child_slots_[c], slots[f, idx])
+                seams[f].append((bg.vertices[loop], 0.5 * (pp[f, loop] + cc[f, loop])))
+                curves[f][c] = bg.vertices[loop]
+        corners = np.take_along_axis(stacked, slots[:, :, None], axis=1)  # (n, 3F, 3)
+        rhs = self.corner_operator_ @ corners.transpose(1, 0, 2).reshape(corners.shape[1], -1)
+        rhs = np.delete(rhs, self.anchor_, axis=0)
+        y = solver.lu.solve(rhs).reshape(-1, n_frames, 3)
+        out = self._apply_seams(y, seams, solver, stacked, placed)
+        return (out, curves) if return_curves else out
+
+    def _apply_seams(self, y, seams, solver, stacked, placed) -> np.ndarray:
+        seg = self.segmentation_
+        n_frames = y.shape[1]
+        out = np.empty((n_frames, seg.n_vertices, 3))
+        if not self.bands_:
+            # No seam: only the translation is free; match the root's centroid.
+            x = np.insert(y, self.anchor_, 0.0, axis=0).transpose(1, 0, 2)
+            root = placed[seg.root]
+            shift = root.mean(axis=1) - x[:, seg.parts[seg.root]].mean(axis=1)
+            return x + shift[:, None]
+        lam = np.zeros((len(self.candidates_), n_frames, 3))
+        trans = np.zeros((n_frames, 3))
+        for f in range(n_frames):
+            ids = np.concatenate([s[0] for s in seams[f]])
+            vals = np.concatenate([s[1] for s in seams[f]])
+            q = self.candidate_pos_[ids]
+            k = len(q)
+            A = np.zeros((k + 1, k + 1))
+            A[:k, :k] = solver.Zq[np.ix_(q, q)]
+            A[:k, k] = A[k, :k] = -1.0
+            b = np.zeros((k + 1, 3))
+            b[:k] = y[solver.candidates[q], f] - vals
+            sol = scipy.linalg.solve(A, b, assume_a="sym", check_finite=False)
+            lam[q, f] = sol[:k]
+            trans[f] = sol[k]
+        x = y + trans[None] - (solver.Z @ lam.reshape(len(lam), -1)).reshape(y.shape)
+        out[:] = np.insert(x, self.anchor_, trans, axis=0).transpose(1, 0, 2)
+        return out
+
+
+def _mean_edge(V: np.ndarray, bg: BandGraph) -> float:
+    edges, _ = _undirected_edges(bg.local_faces)
+    p = V[bg.vertices]
+    return float(np.linalg.norm(p[edges[:, 0]] - p[edges[:, 1]], axis=1).mean())
+
+
+# --------------------------------------------------------------------------- example mesh
+def tube_mesh(n_around: int = 12, heights=None, radius: float = 0.3):
+    """A closed capsule-like tube along z: rings of ``n_around`` vertices plus two poles.
+
+    Returns ``(vertices, faces, rings)`` with ``rings[i]`` the ordered vertex loop of
+    ring ``i`` (bottom to top). Used by the examples and tests.
+    """
+    h = np.linspace(-1.0, 1.0, 15) if heights is None else np.asarray(heights, float)
+    n_r = len(h)
+    ang = 2 * np.pi * np.arange(n_around) / n_around
+    ring_v = np.stack([np.repeat(radius * np.ones(n_r), n_around) * np.tile(np.cos(ang), n_r),
+                       np.repeat(radius * np.ones(n_r), n_around) * np.tile(np.sin(ang), n_r),
+                       np.repeat(h, n_around)], axis=1)
+    bottom, top = n_r * n_around, n_r * n_around + 1
+    V = np.vstack([ring_v, [[0, 0, h[0] - radius]], [[0, 0, h[-1] + radius]]])
+    rings = [np.arange(i * n_around, (i + 1) * n_around) for i in range(n_r)]
+    F = []
+    for i in range(n_r - 1):
+        a, b = rings[i], rings[i + 1]
+        a1, b1 = np.roll(a, -1), np.roll(b, -1)
+        F.append(np.stack([a, a1, b1], 1))
+        F.append(np.stack([a, b1, b], 1))
+    F.append(np.stack([np.full(n_around, bottom), np.roll(rings[0], -1), rings[0]], 1))
+    F.append(np.stack([np.full(n_around, top), rings[-1], np.roll(rings[-1], -1)], 1))
+    return V, np.vstack(F).astype(np.int64), rings
+
+
+def _tube_example():
+    """A 3-part tube (root in the middle, one child at each end) for doctests."""
+    from sklmotion.segmentation import segment_from_curves
+
+    V, F, rings = tube_mesh()
+    seg = segment_from_curves(len(V), F, {"torso": None, "low": "torso", "high": "torso"},
+                              {"low": (rings[5], rings[2]), "high": (rings[9], rings[12])})
+    return V, F, seg
