@@ -1,0 +1,270 @@
+"""MeshReconstructor: predicted part meshes -> one placed mesh per frame (METHOD.md step 5).
+
+Stages, each switchable so the paper's "raw output" and every improvement can be compared:
+
+1. **Part correction** (``correction=True``, paper 6.1): each predicted part is corrected
+   against the subject's training meshes of that part
+   (:class:`sklmotion.reconstruct.correction.PartCorrector`, which measures neighbour
+   distances after rigid alignment and puts the corrected mesh back onto the
+   prediction, so the stage never changes where a part sits).
+2. **Stitching** (``stitching=True``, paper 6.2): children aligned to their parents on
+   the overlap bands, a seam curve per band, one Poisson merge for the whole body
+   (:class:`sklmotion.reconstruct.stitching.PartStitcher`). With ``stitching=False`` the
+   placed parts are merged by averaging the overlap vertices (the raw output).
+3. **Placement** (``placement=True``): the predicted rigid displacements integrated from
+   an initial placement (:meth:`sklmotion.rigid.RigidDisplacementEncoder.integrate`),
+   applied to the merged aligned mesh.
+
+Frames are independent until placement, so correction and stitching run on chunks of
+frames, in parallel with ``n_jobs`` (joblib).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from joblib import Parallel, delayed
+from sklearn.base import BaseEstimator
+from sklearn.utils.validation import check_is_fitted, validate_data
+
+from sklmotion.procrustes import apply_rigid
+from sklmotion.reconstruct.correction import PartCorrector
+from sklmotion.reconstruct.stitching import PartStitcher, raw_merge
+from sklmotion.segmentation import Segmentation
+from sklmotion.sequence import MeshSequence
+
+__all__ = ["MeshReconstructor"]
+
+
+def _progress(iterable, enabled, total: int, desc: str):
+    """Wrap in a tqdm bar if asked (``None``: only on a terminal); tqdm is optional."""
+    if enabled is False:
+        return iterable
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:  # pragma: no cover - tqdm is an optional dependency
+        return iterable
+    return tqdm(iterable, total=total, desc=desc, disable=None if enabled is None else False)
+
+
+class MeshReconstructor(BaseEstimator):
+    """Turn predicted body-part meshes into one clean, placed target mesh per frame.
+
+    Parameters
+    ----------
+    correction : bool, default=True
+        Example-based part correction (paper 6.1).
+    stitching : bool, default=True
+        Seamless Poisson stitching (paper 6.2); ``False`` averages the overlap vertices.
+    placement : bool, default=True
+        Apply the global rigid placement integrated from ``rigid`` displacements.
+    align_children : bool, default=True
+        Rigidly align each child part to its parent on their overlap band before
+        merging (the paper). ``False`` when the part model already returns the children
+        placed relative to the root (``BodyPartPCA(child_placement=True)``).
+    n_neighbors : int, default=3
+        Training meshes blended by the part correction.
+    epsilon : float, default=1e-3
+        Seam-search cost offset, in band mean edge lengths (see :class:`PartStitcher`).
+    chunk_size : int, default=64
+        Frames per work unit (one joblib task, one progress-bar step).
+    n_jobs : int or None, default=None
+        Parallel workers over chunks of frames (joblib; ``None`` = 1).
+    progress : bool or None, default=None
+        Progress bar over chunks (tqdm, optional dependency): ``None`` shows it only when
+        the output is a terminal and there is more than one chunk, ``False`` never.
+
+    Attributes
+    ----------
+    segmentation_ : Segmentation
+    faces_ : ndarray of shape (n_faces, 3)
+    n_vertices_ : int
+    n_features_in_ : int
+        ``3 * n_vertices_``.
+    correctors_ : dict
+        Part name -> fitted ``PartCorrector`` (empty when ``correction=False``).
+    stitcher_ : PartStitcher
+        Fitted on the mean training frame.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklmotion.reconstruct.stitching import _tube_example
+    >>> V, F, seg = _tube_example()
+    >>> rng = np.random.default_rng(0)
+    >>> X = V[None] * (1 + 0.05 * rng.normal(size=(6, 1, 1)))
+    >>> rec = MeshReconstructor(correction=False).fit(X, F, seg)
+    >>> parts = {n: X[:2, seg.parts[n]] for n in seg.names}
+    >>> out = rec.reconstruct(parts)
+    >>> out.shape, bool(np.allclose(out, X[:2]))
+    ((2, 182, 3), True)
+    """
+
+    def __init__(
+        self,
+        correction: bool = True,
+        stitching: bool = True,
+        placement: bool = True,
+        align_children: bool = True,
+        n_neighbors: int = 3,
+        epsilon: float = 1e-3,
+        chunk_size: int = 64,
+        n_jobs: int | None = None,
+        progress: bool | None = None,
+    ):
+        self.correction = correction
+        self.stitching = stitching
+        self.placement = placement
+        self.align_children = align_children
+        self.n_neighbors = n_neighbors
+        self.epsilon = epsilon
+        self.chunk_size = chunk_size
+        self.n_jobs = n_jobs
+        self.progress = progress
+
+    # ------------------------------------------------------------------ fit
+    def fit(self, X, faces, segmentation: Segmentation) -> MeshReconstructor:
+        """Learn from the target subject's aligned training frames.
+
+        Factorises every template-only system once (the stitching merge) and fits one
+        part corrector per part.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_frames, 3 * n_vertices) or (n_frames, n_vertices, 3)
+            Aligned training frames of the target subject (rigid placement removed).
+        faces : array-like of shape (n_faces, 3)
+            The subject's triangles (must equal ``segmentation.faces``).
+        segmentation : Segmentation
+            Parts with cylindrical overlap bands (``ValueError`` naming the part if not).
+
+        Returns
+        -------
+        self
+        """
+        self._check_params()
+        if not isinstance(segmentation, Segmentation):
+            raise TypeError(
+                f"segmentation must be a sklmotion Segmentation; got {type(segmentation).__name__}"
+            )
+        F = np.asarray(faces)
+        if F.ndim != 2 or F.shape[1] != 3 or not np.issubdtype(F.dtype, np.integer):
+            raise ValueError(f"faces must be an integer array (n_faces, 3); got shape {F.shape}")
+        if F.shape != segmentation.faces.shape or not np.array_equal(F, segmentation.faces):
+            raise ValueError("faces differ from segmentation.faces: give the subject's faces")
+        X = np.asarray(X, dtype=float) if np.ndim(X) == 3 else X
+        if np.ndim(X) == 3:
+            X = X.reshape(len(X), -1)
+        X = validate_data(self, X, dtype=np.float64, ensure_min_samples=1)
+        if X.shape[1] != 3 * segmentation.n_vertices:
+            raise ValueError(
+                f"X has {X.shape[1]} columns; the segmentation has {segmentation.n_vertices} "
+                f"vertices ({3 * segmentation.n_vertices} columns)"
+            )
+        frames = X.reshape(len(X), -1, 3)
+        self.segmentation_ = segmentation
+        self.faces_ = F.astype(np.int64)
+        self.n_vertices_ = segmentation.n_vertices
+        self.stitcher_ = PartStitcher(align_children=self.align_children,
+                                      epsilon=self.epsilon).fit(frames.mean(axis=0), segmentation)
+        self.correctors_ = {}
+        if self.correction:
+            if self.n_neighbors > len(frames):
+                raise ValueError(f"n_neighbors={self.n_neighbors} exceeds the {len(frames)} "
+                                 "training frames")
+            for name in segmentation.names:
+                idx, local_faces = segmentation.submesh(name)
+                self.correctors_[name] = PartCorrector(
+                    n_neighbors=self.n_neighbors, name=name).fit(frames[:, idx], local_faces)
+        return self
+
+    def _check_params(self) -> None:
+        for p in ("correction", "stitching", "placement", "align_children"):
+            if getattr(self, p) not in (True, False):
+                raise ValueError(f"{p} must be a bool; got {getattr(self, p)!r}")
+        if not (isinstance(self.n_neighbors, int | np.integer) and self.n_neighbors >= 1):
+            raise ValueError(f"n_neighbors must be an int >= 1; got {self.n_neighbors!r}")
+        if not (isinstance(self.chunk_size, int | np.integer) and self.chunk_size >= 1):
+            raise ValueError(f"chunk_size must be an int >= 1; got {self.chunk_size!r}")
+        if self.progress not in (None, True, False):
+            raise ValueError(f"progress must be None, True or False; got {self.progress!r}")
+
+    # ------------------------------------------------------------------ reconstruct
+    def reconstruct(
+        self,
+        parts: dict,
+        rigid=None,
+        initial_rotation=None,
+        initial_translation=None,
+        sequence_lengths=None,
+        as_sequence: bool = False,
+        fps: float = 25.0,
+    ):
+        """One mesh per frame from predicted part meshes (and rigid displacements).
+
+        Parameters
+        ----------
+        parts : dict
+            Part name -> array ``(n_frames, n_part_vertices, 3)`` in
+            ``segmentation.parts[name]`` order (``BodyPartPCA.inverse_transform_parts``).
+        rigid : array-like of shape (n_frames, 6), optional
+            Predicted rigid displacements ``(dT, rotation vector)``. Without it (or with
+            ``placement=False``) the meshes stay in the aligned frame.
+        initial_rotation, initial_translation : array-like, optional
+            Placement of the first frame of each sequence (``(3, 3)`` / ``(3,)`` or one per
+            sequence); default identity and zero.
+        sequence_lengths : array-like of int, optional
+            Lengths of stacked sequences (placement restarts at each).
+        as_sequence : bool, default=False
+            Return a :class:`~sklmotion.sequence.MeshSequence` with the template's faces.
+        fps : float, default=25.0
+            Frame rate of the returned sequence (``as_sequence=True``).
+
+        Returns
+        -------
+        ndarray of shape (n_frames, n_vertices, 3), or MeshSequence
+        """
+        check_is_fitted(self, "stitcher_")
+        parts = self.stitcher_._check_parts(parts)
+        n_frames = next(iter(parts.values())).shape[0]
+        starts = list(range(0, n_frames, self.chunk_size))
+        chunks = ({n: p[s:s + self.chunk_size] for n, p in parts.items()} for s in starts)
+        show = self.progress if self.progress is not None or len(starts) > 1 else False
+        chunks = _progress(chunks, show, len(starts), "reconstruct")
+        if self.n_jobs in (None, 1) or len(starts) == 1:
+            pieces = [self._reconstruct_chunk(c) for c in chunks]
+        else:
+            pieces = Parallel(n_jobs=self.n_jobs)(
+                delayed(self._reconstruct_chunk)(c) for c in chunks)
+        out = np.concatenate(pieces, axis=0)
+        if self.placement and rigid is not None:
+            out = self._place(out, rigid, initial_rotation, initial_translation,
+                              sequence_lengths)
+        if not np.all(np.isfinite(out)):
+            raise FloatingPointError("reconstruction produced non-finite vertices")
+        if as_sequence:
+            return MeshSequence(out, self.faces_, fps=fps)
+        return out
+
+    def _reconstruct_chunk(self, parts: dict) -> np.ndarray:
+        if self.correction:
+            parts = {n: self.correctors_[n].correct(p) for n, p in parts.items()}
+        if self.stitching:
+            return self.stitcher_.stitch(parts)
+        return raw_merge(self.stitcher_.place(parts), self.segmentation_)
+
+    def _place(self, out, rigid, initial_rotation, initial_translation, sequence_lengths):
+        from sklmotion.rigid import RigidDisplacementEncoder
+
+        D = np.asarray(rigid, dtype=float)
+        if D.shape != (len(out), 6):
+            raise ValueError(f"rigid must have shape (n_frames, 6) = ({len(out)}, 6); got "
+                             f"{D.shape}")
+        R, T = RigidDisplacementEncoder().integrate(D, sequence_lengths, initial_rotation,
+                                                   initial_translation)
+        return apply_rigid(out, R, T)
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.input_tags.three_d_array = True
+        tags.target_tags.required = False
+        return tags

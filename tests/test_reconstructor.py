@@ -1,0 +1,189 @@
+"""MeshReconstructor: identity with every stage, stages switching off, placement, pickling."""
+
+import dataclasses
+import pickle
+
+import joblib
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+from sklearn.base import clone
+
+from sklmotion.reconstruct.reconstructor import MeshReconstructor
+from sklmotion.reconstruct.stitching import tube_mesh
+from sklmotion.segmentation import mesh_edges, segment_from_curves
+from sklmotion.sequence import MeshSequence
+
+PARENTS = {"torso": None, "low": "torso", "high": "torso"}
+
+
+def bent(V, angle_low, angle_high):
+    out = V.copy()
+    for sign, angle in ((1, angle_high), (-1, angle_low)):
+        z = sign * V[:, 2]
+        w = np.clip((z - 0.2) / 0.6, 0, 1) * angle
+        pivot = np.array([0, 0, sign * 0.2])
+        R = Rotation.from_rotvec(np.outer(w, [1, 0, 0.3])).as_matrix()
+        sel = z > 0.2
+        out[sel] = np.einsum("nab,nb->na", R[sel], V[sel] - pivot) + pivot
+    return out
+
+
+@pytest.fixture(scope="module")
+def subject():
+    V, F, rings = tube_mesh(n_around=12, heights=np.linspace(-1, 1, 17))
+    seg = segment_from_curves(len(V), F, PARENTS,
+                              {"low": (rings[6], rings[2]), "high": (rings[10], rings[14])})
+    angles = np.linspace(-0.6, 0.6, 8)
+    X = np.stack([bent(V, a, -0.7 * a + 0.1) * (1 + 0.02 * np.sin(3 * a)) for a in angles])
+    return X, F, seg
+
+
+@pytest.fixture(scope="module")
+def fitted(subject):
+    X, F, seg = subject
+    return MeshReconstructor().fit(X, F, seg)
+
+
+def parts_of(X, seg):
+    return {n: X[:, seg.parts[n]] for n in seg.names}
+
+
+def placements(n, rng):
+    R = Rotation.from_rotvec(rng.normal(scale=0.4, size=(n, 3))).as_matrix()
+    T = np.cumsum(rng.normal(scale=0.1, size=(n, 3)), axis=0)
+    return R, T
+
+
+def displacements(R, T):
+    """Rigid displacements computed directly from METHOD.md step 1 (first frame zero)."""
+    D = np.zeros((len(R), 6))
+    dR = np.einsum("fba,fbc->fac", R[:-1], R[1:])
+    D[1:, 3:] = Rotation.from_matrix(dR).as_rotvec()
+    D[1:, :3] = np.einsum("fba,fb->fa", R[:-1], T[1:] - T[:-1])
+    return D
+
+
+def diag(X):
+    return np.linalg.norm(X.max(axis=(0, 1)) - X.min(axis=(0, 1)))
+
+
+def test_identity_with_every_stage(subject, fitted):
+    X, _, seg = subject
+    rng = np.random.default_rng(0)
+    R, T = placements(len(X), rng)
+    # Parts given each in a different rigid placement: stitching must put them back.
+    parts = parts_of(X, seg)
+    Rc = Rotation.from_rotvec([0.3, 0.1, -0.2]).as_matrix()
+    parts["low"] = parts["low"] @ Rc.T + 0.5
+    out = fitted.reconstruct(parts, rigid=displacements(R, T), initial_rotation=R[0],
+                             initial_translation=T[0])
+    expected = np.einsum("fvb,fab->fva", X, R) + T[:, None]
+    assert np.abs(out - expected).max() < 1e-6 * diag(X)
+
+
+def test_stages_switch_off(subject, fitted):
+    X, F, seg = subject
+    rng = np.random.default_rng(1)
+    # Shrunk by 3%, with noise drawn independently per part (overlaps disagree).
+    parts = {n: p + 0.003 * rng.normal(size=p.shape)
+             for n, p in parts_of(X[:3] * 0.97, seg).items()}
+    raw = clone(fitted).set_params(correction=False, stitching=False).fit(X, F, seg)
+    out_raw = raw.reconstruct(parts)
+    # Raw output = the overlap vertices averaged (children aligned on their bands).
+    placed = raw.stitcher_.place(parts)
+    manual = np.zeros_like(out_raw)
+    count = np.zeros(out_raw.shape[1])
+    for n in seg.names:
+        manual[:, seg.parts[n]] += placed[n]
+        count[seg.parts[n]] += 1
+    assert np.allclose(out_raw, manual / count[:, None])
+    stitched = clone(fitted).set_params(correction=False).fit(X, F, seg).reconstruct(parts)
+    full = fitted.reconstruct(parts)
+    assert not np.allclose(stitched, out_raw) and not np.allclose(full, stitched)
+
+    # Correction undoes the 3% shrinkage: edge lengths closer to the true ones.
+    def edge_error(Y):
+        e, _ = mesh_edges(F)
+        lt = np.linalg.norm(X[:3, e[:, 0]] - X[:3, e[:, 1]], axis=2)
+        ly = np.linalg.norm(Y[:, e[:, 0]] - Y[:, e[:, 1]], axis=2)
+        return np.abs(ly - lt).mean()
+
+    assert edge_error(full) < 0.5 * edge_error(out_raw)
+    # placement=False ignores the rigid displacements.
+    R, T = placements(3, rng)
+    off = clone(fitted).set_params(placement=False).fit(X, F, seg)
+    assert np.allclose(off.reconstruct(parts, rigid=displacements(R, T)), full)
+
+
+def test_placement_round_trip_with_sequences(subject):
+    X, F, seg = subject
+    rng = np.random.default_rng(2)
+    rec = MeshReconstructor(correction=False, stitching=False).fit(X, F, seg)
+    R, T = placements(len(X), rng)
+    lengths = [5, 3]
+    # Second sequence restarts: its first displacement is not used, its placement given.
+    D = np.vstack([displacements(R[:5], T[:5]), displacements(R[5:], T[5:])])
+    out = rec.reconstruct(parts_of(X, seg), rigid=D, sequence_lengths=lengths,
+                          initial_rotation=np.stack([R[0], R[5]]),
+                          initial_translation=np.stack([T[0], T[5]]))
+    expected = np.einsum("fvb,fab->fva", X, R) + T[:, None]
+    assert np.allclose(out, expected, atol=1e-10)
+
+
+def test_pickle_joblib_clone_and_parallel(subject, fitted, tmp_path):
+    X, F, seg = subject
+    parts = parts_of(X * 0.98, seg)
+    ref = fitted.reconstruct(parts)
+    again = pickle.loads(pickle.dumps(fitted))
+    assert again.stitcher_.__dict__["_solver"] is None
+    assert np.allclose(again.reconstruct(parts), ref, atol=1e-12)
+    joblib.dump(fitted, tmp_path / "rec.joblib")
+    assert np.allclose(joblib.load(tmp_path / "rec.joblib").reconstruct(parts), ref, atol=1e-12)
+    par = clone(fitted).set_params(n_jobs=2, chunk_size=3, progress=False).fit(X, F, seg)
+    assert np.allclose(par.reconstruct(parts), ref, atol=1e-10)
+    assert clone(fitted).get_params() == fitted.get_params()
+
+
+def test_as_sequence_and_flat_input(subject):
+    X, F, seg = subject
+    rec = MeshReconstructor(correction=False).fit(X.reshape(len(X), -1), F, seg)
+    seq = rec.reconstruct(parts_of(X[:2], seg), as_sequence=True, fps=50)
+    assert isinstance(seq, MeshSequence) and seq.fps == 50
+    assert np.array_equal(seq.faces, F) and np.allclose(seq.vertices, X[:2])
+
+
+def test_non_cylinder_band_refused_at_fit(subject):
+    X, F, seg = subject
+    band_faces = dict(seg.band_faces)
+    band_faces["low"] = band_faces["low"][2:]
+    broken = dataclasses.replace(seg, band_faces=band_faces)
+    with pytest.raises(ValueError, match="band of part 'low' is not a cylinder"):
+        MeshReconstructor(correction=False).fit(X, F, broken)
+
+
+def test_bad_inputs_raise_clear_errors(subject, fitted):
+    X, F, seg = subject
+    with pytest.raises(ValueError, match="columns"):
+        MeshReconstructor().fit(X[:, :-1], F, seg)
+    with pytest.raises(ValueError, match="faces differ"):
+        MeshReconstructor().fit(X, F[::-1], seg)
+    with pytest.raises(TypeError, match="Segmentation"):
+        MeshReconstructor().fit(X, F, {"torso": None})
+    with pytest.raises(ValueError, match="n_neighbors"):
+        MeshReconstructor(n_neighbors=20).fit(X, F, seg)
+    with pytest.raises(ValueError, match="stitching must be a bool"):
+        MeshReconstructor(stitching="yes").fit(X, F, seg)
+    with pytest.raises(ValueError, match=r"rigid must have shape .*\(2, 6\)"):
+        fitted.reconstruct(parts_of(X[:2], seg), rigid=np.zeros((3, 6)))
+    with pytest.raises(ValueError, match="missing part"):
+        fitted.reconstruct({"torso": X[:2, seg.parts["torso"]]})
+
+
+def test_degenerate_prediction_stays_finite(subject, fitted):
+    X, _, seg = subject
+    parts = parts_of(X[:1].copy(), seg)
+    parts["high"][0, :30] = parts["high"][0, 0]  # collapse 30 vertices onto one point
+    with pytest.warns(UserWarning, match="degenerate"):
+        out = fitted.reconstruct(parts)
+    assert np.all(np.isfinite(out))
