@@ -4,8 +4,10 @@ import igl
 import numpy as np
 import pytest
 import trimesh
+from scipy.spatial.transform import Rotation
 
 from sklmotion.datasets.body import PART_PARENTS, make_subject, make_subject_pair
+from sklmotion.datasets.skeleton import forward_kinematics, linear_blend_skinning
 from sklmotion.segmentation import mesh_edges
 
 LIMBS = [name for name, parent in PART_PARENTS.items() if parent is not None]
@@ -195,6 +197,64 @@ def test_skinning_weights_are_a_partition_of_unity(subject):
     sk = subject.skeleton
     for end in ("head_top", "l_hand", "r_hand", "l_toe", "r_toe"):
         assert w[:, sk.index(end)].max() == 0
+
+
+def _pose(sk, **angles):
+    R = np.tile(np.eye(3), (sk.n_joints, 1, 1))
+    for name, rotvec in angles.items():
+        R[sk.index(name)] = Rotation.from_rotvec(np.radians(rotvec)).as_matrix()
+    return R
+
+
+def _edge_ratios(subject, R):
+    sk = subject.skeleton
+    A, t = forward_kinematics(sk, R, np.zeros((len(R), 3)))
+    posed = linear_blend_skinning(subject.vertices, subject.skinning_weights, A, t)
+    edges, _ = mesh_edges(subject.faces)
+    rest = np.linalg.norm(np.diff(subject.vertices[edges], axis=1)[:, 0], axis=1)
+    return np.linalg.norm(np.diff(posed[:, edges], axis=2)[:, :, 0], axis=2) / rest
+
+
+def test_skinning_keeps_edge_lengths_in_everyday_poses(subject):
+    """Walk / jog / swing poses: knees up to 100 deg, elbows 90, hips +60/-30, arms +-60."""
+    sk = subject.skeleton
+    R = np.stack([
+        _pose(sk, l_hip=[30, 0, 0], r_hip=[-30, 0, 0], l_knee=[-60, 0, 0],
+              l_shoulder=[-30, 0, 0], r_shoulder=[30, 0, 0], l_elbow=[30, 0, 0]),
+        _pose(sk, l_hip=[60, 0, 0], r_hip=[-20, 0, 0], l_knee=[-100, 0, 0],
+              r_knee=[-40, 0, 0], l_elbow=[90, 0, 0], r_elbow=[90, 0, 0],
+              l_shoulder=[40, 0, 0], r_shoulder=[-40, 0, 0], spine=[10, 0, 10]),
+        _pose(sk, l_hip=[60, 0, 0], r_hip=[-30, 0, 0], chest=[0, 0, 25], neck=[20, 0, 0]),
+        _pose(sk, l_hip=[0, 30, 0], r_hip=[0, -30, 0], l_shoulder=[0, 60, 0],
+              r_shoulder=[0, -60, 0], l_clavicle=[0, 10, 0]),
+    ])
+    ratio = _edge_ratios(subject, R)
+    print(f"everyday poses: edge length ratio {ratio.min():.2f}..{ratio.max():.2f}")
+    assert ratio.min() > 0.35 and ratio.max() < 2.0, (ratio.min(), ratio.max())
+
+
+def test_skinning_does_not_collapse_in_a_deep_squat(subject):
+    """Hips flexed 100 deg, knees 120 deg: the inside of the bends folds, within a bound.
+
+    Linear blend skinning cannot keep the inside of a 120 degree bend above about a
+    quarter of its rest length even on an ideal cylinder with a wide linear blend.
+    """
+    sk = subject.skeleton
+    R = _pose(sk, l_hip=[100, 0, 0], r_hip=[100, 0, 0], l_knee=[-120, 0, 0],
+              r_knee=[-120, 0, 0], spine=[20, 0, 0], chest=[10, 0, 0],
+              l_elbow=[110, 0, 0], r_elbow=[110, 0, 0])[None]
+    ratio = _edge_ratios(subject, R)
+    print(f"deep squat: edge length ratio {ratio.min():.2f}..{ratio.max():.2f}")
+    assert ratio.min() > 0.05 and ratio.max() < 2.5, (ratio.min(), ratio.max())
+
+
+def test_skinning_weights_are_smooth(subject):
+    """No weight changes faster than 20 per metre (a hard assignment would be ~40-50)."""
+    edges, _ = mesh_edges(subject.faces)
+    w = subject.skinning_weights
+    length = np.linalg.norm(np.diff(subject.vertices[edges], axis=1)[:, 0], axis=1)
+    slope = np.abs(w[edges[:, 0]] - w[edges[:, 1]]).max(axis=1) / length
+    assert slope.max() < 20.0, slope.max()
 
 
 # -- determinism and arguments ----------------------------------------------------------------

@@ -126,10 +126,16 @@ class BodyModel:
         return body
 
     def group_field(self, name: str, points: np.ndarray) -> np.ndarray:
-        """Field of one group alone at points of shape (n, 3)."""
+        """Field of one group alone at points of shape (n, 3).
+
+        As on the grid, a primitive is only evaluated in its padded bounding box.
+        """
+        pad = 2.0 * self.max_blend()
         acc = np.full(len(points), _FAR)
         for prim, k in self.groups[name]:
-            acc = smooth_min(acc, prim.distance(points), k)
+            lo, hi = prim.bounds()
+            near = np.flatnonzero(np.all((points > lo - pad) & (points < hi + pad), axis=1))
+            acc[near] = smooth_min(acc[near], prim.distance(points[near]), k)
         return acc
 
     def evaluate(self, points: np.ndarray) -> np.ndarray:
@@ -137,14 +143,16 @@ class BodyModel:
         points = np.asarray(points, dtype=float)
         return self._compose({name: self.group_field(name, points) for name in self.groups})
 
-    def gradient(self, points: np.ndarray, eps: float = 1e-4) -> np.ndarray:
-        """Central-difference gradient of :meth:`evaluate`."""
+    def value_and_gradient(self, points: np.ndarray, eps: float = 1e-5
+                           ) -> tuple[np.ndarray, np.ndarray]:
+        """Field and its forward-difference gradient."""
+        value = self.evaluate(points)
         g = np.empty_like(points)
         for i in range(3):
             d = np.zeros(3)
             d[i] = eps
-            g[:, i] = (self.evaluate(points + d) - self.evaluate(points - d)) / (2 * eps)
-        return g
+            g[:, i] = (self.evaluate(points + d) - value) / eps
+        return value, g
 
     def evaluate_grid(self, origin: np.ndarray, h: float, shape: tuple[int, int, int]
                       ) -> np.ndarray:
@@ -231,15 +239,14 @@ def relax(v: np.ndarray, f: np.ndarray, model: BodyModel, iterations: int = 8,
         normals = igl.per_vertex_normals(v, f)
         delta = adj @ v / deg[:, None] - v
         delta -= np.sum(delta * normals, axis=1, keepdims=True) * normals
-        v = project(v + step * delta, model)
-    return v
+        v = project(v + step * delta, model, steps=1)
+    return project(v, model, steps=2)
 
 
 def project(v: np.ndarray, model: BodyModel, steps: int = 3) -> np.ndarray:
     """Newton steps ``x -= f grad f / |grad f|^2`` onto the zero level set."""
     for _ in range(steps):
-        val = model.evaluate(v)
-        g = model.gradient(v)
+        val, g = model.value_and_gradient(v)
         g2 = np.maximum(np.sum(g * g, axis=1), 1e-12)
         v = v - (val / g2)[:, None] * g
     return v

@@ -74,8 +74,8 @@ _LIMBS = {
 
 MIN_VERTICES = 800
 _RADIUS_NOISE = 0.03  # relative standard deviation of the per-primitive radius jitter
-_SKIN_SPREAD = 6e-4  # heat-diffusion time (m^2) smoothing the skinning weights
-_SKIN_TEMPERATURE = 0.01  # m, softness of the initial nearest-primitive weights
+_SKIN_SPREAD = 8e-4  # heat-diffusion time (m^2) smoothing the skinning weights
+_SKIN_TEMPERATURE = 0.02  # m, softness of the initial nearest-primitive weights
 _BAND_WIDTH = 0.065  # m, distance between the two loops of a joint, along the bone
 
 
@@ -150,22 +150,107 @@ def _grid_spacing(n_vertices: int, height: float) -> float:
     return float(min(h, 0.011) * height / 1.75)
 
 
-def skinning_weights(vertices: np.ndarray, faces: np.ndarray, model: BodyModel,
-                     n_joints: int) -> np.ndarray:
-    """Smooth LBS weights: soft nearest-primitive weights diffused over the surface.
+# Skinning chains: (parent joint, [(joint, node it starts at, centre offset, half-width)],
+# end node). Joint ``i`` takes over from joint ``i-1`` along a linear ramp of the given
+# half-width (metres for a 1.75 m body) centred ``offset`` past its node; linear ramps keep
+# linear blend skinning from folding more than needed in a bend (see skinning_weights).
+_CHAINS = {
+    "torso": ("pelvis", [("spine", "spine", 0.0, 0.08), ("chest", "chest", 0.0, 0.08),
+                         ("neck", "neck", 0.03, 0.035), ("head", "head", 0.0, 0.035)],
+              "head_top"),
+}
+for _s in "lr":
+    _CHAINS[f"{_s}_arm"] = ("chest", [
+        (f"{_s}_clavicle", f"{_s}_clavicle", 0.05, 0.04),
+        (f"{_s}_shoulder", f"{_s}_shoulder", 0.03, 0.12),
+        (f"{_s}_elbow", f"{_s}_elbow", 0.0, 0.10),
+        (f"{_s}_wrist", f"{_s}_wrist", 0.0, 0.04)], f"{_s}_hand")
+    _CHAINS[f"{_s}_leg"] = ("pelvis", [
+        (f"{_s}_hip", f"{_s}_hip", 0.10, 0.12),
+        (f"{_s}_knee", f"{_s}_knee", 0.0, 0.12),
+        (f"{_s}_ankle", f"{_s}_ankle", 0.0, 0.05)], f"{_s}_toe")
 
-    Each primitive's joint gets ``exp(-(d - d_min) / T)`` (``d`` the signed distance to
-    the primitive), then the weights are smoothed by one implicit heat step
-    ``(M - t L) W = M W0`` (cotangent Laplacian ``L``, lumped mass ``M``), which spreads
-    them across each joint over a few centimetres; rows are renormalised to sum to one.
+
+def _chain_of_joint(skeleton: Skeleton) -> dict[int, str]:
+    """Joint index -> the chain whose primitives it drives (its region of the body)."""
+    out = {skeleton.index("pelvis"): "torso"}
+    for chain, (_, links, _) in _CHAINS.items():
+        for joint, *_ in links:
+            out[skeleton.index(joint)] = chain
+    return out
+
+
+def _polyline_parameter(points: np.ndarray, nodes: np.ndarray, softness: float
+                        ) -> np.ndarray:
+    """Arc length of each point's nearest point on a polyline, ends extended to infinity.
+
+    At a bend the nearest segment switches abruptly on the concave side; a softmin over
+    the segments' distances (width ``softness``) keeps the parameter continuous there.
     """
-    prims = model.primitives
-    d = np.stack([p.distance(vertices) for p in prims], axis=1)
-    soft = np.exp(-(d - d.min(axis=1, keepdims=True)) / _SKIN_TEMPERATURE)
-    joint_of = np.array([p.joint for p in prims])
-    w0 = np.zeros((len(vertices), n_joints))
-    np.add.at(w0.T, joint_of, soft.T)
-    w0 /= w0.sum(axis=1, keepdims=True)
+    seg = np.diff(nodes, axis=0)
+    length = np.linalg.norm(seg, axis=1)
+    start = np.r_[0.0, np.cumsum(length)[:-1]]
+    dist = np.empty((len(points), len(seg)))
+    param = np.empty((len(points), len(seg)))
+    for i in range(len(seg)):
+        t = (points - nodes[i]) @ seg[i] / length[i] ** 2
+        t = np.clip(t, -np.inf if i == 0 else 0.0, np.inf if i == len(seg) - 1 else 1.0)
+        dist[:, i] = np.linalg.norm(points - (nodes[i] + t[:, None] * seg[i]), axis=1)
+        param[:, i] = start[i] + t * length[i]
+    soft = np.exp(-(dist - dist.min(axis=1, keepdims=True)) / softness)
+    return np.sum(soft * param, axis=1) / soft.sum(axis=1)
+
+
+def _chain_weights(points: np.ndarray, skeleton: Skeleton, chain: str) -> np.ndarray:
+    """Weights (n_points, n_joints) of one chain: linear ramps along its polyline."""
+    parent, links, end = _CHAINS[chain]
+    scale = skeleton.proportions["height"] / 1.75
+    pos = skeleton.rest_positions
+    nodes = np.array([pos[skeleton.index(node)] for _, node, *_ in links]
+                     + [pos[skeleton.index(end)]])
+    if chain == "torso":
+        nodes = np.vstack([pos[skeleton.index(parent)], nodes])
+    u = _polyline_parameter(points, nodes, _SKIN_TEMPERATURE * scale)
+    arc = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(nodes, axis=0), axis=1))]
+    first = 1 if chain == "torso" else 0
+    w = np.zeros((len(points), skeleton.n_joints))
+    previous = np.ones(len(points))  # S_{i-1}: share of joints from i-1 on
+    joints = [parent] + [joint for joint, *_ in links]
+    for i, (_, _, offset, half) in enumerate(links):
+        centre = arc[first + i] + offset * scale
+        step = np.clip((u - centre) / (2 * half * scale) + 0.5, 0.0, 1.0)
+        step = np.minimum(step, previous)
+        w[:, skeleton.index(joints[i])] += previous - step
+        previous = step
+    w[:, skeleton.index(joints[-1])] += previous
+    return w
+
+
+def skinning_weights(vertices: np.ndarray, faces: np.ndarray, model: BodyModel,
+                     skeleton: Skeleton) -> np.ndarray:
+    """Smooth LBS weights: ramps along each body chain, blended by soft chain membership.
+
+    Every vertex belongs softly to the chains (torso; each arm from the clavicle; each leg
+    from the hip) whose primitives are nearest (``exp(-(d - d_min) / T)`` over the signed
+    distances ``d``). Along a chain, the weight passes from one joint to the next by a
+    linear ramp centred on the joint: wide at knees and elbows (about 2.5 limb radii each
+    side, which is what keeps linear blend skinning from folding the inside of a strong
+    bend), narrow at wrists, ankles and the neck, so hands, feet and the head stay rigid.
+    One implicit heat step ``(M - t L) W = M W0`` (cotangent Laplacian, Voronoi mass)
+    removes the kinks; rows are renormalised to sum to one.
+    """
+    chain_of = _chain_of_joint(skeleton)
+    chains = list(_CHAINS)
+    d = np.stack([p.distance(vertices) for p in model.primitives], axis=1)
+    prim_chain = np.array([chains.index(chain_of[p.joint]) for p in model.primitives])
+    dist = np.full((len(vertices), len(chains)), np.inf)
+    for c in range(len(chains)):
+        dist[:, c] = d[:, prim_chain == c].min(axis=1)
+    member = np.exp(-(dist - dist.min(axis=1, keepdims=True)) / _SKIN_TEMPERATURE)
+    member /= member.sum(axis=1, keepdims=True)
+    w0 = np.zeros((len(vertices), skeleton.n_joints))
+    for c, chain in enumerate(chains):
+        w0 += member[:, c, None] * _chain_weights(vertices, skeleton, chain)
     lap = igl.cotmatrix(vertices, faces)
     mass = igl.massmatrix(vertices, faces, igl.MASSMATRIX_TYPE_VORONOI)
     w = spsolve((mass - _SKIN_SPREAD * lap).tocsc(), mass @ w0)
@@ -374,7 +459,7 @@ def make_subject(
     h = _grid_spacing(int(n_vertices), skeleton.proportions["height"])
     vertices, faces = mesh_body(model, int(n_vertices), h, offset)
     _check_limbs_apart(vertices, model, h)
-    weights = skinning_weights(vertices, faces, model, skeleton.n_joints)
+    weights = skinning_weights(vertices, faces, model, skeleton)
     curves = limb_loops(vertices, faces, model, skeleton)
     segmentation = segment_from_curves(len(vertices), faces, PART_PARENTS, curves)
     return Subject(name, vertices, faces, skeleton, weights, segmentation)
