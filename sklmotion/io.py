@@ -47,8 +47,8 @@ import numpy as np
 
 from sklmotion.sequence import MeshSequence
 
-__all__ = ["load_sequence", "save_sequence", "SequenceFormatError", "MESH_SUFFIXES",
-           "SIDECAR_NAME"]
+__all__ = ["load_sequence", "save_sequence", "read_mesh", "natural_sort_key",
+           "SequenceFormatError", "MESH_SUFFIXES", "SIDECAR_NAME"]
 
 #: Per-frame mesh file suffixes a sequence folder may hold.
 MESH_SUFFIXES = (".obj", ".ply", ".off")

@@ -23,7 +23,8 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 
 from sklmotion.procrustes import generalized_procrustes, rigid_align
 
-__all__ = ["RigidDisplacementEncoder", "check_sequence_lengths", "sequence_starts"]
+__all__ = ["RigidDisplacementEncoder", "rigid_displacements", "integrate_displacements",
+           "check_sequence_lengths", "sequence_starts"]
 
 N_RIGID = 6
 RIGID_FEATURE_NAMES = ("dtx", "dty", "dtz", "h1", "h2", "h3")
@@ -81,10 +82,102 @@ def sequence_starts(lengths: np.ndarray) -> np.ndarray:
     return np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
 
 
-def _is_first_frame(lengths: np.ndarray, n_rows: int) -> np.ndarray:
-    first = np.zeros(n_rows, dtype=bool)
-    first[sequence_starts(lengths)] = True
-    return first
+def rigid_displacements(R, T, sequence_lengths=None) -> np.ndarray:
+    """Frame-to-frame displacements ``(dT, h)`` from absolute placements ``(R_i, T_i)``.
+
+    ``dR_i = R_{i-1}^T R_i``, ``dT_i = R_{i-1}^T (T_i - T_{i-1})``, ``h_i`` the rotation
+    vector of ``dR_i``; zero for the first frame of each sequence.
+
+    Parameters
+    ----------
+    R : array-like of shape (n_frames, 3, 3)
+    T : array-like of shape (n_frames, 3)
+    sequence_lengths : array-like of int, optional
+        ``None`` means one sequence.
+
+    Returns
+    -------
+    ndarray of shape (n_frames, 6)
+        ``(dtx, dty, dtz, h1, h2, h3)`` per frame.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from scipy.spatial.transform import Rotation
+    >>> R = Rotation.from_rotvec([[0, 0, 0], [0, 0, 0.5]]).as_matrix()
+    >>> rigid_displacements(R, np.array([[0, 0, 0], [1.0, 0, 0]])).round(3) + 0.0
+    array([[0. , 0. , 0. , 0. , 0. , 0. ],
+           [1. , 0. , 0. , 0. , 0. , 0.5]])
+    """
+    R = np.asarray(R, dtype=np.float64)
+    T = np.asarray(T, dtype=np.float64)
+    if R.ndim != 3 or R.shape[1:] != (3, 3) or T.shape != (len(R), 3):
+        raise ValueError(
+            f"R must have shape (n_frames, 3, 3) and T (n_frames, 3); got {R.shape} and "
+            f"{T.shape}")
+    lengths = check_sequence_lengths(sequence_lengths, len(R))
+    R_prev = np.concatenate([R[:1], R[:-1]])
+    T_prev = np.concatenate([T[:1], T[:-1]])
+    dR = np.matmul(R_prev.transpose(0, 2, 1), R)  # R_{i-1}^T R_i
+    dT = np.einsum("fba,fb->fa", R_prev, T - T_prev)  # R_{i-1}^T (T_i - T_{i-1})
+    out = np.hstack([dT, Rotation.from_matrix(dR).as_rotvec()])
+    out[sequence_starts(lengths)] = 0.0
+    return out
+
+
+def integrate_displacements(
+    displacements, sequence_lengths=None, initial_rotation=None, initial_translation=None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Absolute placements integrated from displacements ``(n_frames, 6)``.
+
+    ``R_i = R_{i-1} dR_i`` and ``T_i = T_{i-1} + R_{i-1} dT_i``; the first frame of each
+    sequence is placed at the initial placement (its own displacement, zero when encoded
+    by :func:`rigid_displacements`, is not used). Inverse of :func:`rigid_displacements`.
+
+    Parameters
+    ----------
+    displacements : array-like of shape (n_frames, 6)
+        ``(dtx, dty, dtz, h1, h2, h3)`` rows.
+    sequence_lengths : array-like of int, optional
+        ``None`` means one sequence.
+    initial_rotation : array-like of shape (3, 3) or (n_sequences, 3, 3), optional
+        Rotation of each sequence's first frame. Default: identity.
+    initial_translation : array-like of shape (3,) or (n_sequences, 3), optional
+        Translation of each sequence's first frame. Default: zero.
+
+    Returns
+    -------
+    R : ndarray of shape (n_frames, 3, 3)
+    T : ndarray of shape (n_frames, 3)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> D = np.array([[0, 0, 0, 0, 0, 0], [1.0, 0, 0, 0, 0, np.pi / 2], [1.0, 0, 0, 0, 0, 0]])
+    >>> R, T = integrate_displacements(D)  # one step along x, turn left, one step ahead
+    >>> np.round(T, 6) + 0.0
+    array([[0., 0., 0.],
+           [1., 0., 0.],
+           [1., 1., 0.]])
+    """
+    D = np.asarray(displacements, dtype=np.float64)
+    if D.ndim != 2 or D.shape[1] != N_RIGID:
+        raise ValueError(f"displacements must have shape (n_frames, 6); got {D.shape}")
+    if not np.all(np.isfinite(D)):
+        row = int(np.argmax(~np.isfinite(D).all(axis=1)))
+        raise ValueError(f"displacements contain NaN or inf (row {row})")
+    lengths = check_sequence_lengths(sequence_lengths, len(D))
+    R0, T0 = _initial_placement(initial_rotation, initial_translation, len(lengths))
+    dR = Rotation.from_rotvec(D[:, 3:]).as_matrix()
+    dT = D[:, :3]
+    R = np.empty((len(D), 3, 3))
+    T = np.empty((len(D), 3))
+    for s, (start, n) in enumerate(zip(sequence_starts(lengths), lengths, strict=True)):
+        R[start], T[start] = R0[s], T0[s]
+        for i in range(start + 1, start + n):
+            R[i] = R[i - 1] @ dR[i]
+            T[i] = T[i - 1] + R[i - 1] @ dT[i]
+    return R, T
 
 
 class RigidDisplacementEncoder(TransformerMixin, BaseEstimator):
@@ -291,20 +384,9 @@ class RigidDisplacementEncoder(TransformerMixin, BaseEstimator):
         R, T = self._placements(frames)
         aligned = np.matmul(frames - T[:, None, :], R)  # R^T (x - T) per vertex
         Z = np.empty((len(frames), N_RIGID + frames[0].size))
-        Z[:, :N_RIGID] = self._displacements(R, T, _is_first_frame(lengths, len(frames)))
+        Z[:, :N_RIGID] = rigid_displacements(R, T, lengths)
         Z[:, N_RIGID:] = aligned.reshape(len(frames), -1)
         return Z
-
-    @staticmethod
-    def _displacements(R: np.ndarray, T: np.ndarray, first: np.ndarray) -> np.ndarray:
-        """``(dT, h)`` per frame from absolute placements; zero where ``first``."""
-        R_prev = np.concatenate([R[:1], R[:-1]])
-        T_prev = np.concatenate([T[:1], T[:-1]])
-        dR = np.einsum("fba,fbc->fac", R_prev, R)  # R_{i-1}^T R_i
-        dT = np.einsum("fba,fb->fa", R_prev, T - T_prev)  # R_{i-1}^T (T_i - T_{i-1})
-        out = np.hstack([dT, Rotation.from_matrix(dR).as_rotvec()])
-        out[first] = 0.0
-        return out
 
     def fit_transform(self, X, y=None, sequence_lengths=None) -> np.ndarray:
         """Fit the reference on ``X`` and encode ``X`` (passing ``sequence_lengths`` to both).
@@ -321,45 +403,10 @@ class RigidDisplacementEncoder(TransformerMixin, BaseEstimator):
         self, displacements, sequence_lengths=None, initial_rotation=None,
         initial_translation=None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Absolute placements integrated from displacements ``(n_frames, 6)``.
-
-        ``R_i = R_{i-1} dR_i`` and ``T_i = T_{i-1} + R_{i-1} dT_i``; the first frame of each
-        sequence is placed at the initial placement (its own displacement, zero when
-        encoded, is not used).
-
-        Parameters
-        ----------
-        displacements : array-like of shape (n_frames, 6)
-            ``(dtx, dty, dtz, h1, h2, h3)`` rows.
-        sequence_lengths : array-like of int, optional
-        initial_rotation : array-like of shape (3, 3) or (n_sequences, 3, 3), optional
-            Default: identity (the reference's orientation).
-        initial_translation : array-like of shape (3,) or (n_sequences, 3), optional
-            Default: zero (the reference's centroid at the origin).
-
-        Returns
-        -------
-        R : ndarray of shape (n_frames, 3, 3)
-        T : ndarray of shape (n_frames, 3)
-        """
-        D = np.asarray(displacements, dtype=np.float64)
-        if D.ndim != 2 or D.shape[1] != N_RIGID:
-            raise ValueError(f"displacements must have shape (n_frames, 6); got {D.shape}")
-        if not np.all(np.isfinite(D)):
-            row = int(np.argmax(~np.isfinite(D).all(axis=1)))
-            raise ValueError(f"displacements contain NaN or inf (row {row})")
-        lengths = check_sequence_lengths(sequence_lengths, len(D))
-        R0, T0 = _initial_placement(initial_rotation, initial_translation, len(lengths))
-        dR = Rotation.from_rotvec(D[:, 3:]).as_matrix()
-        dT = D[:, :3]
-        R = np.empty((len(D), 3, 3))
-        T = np.empty((len(D), 3))
-        for s, (start, n) in enumerate(zip(sequence_starts(lengths), lengths, strict=True)):
-            R[start], T[start] = R0[s], T0[s]
-            for i in range(start + 1, start + n):
-                R[i] = R[i - 1] @ dR[i]
-                T[i] = T[i - 1] + R[i - 1] @ dT[i]
-        return R, T
+        """Absolute placements integrated from displacements; see
+        :func:`integrate_displacements` (needs no fitting)."""
+        return integrate_displacements(displacements, sequence_lengths, initial_rotation,
+                                       initial_translation)
 
     def inverse_transform(
         self, Z, sequence_lengths=None, initial_rotation=None, initial_translation=None

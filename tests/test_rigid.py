@@ -17,7 +17,12 @@ from sklearn.preprocessing import FunctionTransformer
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
 from sklmotion.procrustes import generalized_procrustes
-from sklmotion.rigid import RigidDisplacementEncoder, check_sequence_lengths
+from sklmotion.rigid import (
+    RigidDisplacementEncoder,
+    check_sequence_lengths,
+    integrate_displacements,
+    rigid_displacements,
+)
 
 N_V = 12
 
@@ -148,6 +153,26 @@ def test_rigidly_moved_copy_gives_identical_features(data, rotvec, shift):
     assert np.allclose(T_m, T @ Q.T + shift, atol=1e-8 * scale)
 
 
+@settings(max_examples=40, deadline=None)
+@given(lengths=st.lists(st.integers(1, 8), min_size=1, max_size=4), seed=st.integers(0, 10**6),
+       big=st.booleans())
+def test_integrate_inverts_rigid_displacements(lengths, seed, big):
+    # Arbitrary absolute placements, including rotations of nearly pi between frames.
+    rng = np.random.default_rng(seed)
+    n = sum(lengths)
+    rotvecs = rng.normal(size=(n, 3))
+    if big:
+        rotvecs *= (np.pi - 1e-3) / np.linalg.norm(rotvecs, axis=1, keepdims=True)
+    R = Rotation.from_rotvec(rotvecs).as_matrix()
+    T = rng.normal(scale=10, size=(n, 3))
+    D = rigid_displacements(R, T, lengths)
+    starts = np.cumsum([0, *lengths[:-1]])
+    assert np.array_equal(D[starts], np.zeros((len(lengths), 6)))
+    R_back, T_back = integrate_displacements(D, lengths, R[starts], T[starts])
+    assert np.allclose(R_back, R, atol=1e-9)
+    assert np.allclose(T_back, T, atol=1e-8)
+
+
 # ----------------------------------------------------------------------------- known values
 
 
@@ -229,6 +254,35 @@ def test_first_row_displacement_is_not_used_when_decoding():
     Z_noisy = Z.copy()
     Z_noisy[0, :6] = [1, 2, 3, 0.1, 0.2, 0.3]
     assert np.array_equal(enc.inverse_transform(Z_noisy), enc.inverse_transform(Z))
+
+
+@pytest.fixture(scope="module")
+def humanoid_motions():
+    datasets = pytest.importorskip("sklmotion.datasets.motions")
+    from sklmotion.datasets.body import make_subject
+
+    subject = make_subject(n_vertices=800, random_state=0)
+    walk = datasets.make_motion(subject, "walk", n_frames=20, random_state=0)
+    jump = datasets.make_motion(subject, "jump", n_frames=15, random_state=1)
+    return np.vstack([walk.to_X(), jump.to_X()]), [20, 15]
+
+
+@pytest.mark.parametrize("reference", ["first", "procrustes_mean"])
+def test_synthetic_humanoid_round_trip(humanoid_motions, reference):
+    X, lengths = humanoid_motions
+    enc = RigidDisplacementEncoder(reference=reference).fit(X, sequence_lengths=lengths)
+    Z = enc.transform(X, sequence_lengths=lengths)
+    # The body really moves: non-trivial displacements inside each sequence.
+    assert np.abs(Z[1:20, :3]).max() > 1e-3 and np.abs(Z[1:20, 3:6]).max() > 1e-4
+    R0, T0 = enc.initial_placements(X, lengths)
+    back = enc.inverse_transform(Z, sequence_lengths=lengths, initial_rotation=R0,
+                                 initial_translation=T0)
+    assert np.max(np.abs(back - X)) <= 1e-6 * np.max(np.abs(X))
+    # Aligned shapes are no farther from the reference than the raw, placed frames are.
+    aligned = Z[:, 6:].reshape(len(X), -1, 3)
+    raw = X.reshape(len(X), -1, 3) - X.reshape(len(X), -1, 3).mean(axis=1, keepdims=True)
+    assert (np.sum((aligned - enc.reference_) ** 2, axis=(1, 2))
+            <= np.sum((raw - enc.reference_) ** 2, axis=(1, 2)) + 1e-9).all()
 
 
 # ----------------------------------------------------------------------------- sklearn API
