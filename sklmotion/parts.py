@@ -268,11 +268,13 @@ class BodyPartPCA(TransformerMixin, BaseEstimator):
         alignments = {}
         for name in seg.names:
             part = vertices[:, seg.parts[name]]
+            pca = self.pcas_[name]
             if self.part_alignment == "rigid":
                 alignments[name] = rigid_align(part, self.references_[name])
-                part = apply_rigid(part, *alignments[name])
-            pca = self.pcas_[name]
-            Z[:, self.blocks_[name]] = (part.reshape(n_frames, -1) - pca.mean_) @ pca.components_.T
+                Z[:, self.blocks_[name]] = _project_moved(pca, part, *alignments[name])
+            else:
+                Z[:, self.blocks_[name]] = (part.reshape(n_frames, -1) - pca.mean_) @ \
+                    pca.components_.T
         if self.child_placement:
             R_root, t_root = alignments[seg.root]
             for name in seg.names:
@@ -332,7 +334,8 @@ class BodyPartPCA(TransformerMixin, BaseEstimator):
     def inverse_transform(self, Z):
         """Merged whole mesh (overlap vertices averaged) with the rigid block passed back.
 
-        This is the paper's "raw output" before part correction and stitching.
+        This is the paper's "raw output" before part correction and stitching: the parts
+        of :meth:`inverse_transform_parts`, each vertex averaged over the parts holding it.
 
         Parameters
         ----------
@@ -342,21 +345,29 @@ class BodyPartPCA(TransformerMixin, BaseEstimator):
         -------
         X : ndarray of shape (n_frames, rigid_columns + 3 * n_vertices)
         """
-        parts = self.inverse_transform_parts(Z)
-        Z = np.asarray(Z, dtype=float)
+        check_is_fitted(self)
+        Z = self._validate_Z(Z)
         n_frames = Z.shape[0]
         seg = self.segmentation_
-        merged = np.zeros((n_frames, self.n_vertices_, 3))
+        # Accumulate vertex-major, (n_vertices, 3, n_frames): adding a part is then a
+        # gather/scatter of whole contiguous rows, far cheaper than on the middle axis.
+        merged = np.zeros((self.n_vertices_, 3, n_frames))
         counts = np.zeros(self.n_vertices_)
-        for name, verts in parts.items():
-            idx = seg.parts[name]
-            merged[:, idx] += verts  # indices are unique within a part
+        for name in seg.names:
+            pca, idx = self.pcas_[name], seg.parts[name]
+            part = (pca.components_.T @ Z[:, self.blocks_[name]].T
+                    + pca.mean_[:, None]).reshape(len(idx), 3, n_frames)
+            if self.child_placement and name != seg.root:
+                R, t = _placement_from_numbers(Z[:, self.blocks_[_PLACEMENT + name]])
+                part = _apply_rigid_vertex_major(part, R, t)
+            merged[idx] += part  # indices are unique within a part
             counts[idx] += 1.0
-        merged /= counts[:, None]
+        merged /= counts[:, None, None]
         out = np.empty((n_frames, self.n_features_in_))
         if self.rigid_columns:
             out[:, :self.rigid_columns] = Z[:, self.blocks_["rigid"]]
-        out[:, self.rigid_columns:] = merged.reshape(n_frames, -1)
+        out[:, self.rigid_columns:].reshape(n_frames, self.n_vertices_, 3)[...] = \
+            merged.transpose(2, 0, 1)
         return out
 
     def _validate_Z(self, Z) -> np.ndarray:
@@ -411,6 +422,31 @@ def _capped_components(requested: int, n_frames: int, dimension: int, name: str)
         UserWarning, stacklevel=3,
     )
     return limit
+
+
+def _project_moved(pca: PCA, part: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """PCA coefficients of ``apply_rigid(part, R, t)`` without forming the moved part.
+
+    With the components as ``C[k, p, a]``, coefficient k of frame f is
+    ``sum_{a,b} G[k, a, f, b] R[f, a, b] + t[f] . C[k].sum(p) - C[k] . mean`` where
+    ``G = sum_p C[k, p, a] part[f, p, b]`` is one matrix product over all frames.
+    """
+    n_frames, n_points, _ = part.shape
+    k = pca.components_.shape[0]
+    C = pca.components_.reshape(k, n_points, 3)
+    Ct = C.transpose(0, 2, 1).reshape(3 * k, n_points)
+    P = np.ascontiguousarray(part.transpose(1, 0, 2)).reshape(n_points, 3 * n_frames)
+    G = (Ct @ P).reshape(k, 3, n_frames, 3)
+    return (np.einsum("kafb,fab->fk", G, R) + t @ C.sum(axis=1).T
+            - pca.components_ @ pca.mean_)
+
+
+def _apply_rigid_vertex_major(points: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """``apply_rigid`` for points laid out ``(n_points, 3, n_frames)``."""
+    out = points[:, 0:1, :] * R[:, :, 0].T + t.T
+    out += points[:, 1:2, :] * R[:, :, 1].T
+    out += points[:, 2:3, :] * R[:, :, 2].T
+    return out
 
 
 def _relative_placement(R_root, t_root, R_child, t_child) -> np.ndarray:
