@@ -71,7 +71,9 @@ __all__ = [
     "check_cylinder_band",
     "cut_open_band",
     "cheapest_closed_curve",
+    "cheapest_closed_curves",
     "band_sides",
+    "band_sides_batch",
     "align_children",
     "raw_merge",
     "triangle_stiffness",
@@ -311,8 +313,66 @@ def cut_open_band(seg: Segmentation, child: str, reference_vertices: np.ndarray)
     return bg
 
 
+def _block_diagonal(indptr: np.ndarray, indices: np.ndarray, n_nodes: int, n_blocks: int):
+    """CSR structure of ``n_blocks`` disjoint copies of one graph."""
+    nnz = len(indices)
+    ind = (indices[None] + n_nodes * np.arange(n_blocks)[:, None]).ravel()
+    ptr = np.concatenate([(indptr[:-1][None] + nnz * np.arange(n_blocks)[:, None]).ravel(),
+                          [nnz * n_blocks]])
+    return ptr, ind
+
+
+def cheapest_closed_curves(band: BandGraph, vertex_costs: np.ndarray
+                           ) -> tuple[list[np.ndarray], np.ndarray]:
+    """The least-cost closed loop around the band, for a batch of frames.
+
+    One Dijkstra call covers every frame: the frames' cut-open graphs are disjoint
+    blocks of one graph, each cut vertex of each frame a source.
+
+    Parameters
+    ----------
+    band : BandGraph
+    vertex_costs : ndarray of shape (n_frames, n_band)
+        Positive cost per band vertex (band-local order), per frame.
+
+    Returns
+    -------
+    loops : list of ndarray
+        Per frame, band-local vertex indices of the loop in order (first not repeated);
+        empty if no loop exists.
+    costs : ndarray of shape (n_frames,)
+        Sum of each loop's vertex costs (``inf`` if none).
+    """
+    c = np.atleast_2d(np.asarray(vertex_costs, float))
+    n_f = len(c)
+    k = len(band.wedge_vertex)
+    cw = c[:, band.wedge_vertex]                                   # (n_f, k)
+    data = 0.5 * (cw[:, band.entry_a] + cw[:, band.entry_b])
+    ptr, ind = _block_diagonal(band.indptr, band.indices, k, n_f)
+    g = sp.csr_matrix((data.ravel(), ind, ptr), shape=(n_f * k, n_f * k))
+    offs = k * np.arange(n_f)[:, None]
+    src = (band.sources[None] + offs).ravel()
+    dist, pred = dijkstra(g, directed=True, indices=src, return_predecessors=True)
+    n_s = len(band.sources)
+    rows = np.arange(n_f * n_s)
+    closing = dist[rows, (band.targets[None] + offs).ravel()].reshape(n_f, n_s)
+    best = np.argmin(closing, axis=1)
+    loops = []
+    for f in range(n_f):
+        i = f * n_s + best[f]
+        if not np.isfinite(closing[f, best[f]]):
+            loops.append(np.zeros(0, np.int64))
+            continue
+        node, start, path = int(band.targets[best[f]] + k * f), int(src[i]), []
+        while node != start:
+            node = int(pred[i, node])
+            path.append(node - k * f)
+        loops.append(band.wedge_vertex[np.array(path[::-1])])
+    return loops, closing[np.arange(n_f), best]
+
+
 def cheapest_closed_curve(band: BandGraph, vertex_costs: np.ndarray) -> tuple[np.ndarray, float]:
-    """The closed loop around the band with the least total vertex cost.
+    """The closed loop around the band with the least total vertex cost (one frame).
 
     Parameters
     ----------
@@ -327,41 +387,42 @@ def cheapest_closed_curve(band: BandGraph, vertex_costs: np.ndarray) -> tuple[np
     cost : float
         Sum of the loop's vertex costs (``inf`` if no loop exists).
     """
-    cw = np.asarray(vertex_costs, float)[band.wedge_vertex]
-    k = len(band.wedge_vertex)
-    g = sp.csr_matrix((0.5 * (cw[band.entry_a] + cw[band.entry_b]), band.indices, band.indptr),
-                      shape=(k, k))
-    dist, pred = dijkstra(g, directed=True, indices=band.sources, return_predecessors=True)
-    closing = dist[np.arange(len(band.sources)), band.targets]
-    i = int(np.argmin(closing))
-    if not np.isfinite(closing[i]):
-        return np.zeros(0, np.int64), float("inf")
-    node, path = int(band.targets[i]), []
-    while node != band.sources[i]:
-        node = int(pred[i, node])
-        path.append(node)
-    return band.wedge_vertex[np.array(path[::-1])], float(closing[i])
+    loops, costs = cheapest_closed_curves(band, np.asarray(vertex_costs, float)[None])
+    return loops[0], float(costs[0])
+
+
+def band_sides_batch(band: BandGraph, loops: list) -> np.ndarray:
+    """Which band faces lie on the child's side of each frame's loop.
+
+    The band's faces are split along the loop's edges (all frames in one
+    ``connected_components`` call); each loop must separate the two boundary loops
+    (``RuntimeError`` otherwise, which would be a bug).
+
+    Returns
+    -------
+    ndarray of bool, shape (n_frames, n_band_faces)
+    """
+    n, m, n_f = len(band.vertices), len(band.local_faces), len(loops)
+    keep = np.ones((n_f, len(band.face_pairs)), bool)
+    for f, loop in enumerate(loops):
+        nxt = np.roll(loop, -1)
+        keys = np.minimum(loop, nxt) * n + np.maximum(loop, nxt)
+        keep[f] = ~np.isin(band.face_pair_edge, keys)
+    fi, pi = np.nonzero(keep)
+    a = band.face_pairs[pi, 0] + m * fi
+    b = band.face_pairs[pi, 1] + m * fi
+    link = sp.csr_matrix((np.ones(len(a)), (a, b)), shape=(n_f * m, n_f * m))
+    n_comp, label = connected_components(link, directed=False)
+    label = label.reshape(n_f, m)
+    lp = label[:, band.parent_face]
+    if n_comp != 2 * n_f or np.any(lp == label[:, band.child_face]):
+        raise RuntimeError(f"a seam of part {band.child!r} does not split its band in two")
+    return label != lp[:, None]
 
 
 def band_sides(band: BandGraph, loop: np.ndarray) -> np.ndarray:
-    """Which band faces lie on the child's side of a closed loop (boolean per band face).
-
-    The band's faces are split along the loop's edges; the loop must separate the two
-    boundary loops (``RuntimeError`` otherwise, which would be a bug).
-    """
-    n = len(band.vertices)
-    nxt = np.roll(loop, -1)
-    keys = np.minimum(loop, nxt) * n + np.maximum(loop, nxt)
-    keep = ~np.isin(band.face_pair_edge, keys)
-    pairs = band.face_pairs[keep]
-    m = len(band.local_faces)
-    link = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(m, m))
-    n_comp, label = connected_components(link, directed=False)
-    if n_comp != 2 or label[band.parent_face] == label[band.child_face]:
-        raise RuntimeError(
-            f"seam of part {band.child!r} does not split its band in two ({n_comp} pieces)"
-        )
-    return label != label[band.parent_face]
+    """Which band faces lie on the child's side of a closed loop (boolean per band face)."""
+    return band_sides_batch(band, [loop])[0]
 
 
 # --------------------------------------------------------------------------- part placement
@@ -531,7 +592,15 @@ class PartStitcher:
         if n_bad:
             warnings.warn(f"PartStitcher: {n_bad} degenerate template triangles; their "
                           "cotangent weights were clipped", RuntimeWarning, stacklevel=2)
-        self.corner_operator_ = _corner_operator(K, faces, seg.n_vertices)
+        corner_op = _corner_operator(K, faces, seg.n_vertices)
+        select = sp.csr_matrix((np.ones(len(self.base_slots_)),
+                                (np.arange(len(self.base_slots_)), self.base_slots_)),
+                               shape=(len(self.base_slots_), self.n_slots_))
+        self.base_operator_ = (corner_op @ select).tocsr()
+        self.band_operators_ = {c: corner_op[:, idx].tocsr()
+                                for c, idx in self.band_corner_index_.items()}
+        self.band_parent_slots_ = {c: self.base_slots_[idx]
+                                   for c, idx in self.band_corner_index_.items()}
         rows = np.repeat(faces, 3, axis=1).ravel()
         cols = np.tile(faces, (1, 3)).ravel()
         self.laplacian_ = sp.csr_matrix((K.ravel(), (rows, cols)),
@@ -651,29 +720,30 @@ class PartStitcher:
         stacked = np.concatenate([placed[n] for n in seg.names], axis=1)
         n_frames = stacked.shape[0]
         solver = self._get_solver()
-        slots = np.broadcast_to(self.base_slots_, (n_frames, len(self.base_slots_))).copy()
+        slots_t = np.ascontiguousarray(stacked.transpose(1, 0, 2))   # (n_slots, n, 3)
+        # Right-hand side with every band triangle owned by the parent, then the change
+        # of owner on each band's child side.
+        rhs = self.base_operator_ @ slots_t.reshape(len(slots_t), -1)
         seams = [[] for _ in range(n_frames)]   # per frame: (global ids, values)
         curves = [{} for _ in range(n_frames)]
         for c, bg in self.bands_.items():
             p_slot, c_slot = self.band_slots_[c]
             pp, cc = stacked[:, p_slot], stacked[:, c_slot]
             costs = np.linalg.norm(pp - cc, axis=2) + self.cost_scale_[c]
-            for f in range(n_frames):
-                loop, _ = cheapest_closed_curve(bg, costs[f])
-                child_side = band_sides(bg, loop)
-                corner_child = np.repeat(child_side, 3)
-                idx = self.band_corner_index_[c]
-                slots[f, idx] = np.where(corner_child, self.band_child_slots_[c], slots[f, idx])
+            loops, _ = cheapest_closed_curves(bg, costs)
+            child_corner = np.repeat(band_sides_batch(bg, loops), 3, axis=1).T  # (corners, n)
+            delta = slots_t[self.band_child_slots_[c]] - slots_t[self.band_parent_slots_[c]]
+            delta *= child_corner[:, :, None]
+            rhs += self.band_operators_[c] @ delta.reshape(len(delta), -1)
+            for f, loop in enumerate(loops):
                 seams[f].append((bg.vertices[loop], 0.5 * (pp[f, loop] + cc[f, loop])))
                 curves[f][c] = bg.vertices[loop]
-        corners = np.take_along_axis(stacked, slots[:, :, None], axis=1)  # (n, 3F, 3)
-        rhs = self.corner_operator_ @ corners.transpose(1, 0, 2).reshape(corners.shape[1], -1)
         rhs = np.delete(rhs, self.anchor_, axis=0)
         y = solver.lu.solve(rhs).reshape(-1, n_frames, 3)
-        out = self._apply_seams(y, seams, solver, stacked, placed)
+        out = self._apply_seams(y, seams, solver, placed)
         return (out, curves) if return_curves else out
 
-    def _apply_seams(self, y, seams, solver, stacked, placed) -> np.ndarray:
+    def _apply_seams(self, y, seams, solver, placed) -> np.ndarray:
         seg = self.segmentation_
         n_frames = y.shape[1]
         out = np.empty((n_frames, seg.n_vertices, 3))
