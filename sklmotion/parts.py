@@ -20,7 +20,12 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.decomposition import PCA
-from sklearn.utils.validation import check_array, check_is_fitted, validate_data
+from sklearn.utils.validation import (
+    _check_feature_names_in,
+    check_array,
+    check_is_fitted,
+    validate_data,
+)
 
 from sklmotion.procrustes import apply_rigid, generalized_procrustes, rigid_align
 from sklmotion.segmentation import Segmentation
@@ -85,6 +90,22 @@ class BodyPartPCA(TransformerMixin, BaseEstimator):
     n_features_in_ : int
     feature_names_in_ : ndarray of str
         Only when ``X`` has string column names.
+
+    Notes
+    -----
+    Where parts come back (:meth:`inverse_transform_parts`, :meth:`inverse_transform`):
+
+    - ``part_alignment="none"``: in the body frame of ``X`` (the encoder's aligned frame).
+    - ``"rigid"``: each part's reference is the generalized Procrustes mean of its
+      sub-meshes, placed where the part is in the first training frame, so each part
+      comes back in that placement whatever the pose; the children must then be
+      re-attached, e.g. aligned to the root on their bands at stitching time
+      (``MeshReconstructor(align_children=True)``, the paper).
+    - ``"rigid"`` with ``child_placement=True``: the root in its reference placement and
+      each child placed relative to it by its ``"placement:<child>"`` block
+      (``MeshReconstructor(align_children=False)``).
+
+    ``asv_bench/compare_child_placement.py`` compares the three on unseen motion kinds.
 
     Examples
     --------
@@ -394,8 +415,6 @@ class BodyPartPCA(TransformerMixin, BaseEstimator):
         ndarray of str objects
         """
         check_is_fitted(self)
-        from sklearn.utils.validation import _check_feature_names_in
-
         names_in = _check_feature_names_in(self, input_features, generate_names=False)
         names = []
         for block, sl in self.blocks_.items():
