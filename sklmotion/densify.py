@@ -706,7 +706,7 @@ def association_cost(source_features, target_features, keyposes, source_blocks=N
 # The densifier: pooled dense training pairs
 # ---------------------------------------------------------------------------------------
 
-_REPRESENTATIVES = ("least_cost", "middle", "first")
+_REPRESENTATIVES = ("middle", "least_cost", "first")
 
 
 @dataclass(eq=False)
@@ -760,15 +760,15 @@ class DenseCorrespondence:
                 f"n_keypose_rows={int(self.is_keypose.sum())})")
 
 
-def path_to_mapping(path, cost=None, keyposes=None, representative: str = "least_cost"
+def path_to_mapping(path, cost=None, keyposes=None, representative: str = "middle"
                     ) -> tuple[np.ndarray, np.ndarray]:
     """One target frame per source frame of a warping path.
 
     A path visits several target frames for a source frame during a horizontal run. The
     representative is a keypose's target frame when the source frame is a keypose (so every
-    keypose survives), otherwise the least-cost cell (``"least_cost"``, needs ``cost``; the
-    most probable association among those the path allows), the middle cell (``"middle"``,
-    the lower one of two) or the first one (``"first"``).
+    keypose survives), otherwise the middle cell of the run (``"middle"``, the lower one of
+    two), the least-cost cell (``"least_cost"``, needs ``cost``: the most probable
+    association among those the path allows) or the first one (``"first"``).
 
     Returns
     -------
@@ -840,9 +840,11 @@ class DTWDensifier(BaseEstimator):
     span : {"full", "anchors"}, default="full"
         Path from first to last frames, or only between the first and last keyposes (rows
         are then produced only for the source frames in that span).
-    representative : {"least_cost", "middle", "first"}, default="least_cost"
+    representative : {"middle", "least_cost", "first"}, default="middle"
         Which target frame of a horizontal run a source frame maps to (keyposes always map
-        to their own target frame).
+        to their own target frame); see :func:`path_to_mapping`. On the synthetic
+        benchmark (25 vs 50 fps) ``"middle"`` was slightly closer to the ground truth than
+        ``"least_cost"`` (mean error 1.5 vs 1.7 target frames).
     store_costs : bool, default=True
         Keep each pair's cost matrix in ``cost_matrices_`` (for plotting).
 
@@ -873,7 +875,7 @@ class DTWDensifier(BaseEstimator):
 
     def __init__(self, *, max_run: int | None = 3, noise_variance: float = 0.01,
                  include_noise: bool = True, parts=None, source_blocks=None,
-                 target_blocks=None, span: str = "full", representative: str = "least_cost",
+                 target_blocks=None, span: str = "full", representative: str = "middle",
                  store_costs: bool = True):
         self.max_run = max_run
         self.noise_variance = noise_variance

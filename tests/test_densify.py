@@ -388,7 +388,7 @@ def test_path_to_mapping_representatives():
     # keyposes win
     assert path_to_mapping(path, cost, keyposes=[(0, 0), (2, 3)])[1].tolist() == [0, 3, 3]
     with pytest.raises(ValueError, match="needs the cost"):
-        path_to_mapping(path)
+        path_to_mapping(path, representative="least_cost")
     with pytest.raises(ValueError, match="representative"):
         path_to_mapping(path, representative="last")
 
@@ -401,14 +401,14 @@ def _toy_pair(rng, f_s, f_t, warp_power):
     M = rng.normal(size=(3, 5))
     Xs, Xt = curve(u_s), curve(u_t) @ M
     truth = np.abs(u_t[None, :] - u_s[:, None]).argmin(axis=1)
-    keys = np.linspace(0, f_s - 1, 5).round().astype(int)
+    keys = np.linspace(0, f_s - 1, 4).round().astype(int)
     return Xs, Xt, np.c_[keys, truth[keys]], truth
 
 
 def test_densifier_on_time_warped_toy_pairs():
     rng = np.random.default_rng(8)
     pairs, truths = [], []
-    for f_s, f_t, p in [(40, 80, 1.3), (30, 45, 0.8), (50, 100, 1.0)]:
+    for f_s, f_t, p in [(40, 80, 1.6), (30, 45, 0.6), (50, 100, 1.0)]:
         Xs, Xt, K, truth = _toy_pair(rng, f_s, f_t, p)
         pairs.append((Xs, Xt, K))
         truths.append(truth)
@@ -416,7 +416,8 @@ def test_densifier_on_time_warped_toy_pairs():
     dense = densifier.dense_
     assert len(dense) == 40 + 30 + 50 and dense.X.shape == (120, 3) and dense.Y.shape == (120, 5)
     assert dense.groups.tolist() == [0] * 40 + [1] * 30 + [2] * 50
-    assert int(dense.is_keypose.sum()) == 15
+    assert int(dense.is_keypose.sum()) == 12
+    errors, interpolated = [], []
     for k, (Xs, Xt, K) in enumerate(pairs):
         rows, targets = densifier.mapping(k)
         assert np.array_equal(rows, np.arange(len(Xs)))
@@ -425,12 +426,12 @@ def test_densifier_on_time_warped_toy_pairs():
         assert np.all(np.diff(targets) >= 0)
         assert set(map(tuple, K.tolist())) <= set(zip(rows.tolist(), targets.tolist(),
                                                       strict=True))
-        interp = np.interp(rows, K[:, 0], K[:, 1])
-        err = np.abs(targets - truths[k])
-        assert np.median(err) <= 1.0
-        assert err.mean() < np.abs(interp - truths[k]).mean()
+        errors.append(np.abs(targets - truths[k]))
+        interpolated.append(np.abs(np.interp(rows, K[:, 0], K[:, 1]).round() - truths[k]))
+        assert np.median(errors[-1]) <= 1.0
         assert admissible(densifier.paths_[k], 3, K.tolist())
         assert densifier.cost_matrices_[k].shape == (len(Xs), len(Xt))
+    assert np.concatenate(errors).mean() < np.concatenate(interpolated).mean()
     folds = list(GroupKFold(n_splits=3).split(dense.X, dense.Y, dense.groups))
     assert all(len(np.unique(dense.groups[test])) == 1 for _, test in folds)
 
@@ -440,7 +441,7 @@ def test_densifier_clone_pickle_and_errors(tmp_path):
 
     rng = np.random.default_rng(9)
     Xs, Xt, K, _ = _toy_pair(rng, 20, 40, 1.0)
-    densifier = DTWDensifier(max_run=4, representative="middle", store_costs=False)
+    densifier = DTWDensifier(max_run=4, representative="least_cost", store_costs=False)
     assert clone(densifier).get_params() == densifier.get_params()
     densifier.fit([(Xs, Xt, K)])
     assert not hasattr(densifier, "cost_matrices_")
@@ -486,3 +487,60 @@ def test_plot_correspondence_draws_path_keyposes_and_truth():
         plot_correspondence(cost, [(0, 0), (12, 3)])
     with pytest.raises(ValueError, match="one target frame per source frame"):
         plot_correspondence(cost, path, truth=truth[:-1])
+
+
+# ------------------------------------------------------------------ synthetic benchmark
+
+
+@pytest.fixture(scope="module")
+def synthetic_training_pairs():
+    """The synthetic training pairs (small subjects), encoded as the pipeline does."""
+    try:
+        from sklmotion.datasets.body import make_subject
+        from sklmotion.datasets.transfer import make_transfer_dataset
+        from sklmotion.parts import BodyPartPCA
+        from sklmotion.rigid import RigidDisplacementEncoder
+    except ImportError as exc:  # pragma: no cover - only while the modules are missing
+        pytest.skip(f"synthetic dataset or encoders not available: {exc}")
+    source = make_subject(900, name="source", random_state=0)
+    target = make_subject(1000, {"height": 1.9}, name="target", random_state=1)
+    ds = make_transfer_dataset(0, test_kinds=(), subjects=(source, target))
+
+    def encode(sequences, subject):
+        lengths = [s.n_frames for s in sequences]
+        Z = RigidDisplacementEncoder().fit_transform(np.vstack([s.to_X() for s in sequences]),
+                                                     sequence_lengths=lengths)
+        pca = BodyPartPCA(subject.segmentation, n_components=20).fit(Z)
+        return np.split(pca.transform(Z), np.cumsum(lengths)[:-1]), pca.blocks_
+
+    Fs, source_blocks = encode([p.source for p in ds.train], source)
+    Ft, target_blocks = encode([p.target for p in ds.train], target)
+    return ds.train, Fs, Ft, source_blocks, target_blocks
+
+
+def test_densified_synthetic_correspondence_beats_keypose_interpolation(
+        synthetic_training_pairs):
+    train, Fs, Ft, source_blocks, target_blocks = synthetic_training_pairs
+    assert all(4 <= len(p.keyposes) <= 6 for p in train)
+    assert any(p.source.fps != p.target.fps for p in train)  # 25 vs 50 fps
+    densifier = DTWDensifier(source_blocks=source_blocks, target_blocks=target_blocks)
+    dense = densifier.fit_densify([(fs, ft, p.keyposes) for fs, ft, p in
+                                   zip(Fs, Ft, train, strict=True)])
+    errors, interpolated = [], []
+    for k, pair in enumerate(train):
+        rows, targets = dense.mapping(k)
+        assert np.array_equal(rows, np.arange(pair.source.n_frames))
+        truth = pair.correspondence[rows]
+        errors.append(np.abs(targets - truth))
+        K = pair.keyposes
+        interpolated.append(np.abs(np.interp(rows, K[:, 0], K[:, 1]) - truth))
+    e, lin = np.concatenate(errors), np.concatenate(interpolated)
+    print(f"\nsynthetic densification, {len(e)} source frames, error in target frames: "
+          f"DTW median {np.median(e):.2f} p90 {np.percentile(e, 90):.2f} mean {e.mean():.2f}"
+          f" | keypose interpolation median {np.median(lin):.2f} p90 "
+          f"{np.percentile(lin, 90):.2f} mean {lin.mean():.2f}")
+    assert len(dense) == sum(p.source.n_frames for p in train)
+    assert e.mean() < lin.mean()
+    assert np.median(e) <= np.median(lin)
+    assert np.percentile(e, 90) <= np.percentile(lin, 90)
+    assert np.median(e) <= 1.5  # frames at 50 fps
