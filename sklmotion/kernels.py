@@ -183,40 +183,53 @@ class ArcSine(Kernel):
             z = Xw @ Y.T + b
         inv_sqrt_x = 1.0 / np.sqrt(1.0 + p_x)
         inv_sqrt_y = inv_sqrt_x if Y is None else 1.0 / np.sqrt(1.0 + p_y)
-        u = z * inv_sqrt_x[:, None] * inv_sqrt_y[None, :]
+        u = z  # z is not needed any more: scale it into u in place
+        u *= inv_sqrt_x[:, None]
+        u *= inv_sqrt_y[None, :]
         np.clip(u, -1.0, 1.0, out=u)
         if Y is None:
             np.fill_diagonal(u, p_x / (1.0 + p_x))
         K = np.arcsin(u)
         if not eval_gradient:
             return K
-        return K, self._gradient(X, Xw, z, u, p_x, inv_sqrt_x, b)
+        return K, self._gradient(X, Xw, u, p_x, inv_sqrt_x, b)
 
-    def _gradient(self, X, Xw, z, u, p_x, inv_sqrt_x, b):
+    def _gradient(self, X, Xw, u, p_x, inv_sqrt_x, b):
         """dK/dlog(theta) of k(X, X), shape (n, n, n_free_hyperparameters)."""
         n = X.shape[0]
         blocks = []
         # g = darcsin(u)/du
-        g = 1.0 / np.sqrt(np.maximum(1.0 - u * u, _MIN_ONE_MINUS_U2))
+        g = 1.0 - u * u
+        np.maximum(g, _MIN_ONE_MINUS_U2, out=g)
+        np.sqrt(g, out=g)
+        np.reciprocal(g, out=g)
         inv_a = inv_sqrt_x**2  # 1 / (1 + p_x)
-        inv_sqrt_axay = inv_sqrt_x[:, None] * inv_sqrt_x[None, :]
+        inv_sqrt_axay = np.outer(inv_sqrt_x, inv_sqrt_x) if b else None
         if not self.hyperparameter_length_scale.fixed:
             if self.anisotropic:
                 # du/dw_d = x_d y_d / sqrt(a_x a_y) - u/2 (x_d^2/a_x + y_d^2/a_y);
                 # dw_d / dlog l_d = -2 w_d.
                 sq = X * Xw * inv_a[:, None]  # w_d x_d^2 / a_x, shape (n, d)
-                grad = Xw[:, None, :] * X[None, :, :] * inv_sqrt_axay[:, :, None]
+                xs = Xw * inv_sqrt_x[:, None]
+                grad = xs[:, None, :] * (X * inv_sqrt_x[:, None])[None, :, :]
                 grad -= 0.5 * u[:, :, None] * (sq[:, None, :] + sq[None, :, :])
                 grad *= -2.0 * g[:, :, None]
                 blocks.append(grad)
             else:
-                q = (p_x - b) * inv_a  # sum_d w_d x_d^2 / a_x
-                grad = (z - b) * inv_sqrt_axay
-                grad -= 0.5 * u * (q[:, None] + q[None, :])
-                grad *= -2.0 * g
+                # sum_d of the above: (z - b)/sqrt(a_x a_y) = u - b/sqrt(a_x a_y)
+                half_q = 0.5 * (p_x - b) * inv_a  # 1/2 sum_d w_d x_d^2 / a_x
+                grad = half_q[:, None] + half_q[None, :]
+                np.subtract(1.0, grad, out=grad)
+                grad *= u
+                if b:
+                    grad -= b * inv_sqrt_axay
+                grad *= g
+                grad *= -2.0
                 blocks.append(grad[:, :, None])
         if not self.hyperparameter_sigma0.fixed:
             # du/db = 1/sqrt(a_x a_y) - u/2 (1/a_x + 1/a_y); db/dlog sigma0 = 2 b.
+            if inv_sqrt_axay is None:
+                inv_sqrt_axay = np.outer(inv_sqrt_x, inv_sqrt_x)
             grad = inv_sqrt_axay - 0.5 * u * (inv_a[:, None] + inv_a[None, :])
             grad *= 2.0 * b * g
             blocks.append(grad[:, :, None])

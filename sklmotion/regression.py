@@ -20,8 +20,9 @@ from joblib import Parallel, delayed
 from scipy.linalg import lapack, solve_triangular
 from scipy.special import expit, logit
 from sklearn.base import BaseEstimator, RegressorMixin, clone
-from sklearn.exceptions import ConvergenceWarning
-from sklearn.gaussian_process.kernels import ConstantKernel, Kernel
+from sklearn.exceptions import ConvergenceWarning, NotFittedError
+from sklearn.frozen import FrozenEstimator
+from sklearn.gaussian_process.kernels import ConstantKernel, Kernel, Product
 from sklearn.utils import check_random_state
 from sklearn.utils.validation import check_is_fitted, validate_data
 
@@ -176,10 +177,12 @@ def block_log_marginal_likelihood(
     """
     Y = Y.reshape(Y.shape[0], -1)
     n, n_out = Y.shape
+    scale, base = _split_constant(kernel)
     if eval_gradient:
-        K, dK = kernel(X, eval_gradient=True)
+        K_base, dK = base(X, eval_gradient=True)
     else:
-        K = kernel(X)
+        K_base = base(X)
+    K = K_base * scale if base is not kernel else K_base  # K_base is kept for dK/dlog c
     K[np.diag_indices_from(K)] += alpha
     L = _cholesky(K)
     if L is None:
@@ -192,19 +195,44 @@ def block_log_marginal_likelihood(
     )
     if not eval_gradient:
         return lml
-    if dK.shape[2] == 0:
+    if kernel.n_dims == 0:
         return lml, np.zeros(0)
-    K_inv, _ = lapack.dpotri(L, lower=1, overwrite_c=1)
-    # potri fills the lower triangle only; W = a a^T - n_out K^-1 is symmetric and so is
-    # every dK_p, so sum_ij W_ij dK_ij = sum over the lower triangle with doubled
-    # off-diagonal weights.
-    W = a @ a.T
-    W *= np.tri(n, dtype=bool)
-    W -= n_out * np.tril(K_inv)
-    W *= 2.0
-    W[np.diag_indices_from(W)] *= 0.5
-    grad = 0.5 * (W.reshape(1, -1) @ dK.reshape(n * n, -1)).ravel()
-    return lml, grad
+    # potri writes the lower triangle T of K^-1 (the upper stays zero: potrf cleaned it),
+    # so K^-1 = T + T^T - diag(T). With every dK_p symmetric:
+    #   grad_p = 1/2 sum_ij (a a^T - n_out K^-1)_ij dK_p,ij
+    #          = 1/2 [ sum_ij M_ij dK_p,ij + n_out sum_i T_ii dK_p,ii ],  M = a a^T - 2 n_out T.
+    T, _ = lapack.dpotri(L, lower=1, overwrite_c=1)
+    d = np.diag(T).copy()
+    T *= -2.0 * n_out
+    M = T
+    M += a @ a.T
+
+    def contract(G):
+        G = G.reshape(n, n, -1)
+        return 0.5 * (M.reshape(1, -1) @ G.reshape(n * n, -1)).ravel() \
+            + 0.5 * n_out * (d @ np.diagonal(G, axis1=0, axis2=1).T)
+
+    parts = []
+    if base is not kernel:
+        if not kernel.k1.hyperparameter_constant_value.fixed:
+            parts.append(scale * contract(K_base))  # dK/dlog c = c K_base
+        if dK.shape[2]:
+            parts.append(scale * contract(dK))
+    else:
+        parts.append(contract(dK))
+    return lml, np.concatenate(parts)
+
+
+def _split_constant(kernel):
+    """(c, k) when kernel is ConstantKernel(c) * k, else (1.0, kernel).
+
+    Lets the likelihood avoid sklearn's Product bookkeeping (full arrays of the constant
+    and a stacked copy of every gradient) for the default s_f^2 * ArcSine form.
+    """
+    if isinstance(kernel, Product) and isinstance(kernel.k1, ConstantKernel) \
+            and not isinstance(kernel.k2, ConstantKernel):
+        return float(kernel.k1.constant_value), kernel.k2
+    return 1.0, kernel
 
 
 class _BlockGP:
@@ -268,17 +296,29 @@ class _BlockGP:
 
 
 # -------------------------------------------------------------------------------- blocks
+_CLONE_HINT = (
+    "clone() (used by cross_validate, GridSearchCV, learning_curve) resets estimator "
+    "parameters to unfitted copies: pass the fitted encoder wrapped in "
+    "sklearn.frozen.FrozenEstimator, or pass the block dict (encoder.blocks_)"
+)
+
+
+def _unfrozen(encoder):
+    """The wrapped estimator of a ``FrozenEstimator``, else the object itself."""
+    return encoder.estimator if isinstance(encoder, FrozenEstimator) else encoder
+
+
 def _blocks_from(spec, what: str) -> dict | None:
     """A block dict from a dict, a fitted encoder with ``blocks_``, or a Pipeline."""
     if spec is None:
         return None
     if isinstance(spec, Mapping):
         return dict(spec)
+    spec = _block_encoder(_unfrozen(spec))
     if hasattr(spec, "blocks_"):
         return dict(spec.blocks_)
-    for _, step in reversed(getattr(spec, "steps", [])):
-        if hasattr(step, "blocks_"):
-            return dict(step.blocks_)
+    if isinstance(spec, BaseEstimator):
+        raise ValueError(f"{what} is an unfitted {type(spec).__name__}: {_CLONE_HINT}")
     raise TypeError(
         f"{what} must be None, a dict name -> slice or (start, stop), or a fitted encoder "
         f"with a blocks_ attribute; got {type(spec).__name__}"
@@ -359,9 +399,11 @@ def _common_scale(A: np.ndarray) -> float:
 
 def _block_encoder(encoder):
     """The encoder itself, or the last Pipeline step exposing ``blocks_``."""
+    encoder = _unfrozen(encoder)
     if hasattr(encoder, "blocks_") or not hasattr(encoder, "steps"):
         return encoder
     for _, step in reversed(encoder.steps):
+        step = _unfrozen(step)
         if hasattr(step, "blocks_"):
             return step
     return encoder
@@ -372,17 +414,18 @@ def _decode_vertices(encoder, Y: np.ndarray) -> np.ndarray:
     if encoder is None:
         return Y
     decoder = _block_encoder(encoder)
+    if isinstance(decoder, BaseEstimator):
+        try:
+            check_is_fitted(decoder)
+        except NotFittedError:
+            raise ValueError(
+                f"target_encoder is an unfitted {type(decoder).__name__}: {_CLONE_HINT}"
+            ) from None
     out = np.asarray(decoder.inverse_transform(Y), dtype=float)
     if out.ndim == 3:
         return out.reshape(out.shape[0], -1)
     n_rigid = int(getattr(decoder, "rigid_columns", 0) or 0)
     return out[:, n_rigid:]
-
-
-def _has_blocks(encoder) -> bool:
-    return hasattr(encoder, "blocks_") or any(
-        hasattr(step, "blocks_") for _, step in getattr(encoder, "steps", [])
-    )
 
 
 # ---------------------------------------------------------------------------- estimators
@@ -398,17 +441,28 @@ class _BlockwiseRegressor(RegressorMixin, BaseEstimator):
         Y = y.reshape(y.shape[0], -1)
         self.n_targets_ = Y.shape[1]
         names, src, tgt = _resolve_blocks(
-            self.source_blocks,
-            self.target_blocks if self.target_blocks is not None
-            else (self.target_encoder if self.target_encoder is not None
-                  and _has_blocks(self.target_encoder) else None),
-            X.shape[1],
-            Y.shape[1],
+            self.source_blocks, self._target_block_spec(), X.shape[1], Y.shape[1]
         )
         self.block_names_ = names
         self.source_slices_ = src
         self.target_slices_ = tgt
         return X, Y
+
+    def _target_block_spec(self):
+        """target_blocks, else the target encoder's blocks_, else None (one block)."""
+        if self.target_blocks is not None or self.target_encoder is None:
+            return self.target_blocks
+        decoder = _block_encoder(self.target_encoder)
+        if hasattr(decoder, "blocks_"):
+            return decoder.blocks_
+        if isinstance(decoder, BaseEstimator):
+            try:
+                check_is_fitted(decoder)
+            except NotFittedError:
+                raise ValueError(
+                    f"target_encoder is an unfitted {type(decoder).__name__}: {_CLONE_HINT}"
+                ) from None
+        return None
 
     def _normalised_blocks(self, X, Y):
         """Centre each block; divide by one common scale per block (inputs and targets)."""
@@ -501,12 +555,16 @@ class MotionTransferRegressor(_BlockwiseRegressor):
         Column blocks of X: a dict name -> ``slice`` or ``(start, stop)``, or a fitted
         encoder (or Pipeline) exposing ``blocks_`` (e.g. ``BodyPartPCA``). None with
         one target block (or none) is whole-body mode: all columns form one block.
+        ``clone`` (hence ``cross_validate``, ``GridSearchCV``) replaces estimator
+        parameters by unfitted copies, so wrap fitted encoders in
+        :class:`sklearn.frozen.FrozenEstimator` (an unfitted one raises a clear error).
     target_blocks : dict, fitted encoder or None, default=None
         Column blocks of y, as ``source_blocks``; they must cover every target column
         once. None reads ``target_encoder.blocks_`` when it exists, else one block.
     target_encoder : fitted transformer or None, default=None
-        The target subject's encoder; ``predict_vertices`` and the vertex scorer decode
-        features with it (see :meth:`decode_vertices`).
+        The target subject's encoder (e.g. ``FrozenEstimator(body_part_pca)``);
+        ``predict_vertices`` and the vertex scorer decode features with it (see
+        :meth:`decode_vertices`).
     optimizer : {"fmin_l_bfgs_b", "cg"}, callable or None, default="fmin_l_bfgs_b"
         Maximiser of the log marginal likelihood. ``"cg"`` is
         :func:`conjugate_gradient`, the paper's choice. L-BFGS-B is the default: on the

@@ -64,7 +64,11 @@ def test_sklearn_estimator_checks(estimator, check):
     ConstantKernel(1.0) * ArcSine([1.0, 2.0, 0.5, 0.3], 0.3, sigma0_bounds=(1e-3, 10)),
     ConstantKernel(0.5) * RBF(1.3) + WhiteKernel(0.05),
     DotProduct(1.0),
-], ids=["arcsine", "arcsine-ard-bias", "rbf-white", "linear"])
+    ConstantKernel(2.0, "fixed") * ArcSine(0.7),
+    ConstantKernel(2.0) * ArcSine(0.7, length_scale_bounds="fixed"),
+    ArcSine(0.7) * ConstantKernel(2.0),
+], ids=["arcsine", "arcsine-ard-bias", "rbf-white", "linear", "fixed-constant",
+        "fixed-length-scale", "constant-right"])
 def test_block_lml_and_gradient_equal_sklearn(kernel):
     rng = np.random.RandomState(0)
     X = rng.normal(size=(40, 4))
@@ -286,3 +290,24 @@ def test_predict_vertices_and_scorer_use_the_target_encoder():
     pred = model.predict(X[:20])
     expected = -vertex_rmse(Y[:20, 6:] @ decoder.basis, pred[:, 6:] @ decoder.basis)
     assert vertex_rmse_scorer(model, X[:20], Y[:20]) == pytest.approx(expected)
+
+
+def test_fitted_encoders_survive_clone_only_when_frozen():
+    from sklearn.decomposition import PCA
+    from sklearn.frozen import FrozenEstimator
+
+    X, Y = make_pairs(60)
+    encoder = PCA(n_components=3).fit(Y[:, :9])  # a fitted sklearn estimator, no blocks_
+    encoder.blocks_ = {"rigid": slice(0, 6), "torso": slice(6, 10), "left_arm": slice(10, 13)}
+    plain = MotionTransferRegressor(source_blocks=SOURCE_BLOCKS, target_encoder=encoder)
+    assert plain.fit(X, Y).block_names_ == ["rigid", "torso", "left_arm"]
+    with pytest.raises(ValueError, match="unfitted PCA: clone.*FrozenEstimator"):
+        clone(plain).fit(X, Y)
+    frozen = MotionTransferRegressor(source_blocks=SOURCE_BLOCKS,
+                                     target_encoder=FrozenEstimator(encoder))
+    assert clone(frozen).fit(X, Y).block_names_ == ["rigid", "torso", "left_arm"]
+    source_encoder = FrozenEstimator(encoder)
+    with pytest.raises(ValueError, match="only in source"):
+        # the encoder's blocks describe 13 target columns, not the source layout
+        MotionTransferRegressor(source_blocks=source_encoder, target_blocks={"x": (0, 13)}
+                                ).fit(X, Y)
