@@ -163,6 +163,18 @@ def _neighbours(faces, n):
     return (a + a.T).tocsr()
 
 
+@pytest.mark.parametrize("limb", LIMBS)
+def test_loops_run_with_the_limb_side_on_their_left(subject, limb):
+    seg = subject.segmentation
+    f = subject.faces
+    limb_faces = f[seg.part_faces[limb]]
+    directed = {tuple(h) for h in np.concatenate(
+        [limb_faces[:, [0, 1]], limb_faces[:, [1, 2]], limb_faces[:, [2, 0]]]).tolist()}
+    for loop in seg.loops[limb]:
+        steps = zip(loop.tolist(), np.roll(loop, -1).tolist(), strict=True)
+        assert all(step in directed for step in steps)
+
+
 def test_loops_are_disjoint_and_separate_the_limbs(subject):
     seg = subject.segmentation
     loops = [np.asarray(loop) for c in LIMBS for loop in seg.loops[c]]

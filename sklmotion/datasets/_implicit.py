@@ -226,7 +226,7 @@ def topology_summary(v: np.ndarray, f: np.ndarray) -> dict:
             "edge_manifold": manifold, "n_vertices": int(len(np.unique(f)))}
 
 
-def relax(v: np.ndarray, f: np.ndarray, model: BodyModel, iterations: int = 8,
+def relax(v: np.ndarray, f: np.ndarray, model: BodyModel, iterations: int = 5,
           step: float = 0.5) -> np.ndarray:
     """Tangential Laplacian relaxation, each step projected back onto the surface."""
     n = len(v)

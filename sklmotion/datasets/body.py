@@ -331,7 +331,14 @@ def limb_loops(vertices: np.ndarray, faces: np.ndarray, model: BodyModel,
 
     A limb's region is the set of vertices nearest to one of its primitives; the loops
     are the boundaries of the discs of limb faces beyond two planes orthogonal to the
-    first bone (at distance ``d`` and ``d + band width`` from the joint).
+    first bone (at distance ``d`` and ``d + band width`` from the joint: about 0.11 m
+    down the upper arm and 0.14 m down the thigh, below the armpit and the crotch, band
+    width 0.065 m, both scaled with height). Each disc is made hole- and pinch-free
+    (:func:`_disc`), so its boundary is one simple loop; if the two loops share a vertex
+    both planes move down the limb.
+
+    Both loops of a limb run with the limb side on their left, seen from outside the
+    body (the order of the boundary half-edges of the limb-side disc).
     """
     prims = model.primitives
     groups = np.array(model.primitive_groups())
