@@ -177,21 +177,22 @@ def read_mesh(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     return vertices, faces
 
 
+def _rows(fmt: str, array: np.ndarray) -> str:
+    """``fmt`` (one row, ending in a newline) applied to every row of ``array``."""
+    return (fmt * len(array)) % tuple(array.ravel().tolist())
+
+
 def _obj_bytes(vertices: np.ndarray, faces: np.ndarray, comment: str = "") -> bytes:
-    buf = io.StringIO()
-    if comment:
-        buf.write(f"# {comment}\n")
-    np.savetxt(buf, vertices, fmt="v %.17g %.17g %.17g")
-    np.savetxt(buf, faces + 1, fmt="f %d %d %d")
-    return buf.getvalue().encode("ascii")
+    header = f"# {comment}\n" if comment else ""
+    text = (header + _rows("v %.17g %.17g %.17g\n", vertices)
+            + _rows("f %d %d %d\n", faces + 1))
+    return text.encode("ascii")
 
 
 def _off_bytes(vertices: np.ndarray, faces: np.ndarray) -> bytes:
-    buf = io.StringIO()
-    buf.write(f"OFF\n{len(vertices)} {len(faces)} 0\n")
-    np.savetxt(buf, vertices, fmt="%.17g %.17g %.17g")
-    np.savetxt(buf, faces, fmt="3 %d %d %d")
-    return buf.getvalue().encode("ascii")
+    text = (f"OFF\n{len(vertices)} {len(faces)} 0\n" + _rows("%.17g %.17g %.17g\n", vertices)
+            + _rows("3 %d %d %d\n", faces))
+    return text.encode("ascii")
 
 
 def _ply_bytes(vertices: np.ndarray, faces: np.ndarray) -> bytes:
@@ -618,7 +619,8 @@ def save_sequence(
         ``sequence.json``); other files are never deleted. An existing empty folder is
         filled without ``overwrite``.
     format : {"obj", "ply", "off", "npz", "pc2"}, optional
-        Default: from the suffix of ``path``; folders default to ``"obj"``.
+        Default: from the suffix of ``path``; folders default to ``"obj"``. With
+        ``"npz"``/``"pc2"`` and a path without suffix, the suffix is appended.
 
     Returns
     -------
@@ -631,6 +633,8 @@ def save_sequence(
         The target exists and ``overwrite`` is False (or the folder holds foreign files).
     FileNotFoundError
         The parent folder of ``path`` does not exist.
+    ValueError
+        A bad ``format``, or a non-finite vertex (named by frame), which no loader accepts.
 
     Examples
     --------
@@ -646,6 +650,13 @@ def save_sequence(
         raise TypeError(f"sequence must be a MeshSequence; got {type(sequence).__name__}")
     path = Path(path)
     fmt = _infer_format(path, format)
+    bad = ~np.isfinite(sequence.vertices)
+    if bad.any():
+        frame, vertex = (int(k) for k in np.argwhere(bad.any(axis=-1))[0])
+        raise ValueError(f"sequence {sequence.name!r}, frame {frame}: vertex {vertex} is not "
+                         f"finite (NaN or inf); refusing to write {path}")
+    if fmt in ("npz", "pc2") and not path.suffix:
+        path = path.with_suffix(f".{fmt}")  # so that load_sequence recognises the file
     if fmt == "npz":
         _write_atomic(path, _npz_bytes(sequence), overwrite)
     elif fmt == "pc2":

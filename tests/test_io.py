@@ -416,6 +416,14 @@ def test_write_failure_midway_removes_temporary_files(tmp_path, monkeypatch, tar
     assert list(tmp_path.iterdir()) == []
 
 
+def test_format_argument_appends_missing_suffix(tmp_path):
+    seq = make_sequence(n_frames=2)
+    out = save_sequence(seq, tmp_path / "walk", format="pc2")
+    assert out == tmp_path / "walk.pc2" and (tmp_path / "walk.obj").is_file()
+    assert np.array_equal(load_sequence(out).faces, seq.faces)
+    assert save_sequence(seq, tmp_path / "walk", format="npz") == tmp_path / "walk.npz"
+
+
 def test_save_argument_errors(tmp_path):
     seq = make_sequence(n_frames=1)
     with pytest.raises(ValueError, match="format must be one of"):
@@ -426,6 +434,11 @@ def test_save_argument_errors(tmp_path):
         save_sequence(seq, tmp_path / "x.pc2", format="npz")
     with pytest.raises(FileNotFoundError, match="does not exist"):
         save_sequence(seq, tmp_path / "no" / "x.npz")
+    bad = make_sequence(n_frames=3)
+    bad.vertices[2, 4, 0] = np.nan
+    with pytest.raises(ValueError, match="frame 2: vertex 4 is not finite"):
+        save_sequence(bad, tmp_path / "bad.npz")
+    assert not (tmp_path / "bad.npz").exists()
     with pytest.raises(TypeError, match="MeshSequence"):
         save_sequence(seq.vertices, tmp_path / "x.npz")
 
