@@ -326,3 +326,28 @@ def test_deterministic_under_random_state(tube):
     a = BodyPartPCA(seg, 4, rigid_columns=0, svd_solver="randomized", random_state=3).fit(X)
     b = BodyPartPCA(seg, 4, rigid_columns=0, svd_solver="randomized", random_state=3).fit(X)
     np.testing.assert_array_equal(a.transform(X), b.transform(X))
+
+
+def test_pipeline_on_synthetic_subject_sequences():
+    body = pytest.importorskip("sklmotion.datasets.body")
+    motions = pytest.importorskip("sklmotion.datasets.motions")
+    rigid = pytest.importorskip("sklmotion.rigid")
+    import sklearn
+    from sklearn.pipeline import make_pipeline
+
+    subject = body.make_subject(900, random_state=0)
+    seqs = [motions.make_motion(subject, kind, n_frames=8, random_state=i).to_X()
+            for i, kind in enumerate(("walk", "jump", "bend_pick_up"))]
+    X, lengths = np.vstack(seqs), [len(s) for s in seqs]
+    with sklearn.config_context(enable_metadata_routing=True), warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # 30 components capped at 23
+        pipe = make_pipeline(rigid.RigidDisplacementEncoder(),
+                             BodyPartPCA(subject.segmentation, n_components=30,
+                                         part_alignment="none", svd_solver="full"))
+        Z = pipe.fit(X, sequence_lengths=lengths).transform(X, sequence_lengths=lengths)
+    bpp = pipe[-1]
+    assert list(bpp.blocks_) == ["rigid"] + subject.segmentation.names
+    assert bpp.n_components_ == dict.fromkeys(subject.segmentation.names, len(X) - 1)
+    # full rank on the training frames: the aligned meshes come back exactly
+    encoded = pipe[0].transform(X, sequence_lengths=lengths)
+    np.testing.assert_allclose(bpp.inverse_transform(Z), encoded, atol=1e-8)
