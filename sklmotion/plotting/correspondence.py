@@ -84,6 +84,7 @@ def plot_correspondence(cost, path, keyposes=None, truth=None, ax=None, log_scal
                       interpolation="nearest")
     if colorbar:
         ax.figure.colorbar(image, ax=ax, label="log10(1 + cost)" if log_scale else "cost")
+    ax.plot(P[:, 1], P[:, 0], "-", color="white", lw=2.5, label="warping path")
     if truth is not None:
         T = np.asarray(truth)
         if T.ndim == 1:
@@ -93,7 +94,6 @@ def plot_correspondence(cost, path, keyposes=None, truth=None, ax=None, log_scal
             T = np.column_stack([np.arange(len(T)), T])
         T = _frames(T, "truth", C.shape)
         ax.plot(T[:, 1], T[:, 0], "--", color="tab:orange", lw=1.5, label="ground truth")
-    ax.plot(P[:, 1], P[:, 0], "-", color="white", lw=1.5, label="warping path")
     if keyposes is not None:
         K = _frames(keyposes, "keyposes", C.shape)
         ax.plot(K[:, 1], K[:, 0], "o", mfc="none", mec="tab:red", mew=2, ms=9,
