@@ -296,3 +296,33 @@ def test_labels_on_synthetic_subject():
         if name != seg.root:
             assert np.isin(out.bands[name], painted).any()
             assert (~np.isin(out.bands[name], painted)).any()
+
+
+def test_band_loop_pinch_is_absorbed_into_the_band(tube):
+    import scipy.sparse as sp
+
+    from sklmotion.segmentation import _band_outer_loop
+
+    vertices, faces = tube
+    edges, face_edge = mesh_edges(faces)
+    n_f = len(faces)
+    vertex_faces = sp.csr_matrix(
+        (np.ones(faces.size), (faces.ravel(), np.repeat(np.arange(n_f), 3))),
+        shape=(len(vertices), n_f))
+
+    def strip(k, tri, j):  # tube face order: fan, then per ring-strip T1s then T2s
+        return N_AROUND + 2 * N_AROUND * k + tri * N_AROUND + j
+
+    low = (faces.min(axis=1) - 1) // N_AROUND
+    side = (low >= 8) & (faces.min(axis=1) > 0)  # every face above ring 8
+    band = side & (low == 8)  # the strip between rings 8 and 9 ...
+    band[strip(9, 1, 3)] = True  # ... plus one triangle touching ring 9 at a vertex only
+    pinch = ring(9)[3]
+    loop, grown = _band_outer_loop(band, side, face_edge, len(edges), edges, vertex_faces,
+                                   "top", "top")
+    assert len(np.unique(loop)) == len(loop)  # simple
+    pairs = np.sort(np.stack([loop, np.roll(loop, -1)], axis=1), axis=1)
+    assert all((edges == p).all(axis=1).any() for p in pairs)  # closed along edges
+    around = np.flatnonzero((faces == pinch).any(axis=1) & side)
+    assert grown[around].all() and pinch not in loop
+    assert grown.sum() == band.sum() + 2  # the two far faces at the pinch joined
