@@ -235,8 +235,9 @@ class RigidDisplacementEncoder(TransformerMixin, BaseEstimator):
     routing enabled, a ``Pipeline`` passes ``rigid__sequence_lengths=...`` to ``fit`` only,
     and its ``transform`` cannot pass it at all: call the encoder directly then.
 
-    A frame whose vertices are all collinear has no defined rotation (Procrustes then
-    returns one of the equivalent rotations).
+    With fewer than 3 vertices, or all vertices collinear, the rotation is not unique
+    (Procrustes returns one of the equivalent ones; the round trip stays exact). Meshes
+    always have enough vertices; any multiple of 3 columns is accepted.
 
     Examples
     --------
