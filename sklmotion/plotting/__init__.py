@@ -1,0 +1,5 @@
+"""Pictures of mesh sequences (matplotlib, the optional ``plot`` extra, imported lazily)."""
+
+from sklmotion.plotting.meshes import DEFAULT_COLORS, render_frames, save_figure, select_frames
+
+__all__ = ["render_frames", "save_figure", "select_frames", "DEFAULT_COLORS"]

@@ -1,0 +1,111 @@
+"""The headless mesh renderer: figures, culling, PNG writing and its refusals."""
+
+import os
+
+import numpy as np
+import pytest
+import trimesh
+
+pytest.importorskip("matplotlib")
+
+from sklmotion.plotting import render_frames, save_figure, select_frames  # noqa: E402
+from sklmotion.plotting.meshes import _camera, _orientation_sign, _shaded_triangles  # noqa: E402
+from sklmotion.sequence import MeshSequence  # noqa: E402
+
+
+@pytest.fixture
+def boxes():
+    box = trimesh.creation.box(extents=(0.4, 0.3, 1.7))
+    v = box.vertices + [0, 0, 0.85]
+    frames = np.stack([v + [0, 0.2 * i, 0] for i in range(6)])
+    seq = MeshSequence(frames, box.faces, fps=25, name="box",
+                       metadata={"phase": np.linspace(0, 1, 6) ** 2})
+    return seq, MeshSequence(frames * 1.1, box.faces, fps=50, name="big box")
+
+
+def _is_png(path):
+    with open(path, "rb") as fh:
+        return fh.read(8) == b"\x89PNG\r\n\x1a\n"
+
+
+def test_grid_has_one_panel_per_sequence_and_frame(boxes):
+    fig = render_frames(list(boxes), frames=[0, 2, 5])
+    assert len(fig.axes) == 6
+    # The shaded triangles are drawn: each panel holds a polygon collection.
+    assert all(len(ax.collections) >= 2 for ax in fig.axes)
+
+
+def test_path_layout_overlays_frames(boxes):
+    fig = render_frames(list(boxes), frames=3, layout="path")
+    assert len(fig.axes) == 2
+
+
+def test_writes_png_and_refuses_to_overwrite(boxes, tmp_path):
+    out = tmp_path / "preview.png"
+    render_frames(boxes[0], frames=2, path=out)
+    assert out.stat().st_size > 1000 and _is_png(out)
+    before = out.read_bytes()
+    with pytest.raises(FileExistsError, match="overwrite=True"):
+        render_frames(boxes[0], frames=3, path=out)
+    assert out.read_bytes() == before
+    render_frames(boxes[0], frames=3, path=out, overwrite=True)
+    assert out.read_bytes() != before
+    assert sorted(os.listdir(tmp_path)) == ["preview.png"]  # no temporary file left
+
+
+def test_save_figure_errors(boxes, tmp_path):
+    fig = render_frames(boxes[0], frames=1)
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        save_figure(fig, tmp_path / "missing" / "a.png")
+    with pytest.raises(IsADirectoryError):
+        save_figure(fig, tmp_path)
+
+
+def test_image_shows_the_body(tmp_path):
+    from matplotlib.image import imread
+
+    from sklmotion.datasets.body import make_subject
+    from sklmotion.datasets.motions import make_motion
+
+    subject = make_subject(900, random_state=0)
+    seq = make_motion(subject, "walk", n_frames=4, random_state=0)
+    out = tmp_path / "walk.png"
+    render_frames(seq, frames=[0, 3], path=out)
+    img = imread(out)[..., :3]
+    blue = (img[..., 2] > img[..., 0] + 0.15)  # the default first body colour
+    assert 0.02 < blue.mean() < 0.5
+
+
+def test_back_faces_are_culled_and_sorted():
+    box = trimesh.creation.box()
+    front = _camera(0.0, 0.0)  # looking at the +y face
+    light = front[2]
+    screen, colors, depth = _shaded_triangles(box.vertices, box.faces, (1, 0, 0), front, light)
+    assert len(screen) == 2  # only the two triangles of the face towards the camera
+    screen, _, depth = _shaded_triangles(box.vertices, box.faces, (1, 0, 0),
+                                         _camera(30.0, 30.0), light)
+    assert len(screen) == 6 and np.all(np.diff(depth) >= 0)  # three faces, far to near
+    assert _orientation_sign(box.vertices, box.faces) == 1.0
+    assert _orientation_sign(box.vertices, box.faces[:, ::-1]) == -1.0
+
+
+def test_frame_selection(boxes):
+    seq = boxes[0]
+    assert select_frames(seq, 3).tolist() == [0, 2, 5]
+    assert select_frames(seq, [-1]).tolist() == [5]
+    assert select_frames(seq, phases=[0.0, 0.04, 1.0]).tolist() == [0, 1, 5]
+    with pytest.raises(IndexError, match="out of range"):
+        select_frames(seq, [6])
+    with pytest.raises(ValueError, match="no metadata"):
+        select_frames(boxes[1], phases=[0.5])
+    with pytest.raises(ValueError, match="either frames or phases"):
+        select_frames(seq, 2, phases=[0.5])
+
+
+def test_bad_arguments(boxes):
+    with pytest.raises(ValueError, match="layout"):
+        render_frames(boxes[0], layout="spiral")
+    with pytest.raises(TypeError, match="MeshSequence"):
+        render_frames([np.zeros((3, 3))])
+    with pytest.raises(ValueError, match="2 lists given for 1 sequences|1 lists"):
+        render_frames([boxes[0]], frames=[[0], [1]])
