@@ -16,6 +16,7 @@ from sklmotion.reconstruct.correction import (
     PartCorrector,
     neighbor_weights,
 )
+from sklmotion.reconstruct.poisson import deformation_gradients
 from sklmotion.reconstruct.polar import polar_decomposition, polar_rotation
 from sklmotion.segmentation import mesh_edges
 
@@ -115,14 +116,24 @@ def _poses(subject, n_frames, rng, amplitude=0.35):
 
 
 @pytest.fixture(scope="module")
-def leg_data():
-    """Left-leg part meshes of LBS-posed frames, in part coordinates (aligned to rest)."""
+def posed_subject():
     subject = make_subject(n_vertices=1500, random_state=0)
-    idx, faces = subject.segmentation.submesh("left_leg")
-    frames = _poses(subject, 41, np.random.default_rng(7))[:, idx]
+    return subject, _poses(subject, 41, np.random.default_rng(7))
+
+
+def _part_frames(posed_subject, name):
+    """One part's meshes of LBS-posed frames, in part coordinates (aligned to rest)."""
+    subject, posed = posed_subject
+    idx, faces = subject.segmentation.submesh(name)
+    frames = posed[:, idx]
     R, t = rigid_align(frames, subject.vertices[idx])
     frames = apply_rigid(frames, R, t)
     return frames[:-1], frames[-1], faces  # training, held-out truth, faces
+
+
+@pytest.fixture(scope="module")
+def leg_data(posed_subject):
+    return _part_frames(posed_subject, "left_leg")
 
 
 def _edge_length_error(V, V_true, faces):
@@ -167,6 +178,21 @@ def test_kneighbors_match_brute_force_alignment(leg_data):
     raw = np.sqrt(np.mean(np.sum((train - truth) ** 2, -1), -1))
     np.testing.assert_array_equal(idx2[0], np.argsort(raw)[:2])
     np.testing.assert_allclose(d2[0], np.sort(raw)[:2], atol=1e-9)
+
+
+def test_kneighbors_with_screening_match_brute_force(posed_subject):
+    # the torso has more vertices than the screening subsample: shortlist, then exact
+    train, truth, faces = _part_frames(posed_subject, "torso")
+    assert train.shape[1] > 256
+    pc = PartCorrector(n_neighbors=3).fit(train, faces)
+    rng = np.random.default_rng(2)
+    preds = np.stack([truth, 0.95 * train[4] + 0.003 * rng.normal(size=truth.shape)])
+    d, idx = pc.kneighbors(preds)
+    for row in range(2):
+        R, t = rigid_align(train, preds[row])
+        brute = np.sqrt(np.mean(np.sum((apply_rigid(train, R, t) - preds[row]) ** 2, -1), -1))
+        np.testing.assert_array_equal(idx[row], np.argsort(brute)[:3])
+        np.testing.assert_allclose(d[row], np.sort(brute)[:3], atol=1e-9)
 
 
 def test_identity_training_mesh_comes_back_unchanged(leg_data):
@@ -229,6 +255,8 @@ def test_degenerate_triangles_finite_output_one_warning(leg_data):
     v = faces[40, 0]
     preds[1, v] = 2 * preds[1].mean(axis=0) - preds[1, v]
     pc = PartCorrector().fit(train, faces)
+    with pytest.warns(DegenerateTriangleWarning):  # the far flipped vertex alone is seen
+        assert pc.correct(preds[1:], return_n_degenerate=True)[1] > 0
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         out, n_bad = pc.correct(preds, return_n_degenerate=True)
@@ -274,3 +302,18 @@ def test_bad_inputs_raise_clear_errors(leg_data):
 
     with pytest.raises(NotFittedError):
         PartCorrector().correct(truth)
+
+
+def test_triangle_rotations_are_polar_factors_of_deformation_gradients(leg_data):
+    train, truth, faces = leg_data
+    rng = np.random.default_rng(11)
+    pred = _shrink_and_bump(truth, faces, 5, 0.2 * _bbox_diag(truth))
+    pred = pred + 0.002 * rng.normal(size=pred.shape)
+    pc = PartCorrector(n_neighbors=2).fit(train, faces)
+    R, idx = pc.triangle_rotations(pred)
+    assert R.shape == (1, 2, len(faces), 3, 3)
+    for k in range(2):
+        D = deformation_gradients(train[idx[0, k]], pred, faces)
+        np.testing.assert_allclose(R[0, k], polar_rotation(D), atol=1e-9)
+        for f in range(0, len(faces), 37):
+            np.testing.assert_allclose(R[0, k, f], polar(D[f])[0], atol=1e-9)

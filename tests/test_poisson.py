@@ -6,7 +6,12 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from sklmotion.reconstruct.poisson import PoissonSolver, deformation_gradients, triangle_frames
+from sklmotion.reconstruct.poisson import (
+    PoissonSolver,
+    deformation_gradients,
+    triangle_edges,
+    triangle_frames,
+)
 
 
 @pytest.fixture(scope="module")
@@ -168,3 +173,28 @@ def test_bad_inputs_raise_clear_errors(sphere):
         solver.solve(J_nan, np.zeros((2, 3)))
     with pytest.raises(ValueError, match="faces"):
         PoissonSolver(V, F + len(V))
+
+
+def test_solve_edges_equals_gradient_solve(sphere):
+    V, F = sphere
+    W = np.stack([_wobble(V, s) for s in range(2)])
+    fixed = np.array([2, 90])
+    solver = PoissonSolver(V, F, fixed=fixed)
+    E = triangle_edges(W, F)
+    assert E.shape == (2, len(F), 2, 3)
+    X = solver.solve_edges(E, W[:, fixed])
+    np.testing.assert_allclose(X, W, atol=1e-9)
+    # inconsistent targets: identical to the gradient formulation
+    rng = np.random.default_rng(8)
+    E_noisy = E + 0.05 * rng.normal(size=E.shape)
+    ref_edges = triangle_edges(V, F)
+    # the map J with J e_ref = e_target (in-plane), built by least squares per face
+    frames = triangle_frames(V, F)
+    J = np.empty((2, len(F), 3, 3))
+    for b in range(2):
+        tgt = np.concatenate([E_noisy[b].transpose(0, 2, 1), np.zeros((len(F), 3, 1))], axis=2)
+        J[b] = tgt @ np.linalg.inv(frames)
+    np.testing.assert_allclose(ref_edges.transpose(0, 2, 1), frames[..., :2])
+    np.testing.assert_allclose(solver.solve_edges(E_noisy, W[:, fixed]),
+                               solver.solve(J, W[:, fixed]), atol=1e-10)
+    np.testing.assert_allclose(solver.edge_rhs(E_noisy), solver.rhs(J), atol=1e-10)

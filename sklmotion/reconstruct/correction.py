@@ -6,26 +6,39 @@ magnified: PCA and regression average shapes. The correction replaces the predic
 *pose*:
 
 1. The ``n_neighbors`` training meshes of the part nearest to the prediction by RMS
-   vertex-to-vertex distance after rigid alignment (the neighbour's best rotation and
-   translation onto the prediction, Kabsch; see :meth:`PartCorrector.kneighbors`).
-2. Weights falling with distance (:func:`neighbor_weights`).
-3. Per triangle, the deformation gradient ``F`` from each neighbour to the prediction and
-   its polar decomposition ``F = R S``; the neighbour's triangles are turned by ``R``
-   only (its own edge lengths and angles are kept, the prediction's stretch ``S`` is
-   dropped).
-4. Vertices rebuilt from those per-triangle maps by a Poisson solve on the part template
+   vertex-to-vertex distance after rigid alignment (each neighbour's best rotation and
+   translation onto the prediction, Kabsch; see :meth:`PartCorrector.kneighbors`). All
+   training meshes are screened on a subsample of at most 256 vertices, the best
+   ``max(4 n_neighbors, n_neighbors + 8)`` are then ranked on every vertex.
+2. Weights falling with distance (:func:`neighbor_weights`; inverse distance by
+   default).
+3. Per triangle, the deformation gradient ``D`` from each neighbour to the prediction
+   (fourth vertex along the normal, as in
+   :func:`~sklmotion.reconstruct.poisson.deformation_gradients`) and its polar
+   decomposition ``D = R S``; the neighbour's triangles are turned by ``R`` only (its
+   own edge lengths and angles are kept, the prediction's stretch ``S`` is dropped).
+   ``R`` is computed in closed form: in the two triangles' local orthonormal frames
+   ``D`` is block diagonal (a 2 x 2 in-plane map and a positive normal scale), so ``R``
+   is the frames' change times a 2-D polar rotation
+   (:meth:`PartCorrector.triangle_rotations` returns the 3 x 3 matrices; the tests
+   check them against ``scipy.linalg.polar``).
+4. Vertices rebuilt from the turned edges by a Poisson solve on the part template
    (cotangent Laplacian, factorised once in ``fit``;
    :class:`~sklmotion.reconstruct.poisson.PoissonSolver`), the rebuilt meshes blended by
-   the weights. The solve is linear with a fixed matrix, so blending the neighbours'
-   target gradients and solving once is *exactly* the blend of the separately rebuilt
-   meshes; that is what is done (one solve instead of ``n_neighbors``).
+   the weights. The solve is linear with a fixed matrix and a linear translation gauge,
+   so blending the neighbours' target edges and solving once is *exactly* the blend of
+   the separately rebuilt meshes; that is what is done (one solve instead of
+   ``n_neighbors``; all frames of a batch share one back substitution).
 5. Placed onto the prediction: centroid matched, then (``placement="rigid"``, default)
    the rotation about it that best matches the prediction (Kabsch).
 
-Triangles that are degenerate in the prediction (area below ``degenerate_tol`` times the
-template's) or flipped relative to a neighbour (``det F <= 0``) have no meaningful
-rotation; theirs is replaced by the neighbour's global rigid rotation onto the prediction,
-and one warning with the count is emitted per :meth:`PartCorrector.correct` call.
+Robustness: a predicted triangle that is degenerate (area below ``degenerate_tol`` times
+its template area) or folded over (its normal opposes the area-weighted normals of the
+triangles sharing its vertices), and a degenerate neighbour triangle, have no meaningful
+rotation; there the neighbour's global rigid rotation onto the prediction is used. One
+:class:`DegenerateTriangleWarning` with the count is emitted per
+:meth:`PartCorrector.correct` call. The Poisson matrix comes from the template, so a bad
+prediction can never make the solve singular; the output is always finite.
 """
 
 from __future__ import annotations
@@ -33,16 +46,19 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
+import scipy.sparse as sp
 from sklearn.base import BaseEstimator
 from sklearn.utils.validation import check_is_fitted
 
 from sklmotion.procrustes import apply_rigid, rigid_align
-from sklmotion.reconstruct.poisson import PoissonSolver, _inverse_3x3, triangle_frames
+from sklmotion.reconstruct.poisson import PoissonSolver, triangle_frames
 from sklmotion.reconstruct.polar import polar_rotation
 
 __all__ = ["PartCorrector", "neighbor_weights", "DegenerateTriangleWarning"]
 
 _WEIGHTINGS = ("inverse", "gaussian", "uniform")
+# neighbour screening uses at most this many vertices (then exact on a shortlist)
+_SCREEN_VERTICES = 256
 _PLACEMENTS = ("rigid", "centroid")
 
 
@@ -139,8 +155,10 @@ class PartCorrector(BaseEstimator):
     warn_degenerate : bool, default=True
         Warn (once per :meth:`correct` call, with the count) when triangles were
         regularised. Set False to collect the count with ``return_n_degenerate``.
-    batch_size : int, default=64
-        Frames processed together (memory ~ batch_size * n_neighbors * n_faces * 1 kB).
+    batch_size : int, default=8
+        Frames processed together (vectorised; memory about
+        ``batch_size * n_neighbors * n_faces * 0.5 kB``). 4-16 is fastest; larger
+        batches leave the CPU cache.
     name : str, optional
         Part name used in messages.
 
@@ -172,7 +190,7 @@ class PartCorrector(BaseEstimator):
 
     def __init__(self, n_neighbors: int = 3, weighting: str = "inverse", align: bool = True,
                  placement: str = "rigid", degenerate_tol: float = 1e-6,
-                 warn_degenerate: bool = True, batch_size: int = 64, name: str | None = None):
+                 warn_degenerate: bool = True, batch_size: int = 8, name: str | None = None):
         self.n_neighbors = n_neighbors
         self.weighting = weighting
         self.align = align
@@ -238,13 +256,11 @@ class PartCorrector(BaseEstimator):
         except ValueError as exc:
             raise ValueError(f"{self._label}: cannot build the Poisson system: {exc}") from exc
         ref_frames = triangle_frames(ref, F)
-        ref_inv, _ = _inverse_3x3(ref_frames)
         self.training_vertices_ = train
         self.faces_ = F.astype(np.int64)
         self.reference_vertices_ = ref
         self.solver_ = solver
         self.n_vertices_ = n_v
-        self._ref_inv = ref_inv
         self._scale = float(np.linalg.norm(np.ptp(ref, axis=0)))
         self._ref_double_area = np.einsum("fi,fi->f", ref_frames[..., 2], ref_frames[..., 2])
         self._train_centroids = train.mean(axis=1)
@@ -254,6 +270,20 @@ class PartCorrector(BaseEstimator):
         self._train_centred_t = np.ascontiguousarray(centred.transpose(0, 2, 1)).reshape(
             -1, n_v)
         self._train_flat = train.reshape(len(train), -1)
+        sub = np.unique(np.linspace(0, n_v - 1, min(n_v, _SCREEN_VERTICES)).astype(int))
+        sub_c = train[:, sub] - train[:, sub].mean(axis=1, keepdims=True)
+        self._screen_vertices = sub
+        self._screen_centred_t = np.ascontiguousarray(sub_c.transpose(0, 2, 1)).reshape(
+            -1, len(sub))
+        self._screen_sqnorm = np.einsum("tvi,tvi->t", sub_c, sub_c)
+        self._train_soa = np.ascontiguousarray(train.transpose(0, 2, 1))  # (t, 3, v)
+        # faces sharing a vertex (weighted by the count), self excluded: fold detection
+        inc = sp.csr_matrix((np.ones(F.size), (np.repeat(np.arange(len(F)), 3), F.ravel())),
+                            shape=(len(F), n_v))
+        adj = (inc @ inc.T).tocsr()
+        adj.setdiag(0)
+        adj.eliminate_zeros()
+        self._face_adjacency = adj
         return self
 
     # ------------------------------------------------------------------------------------
@@ -281,41 +311,73 @@ class PartCorrector(BaseEstimator):
         n_b, n_v = P.shape[:2]
         k = self.n_neighbors
         n_t = len(self.training_vertices_)
+        cp = P.mean(axis=1)
+        Pc = P - cp[:, None]
         if self.align:
-            cp = P.mean(axis=1)
-            Pc = P - cp[:, None]
-            # H[b, t] = sum_v n_tv p_bv^T: (n_t * 3, n_v) @ (n_v, n_b * 3)
-            H = self._train_centred_t @ Pc.transpose(1, 0, 2).reshape(n_v, n_b * 3)
-            H = H.reshape(n_t, 3, n_b, 3).transpose(2, 0, 3, 1)  # (b, t, 3_p, 3_n)
-            # max over rotations of trace(R^T H) is attained by H's proper polar factor
-            R = polar_rotation(H)
-            fit = np.einsum("btij,btij->bt", R, H)
-            sq = self._train_sqnorm[None] + np.einsum("bvi,bvi->b", Pc, Pc)[:, None] - 2 * fit
+            # screen all training meshes on a vertex subsample, then rank a shortlist on
+            # every vertex (exact when the part has at most _SCREEN_VERTICES vertices)
+            sub = self._screen_vertices
+            n_c = n_t if len(sub) == n_v else min(n_t, max(4 * k, k + 8))
+            if n_c < n_t:
+                sq = self._aligned_sq_distances(Pc[:, sub], self._screen_centred_t,
+                                                self._screen_sqnorm)[0]
+                cand = np.argpartition(sq, n_c - 1, axis=1)[:, :n_c]
+                rows = (3 * cand[..., None] + np.arange(3)).reshape(n_b, -1)  # (b, n_c * 3)
+                sq, R_c = self._aligned_sq_distances(
+                    Pc, self._train_centred_t[rows], self._train_sqnorm[cand])
+            else:
+                cand = np.broadcast_to(np.arange(n_t), (n_b, n_t))
+                sq, R_c = self._aligned_sq_distances(Pc, self._train_centred_t,
+                                                     self._train_sqnorm)
+            best = np.argpartition(sq, k - 1, axis=1)[:, :k] if k < n_c else \
+                np.broadcast_to(np.arange(n_c), (n_b, n_c))
+            R_all = np.take_along_axis(R_c, best[..., None, None], axis=1)
+            cand = np.take_along_axis(cand, best, axis=1)
         else:
             Pf = P.reshape(n_b, -1)
             sq = ((self._train_flat ** 2).sum(axis=1)[None] + (Pf ** 2).sum(axis=1)[:, None]
                   - 2 * Pf @ self._train_flat.T)
-        if k < n_t:
-            cand = np.argpartition(sq, k - 1, axis=1)[:, :k]
-        else:
-            cand = np.broadcast_to(np.arange(n_t), (n_b, n_t))
-        # exact distances of the candidates (no cancellation), and their rigid maps
-        N = self.training_vertices_[cand]  # (b, k, v, 3)
-        Pk = np.broadcast_to(P[:, None], N.shape)
+            cand = np.argpartition(sq, k - 1, axis=1)[:, :k] if k < n_t else \
+                np.broadcast_to(np.arange(n_t), (n_b, n_t))
+        # exact distances of the candidates (the formula above cancels near zero)
+        cn = self._train_centroids[cand]  # (b, k, 3)
         if self.align:
-            Rk, tk = rigid_align(N.reshape(-1, n_v, 3), Pk.reshape(-1, n_v, 3))
-            moved = apply_rigid(N.reshape(-1, n_v, 3), Rk, tk).reshape(N.shape)
+            Rk = R_all
+            tk = cp[:, None] - np.einsum("bkij,bkj->bki", Rk, cn)
+            moved = (self.training_vertices_[cand] - cn[:, :, None]) @ np.swapaxes(Rk, -1, -2)
+            resid = moved - Pc[:, None]
         else:
-            Rk = np.broadcast_to(np.eye(3), (n_b * k, 3, 3))
-            tk = np.zeros((n_b * k, 3))
-            moved = N
-        d = np.sqrt(np.mean(np.sum((moved - Pk) ** 2, axis=-1), axis=-1))
+            Rk = np.broadcast_to(np.eye(3), (n_b, k, 3, 3))
+            tk = np.zeros((n_b, k, 3))
+            resid = self.training_vertices_[cand] - P[:, None]
+        d = np.sqrt(np.einsum("bkvi,bkvi->bk", resid, resid) / n_v)
         order = np.argsort(d, axis=1, kind="stable")
         take = np.take_along_axis
-        Rk = Rk.reshape(n_b, k, 3, 3)
-        tk = tk.reshape(n_b, k, 3)
         return (take(d, order, 1), take(cand, order, 1),
                 take(Rk, order[..., None, None], 1), take(tk, order[..., None], 1))
+
+    @staticmethod
+    def _aligned_sq_distances(Pc: np.ndarray, train_t: np.ndarray, train_sq: np.ndarray):
+        """Summed squared distances after the best rotation, and those rotations.
+
+        ``Pc``: (b, v, 3) centred predictions; ``train_t``: centred training meshes as
+        (n * 3, v) rows shared by the batch, or (b, n * 3, v) per frame; ``train_sq``:
+        their squared norms (n,) or (b, n). Kabsch: the rotation maximising
+        ``sum_v p_v . R n_v`` is the proper polar factor of ``H = sum_v p_v n_v^T`` (what
+        ``rigid_align`` finds by SVD), and the distance follows without moving vertices.
+        """
+        n_b = len(Pc)
+        if train_t.ndim == 2:
+            n = len(train_t) // 3
+            H = train_t @ Pc.transpose(1, 0, 2).reshape(Pc.shape[1], n_b * 3)
+            H = H.reshape(n, 3, n_b, 3).transpose(2, 0, 3, 1)  # (b, n, 3_p, 3_n)
+        else:
+            n = train_t.shape[1] // 3
+            H = (train_t @ Pc).reshape(n_b, n, 3, 3).swapaxes(-1, -2)
+        R = polar_rotation(H)
+        fit = np.einsum("bnij,bnij->bn", R, H)
+        sq = train_sq + np.einsum("bvi,bvi->b", Pc, Pc)[:, None] - 2 * fit
+        return sq, R
 
     # ------------------------------------------------------------------------------------
     def correct(self, X, return_n_degenerate: bool = False):
@@ -355,30 +417,131 @@ class PartCorrector(BaseEstimator):
         return (out, n_bad) if return_n_degenerate else out
 
     def _correct_batch(self, P: np.ndarray) -> tuple[np.ndarray, int]:
+        n_b = len(P)
         d, idx, R_rigid, _ = self._kneighbors(P)
         w = neighbor_weights(d, self.weighting, eps=1e-12 * self._scale)  # (b, k)
+        # structure of arrays: (..., 3, n_faces), each coordinate contiguous
+        pe1, pe2 = _edges_soa(np.ascontiguousarray(P.transpose(0, 2, 1)), self.faces_)
+        lp = _local_frames(pe1, pe2, with_frame=True)
+        ne1, ne2 = _edges_soa(self._train_soa[idx], self.faces_)  # (b, k, 3, f)
+        ln = _local_frames(ne1, ne2)
+        cos, sin = _in_plane_rotation(lp, ln)  # (b, k, f)
 
-        F = self.faces_
-        E_P = triangle_frames(P, F)  # (b, f, 3, 3)
-        E_N = triangle_frames(self.training_vertices_[idx], F)  # (b, k, f, 3, 3)
-        inv_N, det_N = _inverse_3x3(E_N)
-        D = E_P[:, None] @ inv_N  # neighbour -> prediction, per triangle
-
-        rot = polar_rotation(D)
         tol = self.degenerate_tol * self._ref_double_area
-        area_P = np.einsum("bfi,bfi->bf", E_P[..., 2], E_P[..., 2])  # = 2 * area
-        area_N = np.einsum("bkfi,bkfi->bkf", E_N[..., 2], E_N[..., 2])
-        a, b_, c = D[..., 0], D[..., 1], D[..., 2]
-        det_D = np.einsum("...i,...i->...", a, np.cross(b_, c))
-        bad = (~(area_P > tol))[:, None] | ~(area_N > tol) | ~(det_D > 0) | (det_N == 0)
+        bad_p = ~(lp["double_area"] > tol) | self._folded(lp["cross"])
+        bad = bad_p[:, None] | ~(ln["double_area"] > tol)
+        wk = np.where(bad, 0.0, w[:, :, None])
+        # the neighbour's edges turned by R, in the prediction's local frame (t1, t2):
+        # R e1 = l1 (cos, sin);  R e2 = (a2 cos - b2 sin, a2 sin + b2 cos)
+        l1, a2, b2 = ln["l1"], ln["a2"], ln["b2"]
+        wc, ws = wk * cos, wk * sin
+        u1x, u1y = (wc * l1).sum(1), (ws * l1).sum(1)
+        u2x, u2y = (wc * a2 - ws * b2).sum(1), (ws * a2 + wc * b2).sum(1)
+        t1, t2 = lp["t1"], lp["t2"]  # (b, 3, f)
+        target = np.empty((self.faces_.shape[0], 2, n_b, 3))  # the solver's rhs layout
+        target[:, 0] = (u1x[:, None] * t1 + u1y[:, None] * t2).transpose(2, 0, 1)
+        target[:, 1] = (u2x[:, None] * t1 + u2y[:, None] * t2).transpose(2, 0, 1)
         if bad.any():
-            fallback = np.broadcast_to(R_rigid[:, :, None], rot.shape)
-            rot = np.where(bad[..., None, None], fallback, rot)
-        # blended target: sum_k w_k R_k E_Nk, then relative to the template frames
-        M = np.einsum("bk,bkfil->bfil", w, rot @ E_N)
-        J = M @ self._ref_inv
-        X = self.solver_.solve(J, centroid=P.mean(axis=1))
+            # regularised triangles: the neighbour's edges turned by its rigid rotation
+            b_i, k_i, f_i = np.nonzero(bad)
+            wr = w[b_i, k_i, None, None] * R_rigid[b_i, k_i]
+            target[f_i, 0, b_i] += np.einsum("nij,nj->ni", wr, ne1[b_i, k_i, :, f_i])
+            target[f_i, 1, b_i] += np.einsum("nij,nj->ni", wr, ne2[b_i, k_i, :, f_i])
+        rhs = self.solver_.edge_divergence @ target.reshape(-1, 3 * n_b)
+        X = self.solver_._solve_from_rhs(rhs, False, None, P.mean(axis=1))
         if self.placement == "rigid":
             R, t = rigid_align(X, P)
             X = apply_rigid(X, R, t)
         return X, int(bad.any(axis=1).sum())
+
+    def _folded(self, cross: np.ndarray) -> np.ndarray:
+        """Triangles whose normal opposes the area-weighted normals of their neighbours.
+
+        ``cross``: (b, 3, f) un-normalised normals. Returns (b, f) booleans.
+        """
+        n_b, _, n_f = cross.shape
+        around = (cross.reshape(-1, n_f) @ self._face_adjacency).reshape(n_b, 3, n_f)
+        return np.einsum("bcf,bcf->bf", cross, around) <= 0
+
+    def triangle_rotations(self, X) -> tuple[np.ndarray, np.ndarray]:
+        """Per-triangle rotations from each nearest neighbour to each predicted mesh.
+
+        The rotation factor of the polar decomposition of the deformation gradient
+        (:func:`~sklmotion.reconstruct.poisson.deformation_gradients`, from the neighbour
+        to the prediction), computed in closed form (see :func:`_in_plane_rotation`);
+        :meth:`correct` uses it without forming the 3 x 3 matrices.
+
+        Returns
+        -------
+        rotations : ndarray of shape (n_frames, n_neighbors, n_faces, 3, 3)
+        indices : ndarray of shape (n_frames, n_neighbors)
+        """
+        check_is_fitted(self, "solver_")
+        P = _as_frames(X, self.n_vertices_, f"predicted meshes of {self._label}")
+        _, idx, _, _ = self._kneighbors(P)
+        lp = _local_frames(*_edges_soa(np.ascontiguousarray(P.transpose(0, 2, 1)),
+                                       self.faces_), with_frame=True)
+        ln = _local_frames(*_edges_soa(self._train_soa[idx], self.faces_), with_frame=True)
+        cos, sin = _in_plane_rotation(lp, ln)
+        zero, one = np.zeros_like(cos), np.ones_like(cos)
+        rot2 = np.stack([np.stack([cos, -sin, zero], -1), np.stack([sin, cos, zero], -1),
+                         np.stack([zero, zero, one], -1)], -2)  # (b, k, f, 3, 3)
+        Qp = np.stack([lp["t1"], lp["t2"], lp["normal"]], axis=-1)  # (b, 3, f, 3)
+        Qp = Qp.transpose(0, 2, 1, 3)[:, None]
+        Qn = np.stack([ln["t1"], ln["t2"], ln["normal"]], axis=-1).transpose(0, 1, 3, 2, 4)
+        return Qp @ rot2 @ np.swapaxes(Qn, -1, -2), idx
+
+
+def _edges_soa(V: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Edge vectors ``v_1 - v_0`` and ``v_2 - v_0`` from (..., 3, n_vertices) vertices."""
+    v0 = V[..., faces[:, 0]]
+    return V[..., faces[:, 1]] - v0, V[..., faces[:, 2]] - v0
+
+
+def _local_frames(e1: np.ndarray, e2: np.ndarray, with_frame: bool = False) -> dict:
+    """Each triangle in its own orthonormal frame (t1 along edge 1, t2 in-plane, normal).
+
+    ``e1, e2``: (..., 3, n_faces). In the frame the edges are ``(l1, 0)`` and
+    ``(a2, b2)`` with ``b2 >= 0``; ``double_area = l1 * b2``. Degenerate triangles give
+    zeros, never NaN.
+    """
+    x1, y1, z1 = e1[..., 0, :], e1[..., 1, :], e1[..., 2, :]
+    x2, y2, z2 = e2[..., 0, :], e2[..., 1, :], e2[..., 2, :]
+    cx, cy, cz = y1 * z2 - z1 * y2, z1 * x2 - x1 * z2, x1 * y2 - y1 * x2
+    l1 = np.sqrt(x1 * x1 + y1 * y1 + z1 * z1)
+    dbl = np.sqrt(cx * cx + cy * cy + cz * cz)
+    inv_l1 = _safe_inverse(l1)
+    out = {"l1": l1, "a2": (x1 * x2 + y1 * y2 + z1 * z2) * inv_l1, "b2": dbl * inv_l1,
+           "double_area": dbl, "cross": np.stack([cx, cy, cz], axis=-2)}
+    if with_frame:
+        inv_dbl = _safe_inverse(dbl)
+        t1 = e1 * inv_l1[..., None, :]
+        normal = out["cross"] * inv_dbl[..., None, :]
+        s = (inv_l1 * inv_dbl)[..., None, :]  # t2 = (c x e1) / (|c| |e1|)
+        t2 = np.stack([cy * z1 - cz * y1, cz * x1 - cx * z1, cx * y1 - cy * x1], axis=-2) * s
+        out.update(t1=t1, t2=t2, normal=normal)
+    return out
+
+
+def _in_plane_rotation(lp: dict, ln: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Cosine and sine of the polar rotation of each neighbour -> prediction triangle map.
+
+    With the fourth vertex along the normal, the deformation gradient is
+    ``D = Q_P diag(A, s) Q_N^T`` (``Q`` the local frames, ``s > 0``, ``A`` the 2 x 2 map of
+    the local edge coordinates, upper triangular ``[[p, q], [0, r]]``). So its polar
+    rotation is ``Q_P diag(rot(theta), 1) Q_N^T`` with ``theta`` the 2-D polar angle
+    ``atan2(-q, p + r)``: no 3 x 3 decomposition is needed. Shapes: ``lp`` (b, f),
+    ``ln`` (b, k, f); result (b, k, f). Degenerate triangles give the identity.
+    """
+    inv_l1, inv_b2 = _safe_inverse(ln["l1"]), _safe_inverse(ln["b2"])
+    p = lp["l1"][:, None] * inv_l1
+    q = (lp["a2"][:, None] - ln["a2"] * p) * inv_b2
+    r = lp["b2"][:, None] * inv_b2
+    s = p + r
+    inv_h = _safe_inverse(np.sqrt(s * s + q * q))
+    cos = np.where(inv_h > 0, s * inv_h, 1.0)
+    return cos, -q * inv_h
+
+
+def _safe_inverse(a: np.ndarray) -> np.ndarray:
+    return np.divide(1.0, a, out=np.zeros(a.shape), where=a > 0)

@@ -37,6 +37,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import splu
 
 __all__ = [
+    "triangle_edges",
     "triangle_frames",
     "deformation_gradients",
     "PoissonSolver",
@@ -48,6 +49,25 @@ def _as_faces(faces: np.ndarray) -> np.ndarray:
     if F.ndim != 2 or F.shape[1] != 3 or not np.issubdtype(F.dtype, np.integer):
         raise ValueError(f"faces must be an integer array of shape (n_faces, 3); got {F.shape}")
     return F.astype(np.int64, copy=False)
+
+
+def triangle_edges(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Edge vectors ``(v_1 - v_0, v_2 - v_0)`` of every triangle, as rows.
+
+    Parameters
+    ----------
+    vertices : ndarray of shape (..., n_vertices, 3)
+    faces : ndarray of shape (n_faces, 3)
+
+    Returns
+    -------
+    ndarray of shape (..., n_faces, 2, 3)
+        The target format of :meth:`PoissonSolver.solve_edges`.
+    """
+    V = np.asarray(vertices, dtype=float)
+    F = _as_faces(faces)
+    v0 = V[..., F[:, 0], :]
+    return np.stack([V[..., F[:, 1], :] - v0, V[..., F[:, 2], :] - v0], axis=-2)
 
 
 def triangle_frames(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -167,6 +187,9 @@ class PoissonSolver:
     divergence : scipy.sparse.csr_matrix of shape (n_vertices, 3 * n_faces)
         ``G^T A``: maps stacked per-face gradient rows (column ``3 f + d`` holds the
         derivative along axis ``d`` on face ``f``) to the right-hand side.
+    edge_divergence : scipy.sparse.csr_matrix of shape (n_vertices, 2 * n_faces)
+        Maps stacked target edge vectors (row ``2 f + e`` is edge ``e`` of face ``f``)
+        to the same right-hand side (:meth:`edge_rhs`).
 
     Examples
     --------
@@ -222,9 +245,27 @@ class PoissonSolver:
         self.free = np.flatnonzero(free_mask)
         self.laplacian = M
         self.divergence = weighted_t
+        self.edge_divergence = self._edge_operator(V, F, weighted_t)
         self._M_ff = M[self.free][:, self.free].tocsc()
         self._M_fk = M[self.free][:, self._pin].tocsr()
         self._lu = None
+
+    @staticmethod
+    def _edge_operator(V: np.ndarray, F: np.ndarray, divergence: sp.csr_matrix) -> sp.csr_matrix:
+        """``G^T A`` composed with "edge images -> gradient": (n_vertices, 2 * n_faces).
+
+        A map ``J`` of reference triangle ``f`` is determined in-plane by the images
+        ``E_f = (J e_1, J e_2)`` of its two edges: ``J g = E_f^T (a, b)`` for an in-plane
+        ``g = a e_1 + b e_2``, and ``(a, b)`` are the first two rows of the inverse frame.
+        """
+        n_f = len(F)
+        inv, _ = _inverse_3x3(triangle_frames(V, F))
+        rows = (3 * np.arange(n_f)[:, None, None] + np.arange(3)[None, None, :])  # 3f + d
+        cols = (2 * np.arange(n_f)[:, None, None] + np.arange(2)[None, :, None])  # 2f + e
+        rows, cols = np.broadcast_arrays(rows, cols)
+        K = sp.csr_matrix((inv[:, :2, :].ravel(), (rows.ravel(), cols.ravel())),
+                          shape=(3 * n_f, 2 * n_f))
+        return (divergence @ K).tocsr()
 
     @staticmethod
     def _check_fixed(fixed, F: np.ndarray, n_v: int) -> np.ndarray:
@@ -302,6 +343,49 @@ class PoissonSolver:
         T = J4.transpose(1, 3, 0, 2).reshape(3 * self.n_faces, 3 * len(J4))
         return self.divergence @ T
 
+    def edge_rhs(self, edges: np.ndarray) -> np.ndarray:
+        """Right-hand sides for target *edge vectors* instead of gradients.
+
+        Parameters
+        ----------
+        edges : ndarray of shape (n_faces, 2, 3) or (n_batch, n_faces, 2, 3)
+            Wanted ``(v_1 - v_0, v_2 - v_0)`` of every triangle (rows). Equivalent to the
+            gradients ``J`` mapping the reference edges onto them (:meth:`rhs`), without
+            forming ``J``.
+
+        Returns
+        -------
+        ndarray of shape (n_vertices, 3) or (n_vertices, 3 * n_batch)
+        """
+        E = np.asarray(edges, dtype=float)
+        E4 = E[None] if E.ndim == 3 else E
+        if E4.ndim != 4 or E4.shape[1:] != (self.n_faces, 2, 3):
+            raise ValueError(
+                f"edges must have shape ({self.n_faces}, 2, 3) or "
+                f"(n_batch, {self.n_faces}, 2, 3); got {E.shape}"
+            )
+        if not np.all(np.isfinite(E4)):
+            raise ValueError("edges contain NaN or infinite values")
+        # row 2 f + e, column 3 b + c  <-  E[b, f, e, c]
+        T = E4.transpose(1, 2, 0, 3).reshape(2 * self.n_faces, 3 * len(E4))
+        return self.edge_divergence @ T
+
+    def solve_edges(
+        self,
+        edges: np.ndarray,
+        fixed_positions: np.ndarray | None = None,
+        centroid: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Vertex positions whose triangle edges best match target edge vectors.
+
+        Same as :meth:`solve` with the targets given as per-triangle edge vectors
+        ``(v_1 - v_0, v_2 - v_0)`` of shape ``(n_faces, 2, 3)`` or
+        ``(n_batch, n_faces, 2, 3)`` (see :meth:`edge_rhs`); e.g. a part mesh's own
+        edges, or rotated copies of them.
+        """
+        E = np.asarray(edges, dtype=float)
+        return self._solve_from_rhs(self.edge_rhs(E), E.ndim == 3, fixed_positions, centroid)
+
     def solve_rhs(self, rhs: np.ndarray, fixed_positions: np.ndarray | None = None) -> np.ndarray:
         """Back-substitute right-hand sides from :meth:`rhs` (any number of columns).
 
@@ -362,8 +446,10 @@ class PoissonSolver:
         ndarray of shape (n_vertices, 3) or (n_batch, n_vertices, 3)
         """
         J = np.asarray(gradients, dtype=float)
-        single = J.ndim == 3
-        n_b = 1 if single else len(J)
+        return self._solve_from_rhs(self.rhs(J), J.ndim == 3, fixed_positions, centroid)
+
+    def _solve_from_rhs(self, B: np.ndarray, single: bool, fixed_positions, centroid):
+        n_b = B.shape[1] // 3
         known = None
         if not self._translation_free:
             if fixed_positions is None:
@@ -380,7 +466,7 @@ class PoissonSolver:
                 raise ValueError("centroid applies only to a solver without fixed vertices")
         elif fixed_positions is not None:
             raise ValueError("this solver has no fixed vertices; fixed_positions must be None")
-        X = self.solve_rhs(self.rhs(J), known)
+        X = self.solve_rhs(B, known)
         X = X.reshape(self.n_vertices, n_b, 3).transpose(1, 0, 2)
         if self._translation_free:
             c = self.reference_centroid if centroid is None else np.asarray(centroid, float)
