@@ -58,9 +58,10 @@ def rigid_align(
         if w.shape != (S3.shape[-2],) or np.any(w < 0) or not w.sum() > 0:
             raise ValueError("weights must be non-negative, one per point, not all zero")
         w = w / w.sum()
-    cs = np.einsum("p,fpa->fa", w, S3)
-    ct = np.einsum("p,fpa->fa", w, T3)
-    H = np.einsum("p,fpa,fpb->fab", w, S3 - cs[:, None], T3 - ct[:, None])
+    cs = w @ S3  # (n_frames or 1, 3) weighted centroids
+    ct = w @ T3
+    # Cross-covariance as one batched matmul (the 3-operand einsum is 2x slower).
+    H = np.matmul((S3 - cs[:, None]).transpose(0, 2, 1) * w, T3 - ct[:, None])
     U, _, Vt = np.linalg.svd(H)
     d = np.sign(np.linalg.det(np.einsum("fab,fbc->fac", U, Vt)))
     d[d == 0] = 1.0
@@ -80,7 +81,7 @@ def apply_rigid(points: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
     P = np.asarray(points, dtype=float)
     if np.ndim(R) == 2:
         return P @ np.asarray(R).T + t
-    return np.einsum("fpb,fab->fpa", P, R) + np.asarray(t)[:, None, :]
+    return np.matmul(P, np.swapaxes(R, -1, -2)) + np.asarray(t)[:, None, :]
 
 
 def generalized_procrustes(
