@@ -133,8 +133,11 @@ def _body_model(skeleton: Skeleton, rng: np.random.Generator | None) -> BodyMode
         hip, knee, ank = (pos[f"{side}_{n}"] for n in ("hip", "knee", "ankle"))
         foot = p["foot"]
         groups[f"{side}_leg"] = [
-            (cone(hip, knee, 0.072 * g, 0.048 * g, f"{side}_hip"), 0.0),
-            (cone(knee, ank, 0.05 * g, 0.032 * g, f"{side}_knee"), 0.04),
+            (cone(hip, knee, 0.072 * g, 0.05 * g, f"{side}_hip"), 0.0),
+            (cone(knee, ank, 0.047 * g, 0.032 * g, f"{side}_knee"), 0.04),
+            # Calf muscle, a third of the way down the shank, slightly behind the bone.
+            (ell(knee + 0.32 * (ank - knee) + [0, -0.012 * g, 0],
+                 [0.05 * g, 0.052 * g, 0.11 * vs], f"{side}_knee"), 0.04),
             (ell([ank[0], ank[1] + 0.25 * foot, 0.04], [0.045 * g, 0.6 * foot, 0.04],
                  f"{side}_ankle"), 0.03),
         ]
@@ -166,7 +169,7 @@ for _s in "lr":
         (f"{_s}_elbow", f"{_s}_elbow", 0.0, 0.10),
         (f"{_s}_wrist", f"{_s}_wrist", 0.0, 0.04)], f"{_s}_hand")
     _CHAINS[f"{_s}_leg"] = ("pelvis", [
-        (f"{_s}_hip", f"{_s}_hip", 0.10, 0.12),
+        (f"{_s}_hip", f"{_s}_hip", 0.10, 0.16),
         (f"{_s}_knee", f"{_s}_knee", 0.0, 0.12),
         (f"{_s}_ankle", f"{_s}_ankle", 0.0, 0.05)], f"{_s}_toe")
 
