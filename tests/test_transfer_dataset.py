@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sklmotion.datasets.body import make_subject_pair
+from sklmotion.datasets.body import SOURCE_PROPORTIONS, TARGET_PROPORTIONS, make_subject
 from sklmotion.datasets.motions import NOVEL_KINDS, TRAINING_KINDS
 from sklmotion.datasets.transfer import (
     MotionPair,
@@ -16,12 +16,15 @@ from sklmotion.datasets.transfer import (
 
 @pytest.fixture(scope="module")
 def subjects():
-    return make_subject_pair(random_state=0)
+    # The default pair's shapes at lower resolution (make_subject_pair: 2700 / 5000
+    # vertices) keep the tests fast; motions, frame counts and ground truth do not depend
+    # on the resolution.
+    return (make_subject(900, SOURCE_PROPORTIONS, name="source", random_state=1),
+            make_subject(1200, TARGET_PROPORTIONS, name="target", random_state=2))
 
 
 @pytest.fixture(scope="module")
 def dataset(subjects):
-    # make_transfer_dataset(0) would generate exactly these subjects itself.
     return make_transfer_dataset(0, subjects=subjects)
 
 

@@ -1,0 +1,66 @@
+"""The ``sklmotion`` command line: the demo writes the dataset and refuses to clobber."""
+
+import json
+
+import numpy as np
+import pytest
+
+from sklmotion.cli import DEMO_STEPS, main
+from sklmotion.io import load_sequence
+
+
+@pytest.fixture(scope="module")
+def demo_dir(tmp_path_factory):
+    """One quick demo run into a folder that already holds a file of the user's."""
+    out = tmp_path_factory.mktemp("demo")
+    (out / "notes.txt").write_text("mine")
+    assert main(["demo", "--out", str(out), "--quick", "--overwrite"]) == 0
+    return out
+
+
+def test_demo_writes_dataset_and_preview(demo_dir, capsys):
+    root = demo_dir / "dataset"
+    walk_s = load_sequence(root / "source" / "walk.npz")
+    walk_t = load_sequence(root / "target" / "walk.npz")
+    assert walk_s.fps == 25.0 and walk_t.fps == 50.0
+    assert walk_s.n_vertices != walk_t.n_vertices
+    assert (root / "target" / "duck.npz").is_file()
+    pc2 = load_sequence(root / "blender" / "source_walk.pc2")
+    np.testing.assert_allclose(pc2.vertices, walk_s.vertices, atol=1e-5)  # float32 cache
+    meta = json.loads((root / "pairs.json").read_text())
+    pairs = {p["kind"]: p for p in meta["pairs"]}
+    assert set(pairs) == {"walk", "duck"}
+    assert pairs["walk"]["split"] == "train" and pairs["duck"]["split"] == "test"
+    assert len(pairs["walk"]["correspondence"]) == walk_s.n_frames
+    assert len(pairs["walk"]["keyposes"]) == 5
+    png = demo_dir / "preview.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+
+
+def test_demo_refuses_non_empty_output_without_overwrite(demo_dir, capsys):
+    before = (demo_dir / "preview.png").stat().st_mtime_ns
+    assert main(["demo", "--out", str(demo_dir), "--quick"]) == 2
+    err = capsys.readouterr().err
+    assert "not empty" in err and "--overwrite" in err and "Traceback" not in err
+    assert (demo_dir / "preview.png").stat().st_mtime_ns == before
+
+
+def test_demo_with_overwrite_keeps_foreign_files(demo_dir):
+    assert (demo_dir / "notes.txt").read_text() == "mine"
+
+
+def test_usage_errors_exit_2(tmp_path, capsys):
+    assert main([]) == 2
+    assert main(["demo"]) == 2  # --out is required
+    assert main(["demo", "--out", str(tmp_path), "--seed", "x"]) == 2
+    f = tmp_path / "file"
+    f.write_text("x")
+    assert main(["demo", "--out", str(f)]) == 2
+    assert "is a file" in capsys.readouterr().err
+    assert main(["demo", "--out", str(tmp_path / "no" / "such")]) == 2
+    assert main(["--version"]) == 0
+
+
+def test_demo_is_made_of_named_steps():
+    titles = [t for t, _ in DEMO_STEPS]
+    assert titles[0].startswith("build") and len(titles) >= 3
