@@ -269,14 +269,12 @@ class PartCorrector(BaseEstimator):
         # (n_train * 3, n_vertices): one GEMM gives every cross-covariance for a batch
         self._train_centred_t = np.ascontiguousarray(centred.transpose(0, 2, 1)).reshape(
             -1, n_v)
-        self._train_flat = train.reshape(len(train), -1)
         sub = np.unique(np.linspace(0, n_v - 1, min(n_v, _SCREEN_VERTICES)).astype(int))
         sub_c = train[:, sub] - train[:, sub].mean(axis=1, keepdims=True)
         self._screen_vertices = sub
         self._screen_centred_t = np.ascontiguousarray(sub_c.transpose(0, 2, 1)).reshape(
             -1, len(sub))
         self._screen_sqnorm = np.einsum("tvi,tvi->t", sub_c, sub_c)
-        self._train_soa = np.ascontiguousarray(train.transpose(0, 2, 1))  # (t, 3, v)
         # faces sharing a vertex (weighted by the count), self excluded: fold detection
         inc = sp.csr_matrix((np.ones(F.size), (np.repeat(np.arange(len(F)), 3), F.ravel())),
                             shape=(len(F), n_v))
@@ -335,8 +333,8 @@ class PartCorrector(BaseEstimator):
             cand = np.take_along_axis(cand, best, axis=1)
         else:
             Pf = P.reshape(n_b, -1)
-            sq = ((self._train_flat ** 2).sum(axis=1)[None] + (Pf ** 2).sum(axis=1)[:, None]
-                  - 2 * Pf @ self._train_flat.T)
+            Tf = self.training_vertices_.reshape(n_t, -1)
+            sq = (Tf ** 2).sum(axis=1)[None] + (Pf ** 2).sum(axis=1)[:, None] - 2 * Pf @ Tf.T
             cand = np.argpartition(sq, k - 1, axis=1)[:, :k] if k < n_t else \
                 np.broadcast_to(np.arange(n_t), (n_b, n_t))
         # exact distances of the candidates (the formula above cancels near zero)
@@ -423,7 +421,7 @@ class PartCorrector(BaseEstimator):
         # structure of arrays: (..., 3, n_faces), each coordinate contiguous
         pe1, pe2 = _edges_soa(np.ascontiguousarray(P.transpose(0, 2, 1)), self.faces_)
         lp = _local_frames(pe1, pe2, with_frame=True)
-        ne1, ne2 = _edges_soa(self._train_soa[idx], self.faces_)  # (b, k, 3, f)
+        ne1, ne2 = _edges_soa(self._neighbours_soa(idx), self.faces_)  # (b, k, 3, f)
         ln = _local_frames(ne1, ne2)
         cos, sin = _in_plane_rotation(lp, ln)  # (b, k, f)
 
@@ -454,6 +452,10 @@ class PartCorrector(BaseEstimator):
             X = apply_rigid(X, R, t)
         return X, int(bad.any(axis=1).sum())
 
+    def _neighbours_soa(self, idx: np.ndarray) -> np.ndarray:
+        """Training meshes ``idx`` (b, k) as (b, k, 3, n_vertices), coordinates contiguous."""
+        return np.ascontiguousarray(self.training_vertices_[idx].transpose(0, 1, 3, 2))
+
     def _folded(self, cross: np.ndarray) -> np.ndarray:
         """Triangles whose normal opposes the area-weighted normals of their neighbours.
 
@@ -481,7 +483,7 @@ class PartCorrector(BaseEstimator):
         _, idx, _, _ = self._kneighbors(P)
         lp = _local_frames(*_edges_soa(np.ascontiguousarray(P.transpose(0, 2, 1)),
                                        self.faces_), with_frame=True)
-        ln = _local_frames(*_edges_soa(self._train_soa[idx], self.faces_), with_frame=True)
+        ln = _local_frames(*_edges_soa(self._neighbours_soa(idx), self.faces_), with_frame=True)
         cos, sin = _in_plane_rotation(lp, ln)
         zero, one = np.zeros_like(cos), np.ones_like(cos)
         rot2 = np.stack([np.stack([cos, -sin, zero], -1), np.stack([sin, cos, zero], -1),

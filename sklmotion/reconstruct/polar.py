@@ -1,14 +1,15 @@
 """Batched polar decomposition ``F = R S`` of many 3 x 3 matrices, vectorised in numpy.
 
-The part correction splits every per-triangle deformation gradient into a rotation and a
-stretch, tens of thousands of matrices per frame. ``np.linalg.svd`` on an ``(n, 3, 3)``
-stack makes one LAPACK call per matrix and dominates the frame (notes/performance.md), so
-the common case is done by Higham's scaled Newton iteration
+Rotation factors of tens of thousands of 3 x 3 matrices per frame (per-triangle
+deformation gradients; Kabsch cross-covariances of a prediction against every training
+mesh). ``np.linalg.svd`` on an ``(n, 3, 3)`` stack makes one LAPACK call per matrix and
+dominates such a frame (notes/performance.md), so the common case is done by Higham's
+scaled Newton iteration
 
 .. math::
 
     X_{k+1} = \\tfrac12 \\left(\\zeta_k X_k + \\zeta_k^{-1} X_k^{-T}\\right),
-    \\qquad \\zeta_k = |\\det X_k|^{-1/3},
+    \\qquad \\zeta_k = \\left(\\|X_k^{-1}\\|_F / \\|X_k\\|_F\\right)^{1/2},
 
 with the 3 x 3 inverse written out by cofactors (cross products of columns) and all
 matrices advanced together on component arrays. It converges quadratically to the
