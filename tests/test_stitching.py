@@ -268,12 +268,22 @@ def test_non_cylinder_band_refused(tube):
         PartStitcher().fit(V, broken)
 
 
-def test_band_without_interior_refused():
+def test_band_one_strip_wide_falls_back_to_loops():
     V, F, rings = tube_mesh()
+    V = V.copy()
+    V[:, 2] += 0.05 * np.sin(3 * np.arctan2(V[:, 1], V[:, 0]))  # rings no longer planar
     seg = segment_from_curves(len(V), F, PARENTS,
                               {"low": (rings[5], rings[4]), "high": (rings[9], rings[12])})
-    with pytest.raises(ValueError, match="part 'low'.*(strictly|inside)"):
-        cut_open_band(seg, "low", V)
+    with pytest.raises(ValueError, match="part 'low'.*strictly inside"):
+        cut_open_band(seg, "low", V, strictly_inside=True)
+    with pytest.warns(RuntimeWarning, match="part 'low' is one triangle strip wide"):
+        st = PartStitcher().fit(V, seg)
+    assert np.abs(st.stitch(true_parts(V, seg))[0] - V).max() < 1e-9
+    parts = perturbed_parts(V, seg, np.random.default_rng(4))
+    out, curves = st.stitch(parts, return_curves=True)
+    mesh = trimesh.Trimesh(out[0], F, process=False)
+    assert mesh.is_watertight and mesh.body_count == 1 and np.all(np.isfinite(out))
+    assert np.all(np.isin(curves[0]["low"], seg.bands["low"]))
 
 
 def test_bad_parts_raise_named_errors(tube, stitcher):

@@ -65,10 +65,13 @@ class MeshReconstructor(BaseEstimator):
         Training meshes blended by the part correction.
     epsilon : float, default=1e-3
         Seam-search cost offset, in band mean edge lengths (see :class:`PartStitcher`).
-    chunk_size : int, default=64
+    chunk_size : int, default=32
         Frames per work unit (one joblib task, one progress-bar step).
     n_jobs : int or None, default=None
-        Parallel workers over chunks of frames (joblib; ``None`` = 1).
+        Parallel workers over chunks of frames (joblib, threads by default: the heavy
+        steps are NumPy/BLAS/SuperLU calls that release the GIL, and threads share the
+        factorisations; ``joblib.parallel_config(backend="loky")`` switches to
+        processes). ``None`` = 1.
     progress : bool or None, default=None
         Progress bar over chunks (tqdm, optional dependency): ``None`` shows it only when
         the output is a terminal and there is more than one chunk, ``False`` never.
@@ -107,7 +110,7 @@ class MeshReconstructor(BaseEstimator):
         align_children: bool = True,
         n_neighbors: int = 3,
         epsilon: float = 1e-3,
-        chunk_size: int = 64,
+        chunk_size: int = 32,
         n_jobs: int | None = None,
         progress: bool | None = None,
     ):
@@ -233,7 +236,8 @@ class MeshReconstructor(BaseEstimator):
         if self.n_jobs in (None, 1) or len(starts) == 1:
             pieces = [self._reconstruct_chunk(c) for c in chunks]
         else:
-            pieces = Parallel(n_jobs=self.n_jobs)(
+            self.stitcher_._get_solver()  # build lazy state once, not in every thread
+            pieces = Parallel(n_jobs=self.n_jobs, prefer="threads")(
                 delayed(self._reconstruct_chunk)(c) for c in chunks)
         out = np.concatenate(pieces, axis=0)
         if self.placement and rigid is not None:

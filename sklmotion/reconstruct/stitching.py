@@ -99,8 +99,7 @@ def check_cylinder_band(seg: Segmentation, child: str) -> None:
     """Raise ``ValueError`` unless the band of ``child`` is a cylinder bounded by its loops.
 
     Checked: the band has triangles, is connected and manifold, has Euler characteristic
-    0, its boundary is exactly the two loops, and some vertex lies strictly inside it
-    (a seam curve needs a ring of vertices off both loops).
+    0, and its boundary is exactly the two loops.
     """
     if child not in seg.band_faces or len(seg.band_faces[child]) == 0:
         raise ValueError(f"segmentation: part {child!r} has no overlap band with its parent")
@@ -127,11 +126,6 @@ def check_cylinder_band(seg: Segmentation, child: str) -> None:
             f"the band of part {child!r} is not a cylinder between its two loops: its "
             "boundary is not exactly the parent-side and child-side loops"
         )
-    if len(verts) == len(loop_set):
-        raise ValueError(
-            f"the band of part {child!r} has no vertex strictly between its two loops; a "
-            "seam curve needs at least one ring of vertices inside the band"
-        )
 
 
 # --------------------------------------------------------------------------- cut-open band
@@ -157,8 +151,9 @@ class BandGraph:
         Band-local vertices of the cut, from the parent-side to the child-side loop.
     face_pairs, face_pair_edge : ndarray
         Pairs of band faces sharing an edge, and that edge as ``min * n_band + max``.
-    parent_face, child_face : int
-        A band face on the parent-side loop and one on the child-side loop.
+    parent_faces, parent_edges, child_faces, child_edges : ndarray
+        Band faces along the parent-side (child-side) loop and the keys of their loop
+        edges: a face whose loop edge is not on the seam lies on that loop's side.
     """
 
     child: str
@@ -175,8 +170,10 @@ class BandGraph:
     cut_path: np.ndarray
     face_pairs: np.ndarray
     face_pair_edge: np.ndarray
-    parent_face: int
-    child_face: int
+    parent_faces: np.ndarray
+    parent_edges: np.ndarray
+    child_faces: np.ndarray
+    child_edges: np.ndarray
 
 
 def _shortest_cut(adj: sp.csr_matrix, start: np.ndarray, end: np.ndarray) -> np.ndarray:
@@ -217,8 +214,48 @@ def _corner_wedges(local_faces: np.ndarray, n_verts: int, cut_keys: np.ndarray) 
     return label
 
 
-def cut_open_band(seg: Segmentation, child: str, reference_vertices: np.ndarray) -> BandGraph:
-    """Build the cut-open interior graph of a band, where seam curves are searched.
+def _search_graph(lf: np.ndarray, label: np.ndarray, wedge_vertex: np.ndarray,
+                  allowed: np.ndarray, path: np.ndarray) -> dict:
+    """Cut-open graph restricted to wedges of ``allowed`` vertices, and its sources."""
+    corner = label.reshape(-1, 3)
+    we = np.unique(np.sort(corner[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0)
+    inside = allowed[wedge_vertex]
+    we = we[inside[we[:, 0]] & inside[we[:, 1]]]
+    keep_w = np.flatnonzero(inside)
+    remap = np.full(len(wedge_vertex), -1)
+    remap[keep_w] = np.arange(len(keep_w))
+    we = remap[we]
+    k = len(keep_w)
+    both = np.concatenate([we, we[:, ::-1]])
+    g = sp.csr_matrix((np.arange(1, len(both) + 1, dtype=float), (both[:, 0], both[:, 1])),
+                      shape=(k, k))
+    entry = g.data.astype(np.int64) - 1
+    wv = wedge_vertex[keep_w]
+    sources, targets = [], []
+    for v in path[allowed[path]]:
+        pair = np.flatnonzero(wv == v)
+        if len(pair) == 2:
+            sources.append(pair[0])
+            targets.append(pair[1])
+    return dict(wedge_vertex=wv, indptr=g.indptr.astype(np.int64),
+                indices=g.indices.astype(np.int64), entry_a=both[entry, 0],
+                entry_b=both[entry, 1], sources=np.array(sources, np.int64),
+                targets=np.array(targets, np.int64))
+
+
+def _loop_witnesses(lf: np.ndarray, n: int, loop: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Band faces along a boundary loop, with the key of their loop edge."""
+    start = lf.ravel()
+    nxt = np.roll(lf, -1, axis=1).ravel()
+    key = np.minimum(start, nxt) * n + np.maximum(start, nxt)
+    loop_keys = np.minimum(loop, np.roll(loop, -1)) * n + np.maximum(loop, np.roll(loop, -1))
+    hit = np.flatnonzero(np.isin(key, loop_keys))
+    return hit // 3, key[hit]
+
+
+def cut_open_band(seg: Segmentation, child: str, reference_vertices: np.ndarray,
+                  strictly_inside: bool | None = None) -> BandGraph:
+    """Build the cut-open graph of a band, where seam curves are searched.
 
     Parameters
     ----------
@@ -228,6 +265,10 @@ def cut_open_band(seg: Segmentation, child: str, reference_vertices: np.ndarray)
     reference_vertices : ndarray of shape (n_vertices, 3)
         Template geometry; its edge lengths choose the cut (the shortest path between
         the two loops).
+    strictly_inside : bool or None, default=None
+        Keep seams off the band's two boundary loops. ``None``: do so when a closed
+        curve fits strictly inside the band, otherwise (a band one triangle strip wide
+        somewhere) let seams use the loop vertices too, with a warning.
 
     Returns
     -------
@@ -236,8 +277,8 @@ def cut_open_band(seg: Segmentation, child: str, reference_vertices: np.ndarray)
     Raises
     ------
     ValueError
-        If the band is not a cylinder (:func:`check_cylinder_band`) or no closed curve
-        fits strictly inside it.
+        If the band is not a cylinder (:func:`check_cylinder_band`), or
+        ``strictly_inside=True`` and no closed curve fits strictly inside it.
     """
     check_cylinder_band(seg, child)
     verts, lf = _band_local_faces(seg, child)
@@ -249,42 +290,14 @@ def cut_open_band(seg: Segmentation, child: str, reference_vertices: np.ndarray)
     adj = sp.coo_matrix((lengths, (edges[:, 0], edges[:, 1])), shape=(n, n)).tocsr()
     loop_p = np.searchsorted(verts, seg.loops[child][0])
     loop_c = np.searchsorted(verts, seg.loops[child][1])
-    on_loop = np.zeros(n, bool)
-    on_loop[loop_p] = True
-    on_loop[loop_c] = True
+    interior = np.ones(n, bool)
+    interior[loop_p] = False
+    interior[loop_c] = False
     path = _shortest_cut(adj, loop_p, loop_c)
-    if len(path) < 3:
-        raise ValueError(
-            f"the band of part {child!r} has an edge joining its two loops directly; no "
-            "closed curve fits strictly inside it (add a ring of vertices to the band)"
-        )
     cut_keys = np.minimum(path[:-1], path[1:]) * n + np.maximum(path[:-1], path[1:])
     label = _corner_wedges(lf, n, cut_keys)
-    n_w = label.max() + 1
-    wedge_vertex = np.empty(n_w, np.int64)
+    wedge_vertex = np.empty(label.max() + 1, np.int64)
     wedge_vertex[label] = lf.ravel()
-    # Graph of the cut-open band restricted to wedges off both loops.
-    corner = label.reshape(-1, 3)
-    we = np.sort(corner[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    we = np.unique(we, axis=0)
-    inside = ~on_loop[wedge_vertex]
-    we = we[inside[we[:, 0]] & inside[we[:, 1]]]
-    keep_w = np.flatnonzero(inside)
-    remap = np.full(n_w, -1)
-    remap[keep_w] = np.arange(len(keep_w))
-    we = remap[we]
-    k = len(keep_w)
-    both = np.concatenate([we, we[:, ::-1]])
-    g = sp.csr_matrix((np.arange(1, len(both) + 1, dtype=float), (both[:, 0], both[:, 1])),
-                      shape=(k, k))
-    entry = g.data.astype(np.int64) - 1
-    wv = wedge_vertex[keep_w]
-    sources, targets = [], []
-    for v in path[1:-1]:
-        pair = np.flatnonzero(wv == v)
-        if len(pair) == 2:
-            sources.append(pair[0])
-            targets.append(pair[1])
     # Face adjacency inside the band, for splitting it along a seam.
     start = lf.ravel()
     nxt = np.roll(lf, -1, axis=1).ravel()
@@ -292,25 +305,25 @@ def cut_open_band(seg: Segmentation, child: str, reference_vertices: np.ndarray)
     order = np.argsort(key, kind="stable")
     ks = key[order]
     same = np.flatnonzero(ks[1:] == ks[:-1])
-    face_pairs = np.stack([order[same] // 3, order[same + 1] // 3], axis=1)
-    loop_edge = lambda lp: np.isin(key, np.minimum(lp, np.roll(lp, -1)) * n  # noqa: E731
-                                   + np.maximum(lp, np.roll(lp, -1)))
-    bg = BandGraph(
-        child=child, parent=seg.parents[child], vertices=verts, local_faces=lf,
-        wedge_vertex=wv, indptr=g.indptr.astype(np.int64), indices=g.indices.astype(np.int64),
-        entry_a=both[entry, 0], entry_b=both[entry, 1], sources=np.array(sources, np.int64),
-        targets=np.array(targets, np.int64), cut_path=path, face_pairs=face_pairs,
-        face_pair_edge=ks[same], parent_face=int(np.flatnonzero(loop_edge(loop_p))[0] // 3),
-        child_face=int(np.flatnonzero(loop_edge(loop_c))[0] // 3),
-    )
-    if len(bg.sources) == 0 or not np.isfinite(
-        cheapest_closed_curve(bg, np.ones(n))[1]
-    ):
-        raise ValueError(
-            f"no closed curve around the band of part {child!r} fits strictly inside it "
-            "(the band is too thin between its two loops)"
-        )
-    return bg
+    pf, pk = _loop_witnesses(lf, n, loop_p)
+    cf, ck = _loop_witnesses(lf, n, loop_c)
+    common = dict(child=child, parent=seg.parents[child], vertices=verts, local_faces=lf,
+                  cut_path=path, face_pairs=np.stack([order[same] // 3, order[same + 1] // 3], 1),
+                  face_pair_edge=ks[same], parent_faces=pf, parent_edges=pk, child_faces=cf,
+                  child_edges=ck)
+    if strictly_inside is not False:
+        bg = BandGraph(**common, **_search_graph(lf, label, wedge_vertex, interior, path))
+        if len(bg.sources) and np.isfinite(cheapest_closed_curve(bg, np.ones(n))[1]):
+            return bg
+        if strictly_inside:
+            raise ValueError(
+                f"no closed curve around the band of part {child!r} fits strictly inside "
+                "it (the band is one triangle strip wide somewhere)"
+            )
+        warnings.warn(
+            f"the band of part {child!r} is one triangle strip wide somewhere: its seams "
+            "may run along the band's boundary loops", RuntimeWarning, stacklevel=2)
+    return BandGraph(**common, **_search_graph(lf, label, wedge_vertex, np.ones(n, bool), path))
 
 
 def _block_diagonal(indptr: np.ndarray, indices: np.ndarray, n_nodes: int, n_blocks: int):
@@ -395,8 +408,11 @@ def band_sides_batch(band: BandGraph, loops: list) -> np.ndarray:
     """Which band faces lie on the child's side of each frame's loop.
 
     The band's faces are split along the loop's edges (all frames in one
-    ``connected_components`` call); each loop must separate the two boundary loops
-    (``RuntimeError`` otherwise, which would be a bug).
+    ``connected_components`` call). A piece holding a face along the child-side loop
+    (by an edge not on the seam) is the child's side; a piece holding such a face of
+    the parent-side loop is the parent's; other pieces (only possible when a seam runs
+    along a boundary loop) go to the parent. A piece touching both loops means the loop
+    does not separate them (``RuntimeError``, which would be a bug).
 
     Returns
     -------
@@ -404,20 +420,28 @@ def band_sides_batch(band: BandGraph, loops: list) -> np.ndarray:
     """
     n, m, n_f = len(band.vertices), len(band.local_faces), len(loops)
     keep = np.ones((n_f, len(band.face_pairs)), bool)
+    free_p = np.ones((n_f, len(band.parent_faces)), bool)
+    free_c = np.ones((n_f, len(band.child_faces)), bool)
     for f, loop in enumerate(loops):
         nxt = np.roll(loop, -1)
         keys = np.minimum(loop, nxt) * n + np.maximum(loop, nxt)
         keep[f] = ~np.isin(band.face_pair_edge, keys)
+        free_p[f] = ~np.isin(band.parent_edges, keys)
+        free_c[f] = ~np.isin(band.child_edges, keys)
     fi, pi = np.nonzero(keep)
     a = band.face_pairs[pi, 0] + m * fi
     b = band.face_pairs[pi, 1] + m * fi
     link = sp.csr_matrix((np.ones(len(a)), (a, b)), shape=(n_f * m, n_f * m))
     n_comp, label = connected_components(link, directed=False)
-    label = label.reshape(n_f, m)
-    lp = label[:, band.parent_face]
-    if n_comp != 2 * n_f or np.any(lp == label[:, band.child_face]):
-        raise RuntimeError(f"a seam of part {band.child!r} does not split its band in two")
-    return label != lp[:, None]
+    fp, pp = np.nonzero(free_p)
+    fc, pc = np.nonzero(free_c)
+    parent_side = np.zeros(n_comp, bool)
+    child_side = np.zeros(n_comp, bool)
+    parent_side[label[band.parent_faces[pp] + m * fp]] = True
+    child_side[label[band.child_faces[pc] + m * fc]] = True
+    if np.any(parent_side & child_side):
+        raise RuntimeError(f"a seam of part {band.child!r} does not separate its band's loops")
+    return child_side[label].reshape(n_f, m)
 
 
 def band_sides(band: BandGraph, loop: np.ndarray) -> np.ndarray:
