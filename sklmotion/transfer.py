@@ -1,0 +1,315 @@
+"""The façade: train a source -> target motion transfer and apply it to new motions.
+
+:class:`MotionTransfer` chains the stages of the method (METHOD.md steps 1-5) for users
+who have mesh sequences rather than feature arrays:
+
+1. per subject, :class:`~sklmotion.rigid.RigidDisplacementEncoder` then
+   :class:`~sklmotion.parts.BodyPartPCA` on all its training frames;
+2. :class:`~sklmotion.densify.DTWDensifier` turns the keyposes of each training pair into
+   one target frame per source frame;
+3. :class:`~sklmotion.regression.MotionTransferRegressor` fits one Gaussian process per
+   feature block (rigid displacement, each body part);
+4. :class:`~sklmotion.reconstruct.MeshReconstructor` corrects, stitches and places the
+   predicted parts into the target subject's mesh.
+
+Every piece stays reachable as a fitted attribute, so the sklearn-level tools
+(``cross_validate``, ``GridSearchCV``...) can be used on ``dense_.X`` / ``dense_.Y``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from sklearn.base import BaseEstimator
+from sklearn.frozen import FrozenEstimator
+from sklearn.utils.validation import check_is_fitted
+
+from sklmotion.densify import DTWDensifier
+from sklmotion.parts import BodyPartPCA
+from sklmotion.reconstruct.reconstructor import MeshReconstructor
+from sklmotion.regression import MotionTransferRegressor
+from sklmotion.rigid import RigidDisplacementEncoder, rigid_displacements
+from sklmotion.segmentation import Segmentation
+from sklmotion.sequence import MeshSequence, stack_sequences
+
+__all__ = ["MotionTransfer"]
+
+N_RIGID = 6
+
+
+def _check_subject_sequences(sequences, role: str) -> list[MeshSequence]:
+    if isinstance(sequences, MeshSequence) or not isinstance(sequences, Sequence):
+        raise TypeError(f"{role}_sequences must be a list of MeshSequence objects")
+    if len(sequences) < 1:
+        raise ValueError(f"{role}_sequences is empty: give at least one training motion")
+    seqs = list(sequences)
+    for k, s in enumerate(seqs):
+        if not isinstance(s, MeshSequence):
+            raise TypeError(f"{role}_sequences[{k}] is a {type(s).__name__}, not a MeshSequence")
+        if s.n_frames < 2:
+            raise ValueError(f"{role}_sequences[{k}] ({s.name!r}) has {s.n_frames} frame; "
+                             "a training motion needs at least 2")
+    first = seqs[0]
+    for k, s in enumerate(seqs[1:], start=1):
+        if s.n_vertices != first.n_vertices or not np.array_equal(s.faces, first.faces):
+            raise ValueError(
+                f"{role}_sequences[{k}] ({s.name!r}) does not share the mesh topology of "
+                f"{role}_sequences[0] ({first.name!r}): {s.n_vertices} vs "
+                f"{first.n_vertices} vertices, or different faces. All motions of one "
+                "subject must use one temporally consistent mesh.")
+    return seqs
+
+
+def _check_segmentation(seg, seq: MeshSequence, role: str) -> Segmentation:
+    if seg is None:
+        return Segmentation.whole_body(seq.n_vertices, seq.faces)
+    if not isinstance(seg, Segmentation):
+        raise TypeError(f"{role}_segmentation must be a Segmentation or None")
+    if seg.n_vertices != seq.n_vertices:
+        raise ValueError(f"{role}_segmentation is for {seg.n_vertices} vertices but the "
+                         f"{role} meshes have {seq.n_vertices}")
+    return seg
+
+
+class MotionTransfer(BaseEstimator):
+    """Transfer captured surface motion from a source subject to a target subject.
+
+    Parameters
+    ----------
+    n_components : int or dict, default=20
+        PCA coefficients per body part (both subjects); see :class:`BodyPartPCA`.
+    part_alignment : {"rigid", "none"}, default="rigid"
+        ``"rigid"``: each part aligned to its reference before PCA and re-attached to the
+        torso on its overlap band at stitching time (the paper); ``"none"``: parts kept
+        in the body frame (METHOD.md step 2's alternative, more robust on motions unlike
+        the training ones).
+    child_placement : bool, default=False
+        With ``part_alignment="rigid"``: regress each limb's placement relative to the
+        torso as its own 6-number block instead of recovering it from the band.
+    kernel : Kernel, dict or None, default=None
+        GP kernel (None: ``ConstantKernel * ArcSine``, the paper's); see
+        :class:`MotionTransferRegressor`.
+    alpha : float, default=0.1
+        GP noise variance on normalised targets.
+    optimizer : str or callable, default="fmin_l_bfgs_b"
+        Likelihood maximiser (``"cg"`` for the paper's conjugate gradients).
+    max_run : int, default=3
+        DTW run limit (consecutive horizontal or vertical steps).
+    correction, stitching : bool, default=True
+        Shape reconstruction stages (paper 6.1 and 6.2); off gives the paper's raw output.
+    n_neighbors : int, default=3
+        Training meshes blended by the part correction.
+    n_jobs : int or None, default=None
+        Parallel GP block fits and reconstruction chunks.
+    random_state : int or None, default=None
+        Seeds the GP optimiser restarts.
+
+    Attributes
+    ----------
+    source_rigid_, target_rigid_ : RigidDisplacementEncoder
+    source_parts_, target_parts_ : BodyPartPCA
+    densifier_ : DTWDensifier
+    dense_ : DenseCorrespondence
+        The dense training pairs the regressor was fitted on (rigid block of ``Y``
+        re-expressed per source frame, see Notes).
+    regressor_ : MotionTransferRegressor
+    reconstructor_ : MeshReconstructor
+    target_faces_ : ndarray
+    target_fps_ : float
+
+    Notes
+    -----
+    The transferred sequence has one frame per source frame, at the source's frame rate
+    (the dense correspondence maps each source frame to one target frame). The target
+    subject may be captured at another rate, so the target's rigid displacement used for
+    training is the displacement between the target frames mapped to *consecutive source
+    frames* (``phi(i-1) -> phi(i)``), not between consecutive target frames: the
+    transferred body then travels at the right speed at the output frame rate.
+
+    Both subjects' reference shapes (their first training frames) are assumed to face
+    the same way, as the paper assumes all motions start at the same place and
+    orientation; the transferred motion starts at the source sequence's first placement.
+
+    Examples
+    --------
+    >>> from sklmotion.datasets import make_transfer_dataset  # doctest: +SKIP
+    >>> data = make_transfer_dataset(random_state=0)  # doctest: +SKIP
+    >>> model = MotionTransfer(n_components=10).fit(  # doctest: +SKIP
+    ...     [p.source for p in data.train], [p.target for p in data.train],
+    ...     [p.keyposes for p in data.train],
+    ...     source_segmentation=data.source.segmentation,
+    ...     target_segmentation=data.target.segmentation)
+    >>> model.transfer(data.test[0].source)  # doctest: +SKIP
+    MeshSequence(name='duck -> target', n_frames=77, n_vertices=5000, ...)
+    """
+
+    def __init__(
+        self,
+        n_components=20,
+        part_alignment: str = "rigid",
+        child_placement: bool = False,
+        kernel=None,
+        alpha: float = 0.1,
+        optimizer="fmin_l_bfgs_b",
+        max_run: int = 3,
+        correction: bool = True,
+        stitching: bool = True,
+        n_neighbors: int = 3,
+        n_jobs: int | None = None,
+        random_state=None,
+    ):
+        self.n_components = n_components
+        self.part_alignment = part_alignment
+        self.child_placement = child_placement
+        self.kernel = kernel
+        self.alpha = alpha
+        self.optimizer = optimizer
+        self.max_run = max_run
+        self.correction = correction
+        self.stitching = stitching
+        self.n_neighbors = n_neighbors
+        self.n_jobs = n_jobs
+        self.random_state = random_state
+
+    # ------------------------------------------------------------------ fit
+    def _encode_subject(self, seqs, seg):
+        X, lengths = stack_sequences(seqs)
+        rigid = RigidDisplacementEncoder().fit(X, sequence_lengths=lengths)
+        Z = rigid.transform(X, sequence_lengths=lengths)
+        parts = BodyPartPCA(segmentation=seg, n_components=self.n_components,
+                            part_alignment=self.part_alignment,
+                            child_placement=self.child_placement,
+                            random_state=self.random_state).fit(Z)
+        return X, lengths, rigid, Z, parts
+
+    def fit(
+        self,
+        source_sequences: Sequence[MeshSequence],
+        target_sequences: Sequence[MeshSequence],
+        keyposes: Sequence,
+        *,
+        source_segmentation: Segmentation | None = None,
+        target_segmentation: Segmentation | None = None,
+    ) -> MotionTransfer:
+        """Learn the transfer from paired training motions.
+
+        Parameters
+        ----------
+        source_sequences, target_sequences : list of MeshSequence
+            Training motions of each subject; ``source_sequences[k]`` and
+            ``target_sequences[k]`` are the same kind of motion.
+        keyposes : list of array-like of shape (n_keyposes, 2)
+            Per pair, ``(source frame, target frame)`` correspondences marked by the user.
+        source_segmentation, target_segmentation : Segmentation or None
+            Body parts of each subject (both or neither; None = whole-body mode).
+
+        Returns
+        -------
+        self
+        """
+        src = _check_subject_sequences(source_sequences, "source")
+        tgt = _check_subject_sequences(target_sequences, "target")
+        if len(src) != len(tgt):
+            raise ValueError(f"{len(src)} source and {len(tgt)} target training motions: "
+                             "give them in matching pairs")
+        keys = list(keyposes)
+        if len(keys) != len(src):
+            raise ValueError(f"keyposes has {len(keys)} entries for {len(src)} training pairs")
+        if (source_segmentation is None) != (target_segmentation is None):
+            raise ValueError("give a segmentation for both subjects or for neither "
+                             "(whole-body mode)")
+        seg_s = _check_segmentation(source_segmentation, src[0], "source")
+        seg_t = _check_segmentation(target_segmentation, tgt[0], "target")
+        if set(seg_s.names) != set(seg_t.names):
+            raise ValueError(f"the subjects' parts differ: {seg_s.names} vs {seg_t.names}; "
+                             "parts are matched by name")
+
+        _, ls, self.source_rigid_, Zs, self.source_parts_ = self._encode_subject(src, seg_s)
+        Xt, lt, self.target_rigid_, Zt, self.target_parts_ = self._encode_subject(tgt, seg_t)
+        Fs = np.split(self.source_parts_.transform(Zs), np.cumsum(ls)[:-1])
+        Ft = np.split(self.target_parts_.transform(Zt), np.cumsum(lt)[:-1])
+        self.densifier_ = DTWDensifier(
+            max_run=self.max_run, source_blocks=self.source_parts_.blocks_,
+            target_blocks=self.target_parts_.blocks_,
+        ).fit(list(zip(Fs, Ft, keys, strict=True)))
+        dense = self.densifier_.dense_
+
+        # Target rigid displacement between the frames mapped to consecutive source frames.
+        R_t, T_t = self.target_rigid_.placements(Xt)
+        offsets = np.concatenate([[0], np.cumsum(lt)[:-1]])
+        rows = offsets[dense.pair] + dense.target_frame
+        rows_per_pair = np.bincount(dense.pair, minlength=len(src))
+        Y = dense.Y.copy()
+        Y[:, self.target_parts_.blocks_["rigid"]] = rigid_displacements(
+            R_t[rows], T_t[rows], rows_per_pair[rows_per_pair > 0])
+        dense.Y = Y
+        self.dense_ = dense
+
+        self.regressor_ = MotionTransferRegressor(
+            kernel=self.kernel, alpha=self.alpha,
+            source_blocks=self.source_parts_.blocks_, target_blocks=self.target_parts_.blocks_,
+            target_encoder=FrozenEstimator(self.target_parts_), optimizer=self.optimizer,
+            n_jobs=self.n_jobs, random_state=self.random_state,
+        ).fit(dense.X, Y)
+        self.reconstructor_ = MeshReconstructor(
+            correction=self.correction, stitching=self.stitching and len(seg_t.names) > 1,
+            align_children=self.part_alignment == "rigid" and not self.child_placement,
+            n_neighbors=self.n_neighbors, n_jobs=self.n_jobs, progress=False,
+        ).fit(Zt[:, N_RIGID:], tgt[0].faces, seg_t)
+        self.target_faces_ = tgt[0].faces
+        self.target_fps_ = tgt[0].fps
+        self.n_source_vertices_ = src[0].n_vertices
+        return self
+
+    # ------------------------------------------------------------------ transfer
+    def predict_features(self, sequence: MeshSequence, return_std: bool = False):
+        """Target features (and per-block posterior std) for every source frame."""
+        check_is_fitted(self, "regressor_")
+        if not isinstance(sequence, MeshSequence):
+            raise TypeError(f"sequence must be a MeshSequence; got {type(sequence).__name__}")
+        if sequence.n_vertices != self.n_source_vertices_:
+            raise ValueError(
+                f"sequence {sequence.name!r} has {sequence.n_vertices} vertices; the source "
+                f"subject this model was trained on has {self.n_source_vertices_}")
+        Z = self.source_rigid_.transform(sequence.to_X())
+        return self.regressor_.predict(self.source_parts_.transform(Z), return_std=return_std)
+
+    def transfer(
+        self,
+        sequence: MeshSequence,
+        initial_rotation=None,
+        initial_translation=None,
+    ) -> MeshSequence:
+        """The source motion ``sequence`` performed by the target subject.
+
+        Parameters
+        ----------
+        sequence : MeshSequence
+            A motion of the source subject (its mesh topology).
+        initial_rotation, initial_translation : array-like, optional
+            Placement of the first transferred frame; default: the source sequence's
+            first placement (so the target starts where the source starts).
+
+        Returns
+        -------
+        MeshSequence
+            Target mesh, one frame per source frame at the source's fps. Its
+            ``metadata["posterior_std"]`` holds the regressor's posterior standard
+            deviation per frame and block (``metadata["blocks"]`` names the blocks): the
+            model's own estimate of how far each pose is from what it was trained on.
+        """
+        Y, std = self.predict_features(sequence, return_std=True)
+        if initial_rotation is None or initial_translation is None:
+            R0, T0 = self.source_rigid_.initial_placements(sequence.to_X())
+            initial_rotation = R0[0] if initial_rotation is None else initial_rotation
+            initial_translation = T0[0] if initial_translation is None else initial_translation
+        parts = self.target_parts_.inverse_transform_parts(Y)
+        out = self.reconstructor_.reconstruct(
+            parts, rigid=Y[:, self.target_parts_.blocks_["rigid"]],
+            initial_rotation=initial_rotation, initial_translation=initial_translation,
+            as_sequence=True, fps=sequence.fps)
+        out.name = f"{sequence.name} -> target" if sequence.name else "transferred"
+        out.metadata["posterior_std"] = std
+        out.metadata["blocks"] = list(self.regressor_.block_names_)
+        return out
