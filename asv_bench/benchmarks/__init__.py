@@ -1,0 +1,1 @@
+"""asv benchmark suites of sklmotion (one ``bench_<module>.py`` per stage)."""
