@@ -505,7 +505,8 @@ def _local_frames(e1: np.ndarray, e2: np.ndarray, with_frame: bool = False) -> d
 
     ``e1, e2``: (..., 3, n_faces). In the frame the edges are ``(l1, 0)`` and
     ``(a2, b2)`` with ``b2 >= 0``; ``double_area = l1 * b2``. Degenerate triangles give
-    zeros, never NaN.
+    zeros, never NaN. ``with_frame`` adds ``cross`` (``e1 x e2``), ``t1``, ``t2`` and the
+    unit ``normal``, each (..., 3, n_faces).
     """
     x1, y1, z1 = e1[..., 0, :], e1[..., 1, :], e1[..., 2, :]
     x2, y2, z2 = e2[..., 0, :], e2[..., 1, :], e2[..., 2, :]
@@ -514,8 +515,9 @@ def _local_frames(e1: np.ndarray, e2: np.ndarray, with_frame: bool = False) -> d
     dbl = np.sqrt(cx * cx + cy * cy + cz * cz)
     inv_l1 = _safe_inverse(l1)
     out = {"l1": l1, "a2": (x1 * x2 + y1 * y2 + z1 * z2) * inv_l1, "b2": dbl * inv_l1,
-           "double_area": dbl, "cross": np.stack([cx, cy, cz], axis=-2)}
+           "double_area": dbl}
     if with_frame:
+        out["cross"] = np.stack([cx, cy, cz], axis=-2)
         inv_dbl = _safe_inverse(dbl)
         t1 = e1 * inv_l1[..., None, :]
         normal = out["cross"] * inv_dbl[..., None, :]
