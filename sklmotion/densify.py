@@ -41,6 +41,9 @@ __all__ = [
 # ---------------------------------------------------------------------------------------
 
 _DIAG, _HORIZ, _VERT = 0, 1, 2
+# Bands up to this many cells keep the DP state values (24 bytes per cell, fewer numpy
+# calls per row); larger ones keep 2r+1 decision flags per cell (bytes).
+_VALUES_MAX_CELLS = 4_000_000
 
 
 def _check_cost(cost) -> np.ndarray:
@@ -293,6 +296,130 @@ def _dp_run_limited(C, r, lo, hi, i_first, start_col, blocked, checks):
     return flags, offsets, end_value
 
 
+def _dp_run_limited_values(C, r, lo, hi, i_first, start_col, blocked, checks):
+    """The run-limited DP of :func:`_dp_run_limited`, storing the state values instead.
+
+    Keeps ``D``, ``V`` and ``H`` (the best cost ending in each state kind) for every band
+    cell, 24 bytes per cell instead of ``2r+1`` flag bytes, but each row needs about a third
+    fewer numpy calls (the values are written in place by the calls that compute them); the
+    backtrack re-derives the decisions from the values (:func:`_backtrack_values`).
+    """
+    n_rows = len(lo)
+    widths = hi - lo + 1
+    offsets = np.concatenate([[0], np.cumsum(widths)])
+    store = np.empty((3, offsets[-1]))  # rows D, V, H
+    n_cols = C.shape[1]
+    bufs = [np.full((r + 2, n_cols + 2), np.inf), np.full((r + 2, n_cols + 2), np.inf)]
+    max_w = int(widths.max())
+    G = np.full((r, max_w), np.inf)
+    E_buf = np.empty(max_w)
+    lo_l, hi_l, off_l = lo.tolist(), hi.tolist(), offsets.tolist()
+    minimum, add, inf = np.minimum, np.add, np.inf
+    for r_idx in range(n_rows):
+        i = i_first + r_idx
+        a, b, o0 = lo_l[r_idx], hi_l[r_idx], off_l[r_idx]
+        n = b - a + 1
+        c = C[i, a:b + 1]
+        old, new = bufs[(r_idx + 1) % 2], bufs[r_idx % 2]
+        D, V_end, H_end = store[:, o0:o0 + n]
+        E = E_buf[:n]
+        if r_idx == 0:
+            D[:] = inf
+            D[start_col - a] = c[start_col - a]
+            new[2:, a + 1:b + 2] = inf
+            V_end[:] = inf
+        else:
+            add(c, old[0, a:b + 1], out=D)
+            if i in blocked:
+                for col in blocked[i]:
+                    if a <= col <= b:
+                        D[col - a] = inf
+            V = new[2:, a + 1:b + 2]
+            add(c, old[1:r + 1, a + 1:b + 2], out=V)
+            minimum(V[0], V[min(1, r - 1)], out=V_end)
+            for k in range(2, r):
+                minimum(V_end, V[k], out=V_end)
+        minimum(D, V_end, out=E)
+        # g[k-1, :k] is never written, so it stays inf from the allocation
+        g = G[:, :n]
+        add(c[1:], E[:-1], out=g[0, 1:])
+        for k in range(2, min(r, n - 1) + 1):
+            add(c[k:], g[k - 2, k - 1:n - 1], out=g[k - 1, k:])
+        if n <= r:
+            g[n - 1:, :] = inf
+        minimum(g[0], g[min(1, r - 1)], out=H_end)
+        for k in range(2, r):
+            minimum(H_end, g[k], out=H_end)
+        minimum(H_end, E, out=new[0, a + 1:b + 2])
+        minimum(H_end, D, out=new[1, a + 1:b + 2])
+        # column a-1 of this buffer may hold a stale value of the row two rows up
+        if r_idx < 2 or lo_l[r_idx - 2] < a:
+            new[:, a] = inf
+        if i in checks:
+            _check_waypoint(checks[i], new[0, a + 1:b + 2], a)
+    return store, offsets
+
+
+def _backtrack_values(store, offsets, lo, hi, i_first, C, r, start, end):
+    """Backtrack of :func:`_dp_run_limited_values`: at each cell pick the state kind and run
+    length whose recomputed cost is least (ties: any optimal predecessor is valid)."""
+    lo_l, hi_l, off_l = lo.tolist(), hi.tolist(), offsets.tolist()
+    D_, V_, H_ = (row.item for row in store)
+    cost = C.item
+    inf = np.inf
+
+    def index(i, j):
+        k = i - i_first
+        if k < 0 or j < lo_l[k] or j > hi_l[k]:
+            return -1
+        return off_l[k] + j - lo_l[k]
+
+    def best_kind(idx, vertical=True, horizontal=True):
+        d = D_(idx)
+        v = V_(idx) if vertical else inf
+        h = H_(idx) if horizontal else inf
+        if h < d and h < v:
+            return _HORIZ
+        return _VERT if v < d else _DIAG
+
+    i, j = int(end[0]), int(end[1])
+    si, sj = int(start[0]), int(start[1])
+    kind = best_kind(index(i, j))
+    path = []
+    while True:
+        if kind == _DIAG:
+            path.append((i, j))
+            if i == si and j == sj:
+                break
+            i, j = i - 1, j - 1
+            kind = best_kind(index(i, j))
+            continue
+        horizontal = kind == _HORIZ
+        other = V_ if horizontal else H_
+        best, best_k, run = inf, 1, 0.0
+        for k in range(1, r + 1):
+            if horizontal:
+                run += cost(i, j - k + 1)
+                idx = index(i, j - k) if j - k >= 0 else -1
+            else:
+                run += cost(i - k + 1, j)
+                idx = index(i - k, j)
+            if idx < 0:
+                break
+            v = run + min(D_(idx), other(idx))
+            if v < best:
+                best, best_k = v, k
+        if horizontal:
+            path.extend((i, j - t) for t in range(best_k))
+            j -= best_k
+            kind = best_kind(index(i, j), horizontal=False)
+        else:
+            path.extend((i - t, j) for t in range(best_k))
+            i -= best_k
+            kind = best_kind(index(i, j), vertical=False)
+    return path[::-1]
+
+
 def _running_min(X: np.ndarray, out: np.ndarray) -> np.ndarray:
     """``out[k] = min(X[0..k])``: one ufunc call per row (``minimum.accumulate`` along a
     short first axis loops per column and is much slower)."""
@@ -427,8 +554,11 @@ def constrained_dtw(cost, anchors=None, max_run: int | None = 3,
     over the band of cells a feasible path can visit (bounding boxes of consecutive anchors,
     narrowed by the slopes ``1 / (max_run + 1)`` and ``max_run + 1`` with a run limit).
     Time ``O(B * max_run)`` with a run limit and ``O(B)`` without, for ``B <= n_source *
-    n_target`` band cells; memory ``2 * max_run + 1`` bytes (``2`` without limit) per band
-    cell for the backtrack flags, plus ``O(max_run * n_target)`` floats.
+    n_target`` band cells, in ``O(n_source)`` numpy calls (about 12 per row with
+    ``max_run=3``); the backtrack is ``O(n_source + n_target)``. Memory per band cell: with a
+    run limit the three state values (24 bytes) up to 4 million band cells, beyond that
+    ``2 * max_run + 1`` bytes of decision flags; without a limit 2 bytes of flags; plus
+    ``O(max_run * n_target)`` floats of row buffers.
 
     With a run limit the DP has three state kinds per cell: entered diagonally, or at the
     end of a horizontal / vertical run of 1..``max_run`` steps (a run is entered only from a
@@ -479,6 +609,10 @@ def constrained_dtw(cost, anchors=None, max_run: int | None = 3,
         flags, offsets, end_value = _dp_plain(C, lo, hi, i_first, int(start[1]), blocked,
                                               checks)
         path = _backtrack_plain(flags, offsets, lo, i_first, start, end)
+    elif int((hi - lo + 1).sum()) <= _VALUES_MAX_CELLS:
+        store, offsets = _dp_run_limited_values(C, r, lo, hi, i_first, int(start[1]),
+                                                blocked, checks)
+        path = _backtrack_values(store, offsets, lo, hi, i_first, C, r, start, end)
     else:
         flags, offsets, end_value = _dp_run_limited(C, r, lo, hi, i_first, int(start[1]),
                                                     blocked, checks)

@@ -83,8 +83,17 @@ def random_path(rng, max_run, n_steps):
 # --------------------------------------------------------------------- constrained DTW
 
 
-@pytest.mark.parametrize("seed", range(12))
-def test_constrained_dtw_is_optimal_against_enumeration(seed):
+@pytest.fixture(params=["values", "flags"])
+def dp_storage(request, monkeypatch):
+    """Run a test with both DP storage modes (state values for small bands, flags beyond)."""
+    import sklmotion.densify as densify
+
+    monkeypatch.setattr(densify, "_VALUES_MAX_CELLS", 10**12 if request.param == "values" else 0)
+    return request.param
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_constrained_dtw_is_optimal_against_enumeration(seed, dp_storage):
     rng = np.random.default_rng(seed)
     n_checked = 0
     for _ in range(25):
@@ -113,7 +122,7 @@ def test_constrained_dtw_is_optimal_against_enumeration(seed):
     assert n_checked >= 10  # the enumeration really compared paths
 
 
-def test_exhaustive_on_full_7x7_with_anchor_and_run_limit():
+def test_exhaustive_on_full_7x7_with_anchor_and_run_limit(dp_storage):
     rng = np.random.default_rng(42)
     cost = rng.random((7, 7))
     for max_run in (None, 1, 3):
@@ -198,8 +207,19 @@ def feasible_problems(draw):
 @settings(max_examples=60, deadline=None)
 @given(feasible_problems())
 def test_returned_path_satisfies_the_constraints(problem):
+    import sklmotion.densify as densify
+
     cost, anchors, max_run = problem
     path, total = constrained_dtw(cost, anchors=anchors, max_run=max_run)
+    if max_run is not None:  # the flag-storing DP (used for large bands) agrees
+        saved = densify._VALUES_MAX_CELLS
+        densify._VALUES_MAX_CELLS = 0
+        try:
+            path_f, total_f = constrained_dtw(cost, anchors=anchors, max_run=max_run)
+        finally:
+            densify._VALUES_MAX_CELLS = saved
+        assert admissible(path_f, max_run, anchors.tolist())
+        assert total_f == pytest.approx(total, rel=1e-12)
     assert tuple(path[0]) == (0, 0)
     assert tuple(path[-1]) == (cost.shape[0] - 1, cost.shape[1] - 1)
     assert admissible(path, max_run, anchors.tolist())
