@@ -57,9 +57,9 @@ _DURATION = {
 #: The neutral style. ``stride``, ``arm_swing``, ``knee_lift``, ``cadence``, ``turn``,
 #: ``crouch`` and ``bounce`` are factors (1 = neutral); ``lean`` (forward posture),
 #: ``elbow`` (resting elbow bend) and ``arm_rest`` (arms lowered from the A-pose) are
-#: degrees; ``timing`` holds the amplitudes ``a_m`` of the phase time warp
-#: ``u(s) = s + sum_m a_m sin(pi m s)`` (``s`` the normalised time; monotone as long as
-#: ``sum_m pi m |a_m| < 1``).
+#: degrees; a negative ``turn`` mirrors the direction of the turns; ``timing`` holds the
+#: amplitudes ``a_m`` of the phase time warp ``u(s) = s + sum_m a_m sin(pi m s)`` (``s``
+#: the normalised time; monotone as long as ``sum_m pi m |a_m| < 1``).
 DEFAULT_STYLE: dict = {
     "stride": 1.0,
     "arm_swing": 1.0,
@@ -163,8 +163,8 @@ def _check_style(style: dict | None, subject) -> dict:
             out[key] = tuple(float(x) for x in a)
         elif not (isinstance(value, numbers.Real) and np.isfinite(value)):
             raise ValueError(f"style {key!r} must be a finite number; got {value!r}")
-        elif key in ("stride", "arm_swing", "knee_lift", "cadence", "crouch", "bounce",
-                     "turn") and value <= 0:
+        elif key in ("stride", "arm_swing", "knee_lift", "cadence", "crouch",
+                     "bounce") and value <= 0:
             raise ValueError(f"style {key!r} must be > 0; got {value}")
     return out
 
