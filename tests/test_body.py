@@ -289,6 +289,15 @@ def test_other_seed_changes_shape_and_connectivity(small):
     assert not np.allclose(other.vertices, small.vertices)
 
 
+def test_random_state_accepts_randomstate_and_generator():
+    a = make_subject(n_vertices=900, random_state=np.random.RandomState(3))
+    b = make_subject(n_vertices=900, random_state=np.random.RandomState(3))
+    np.testing.assert_array_equal(a.vertices, b.vertices)
+    c = make_subject(n_vertices=900, random_state=np.random.default_rng(5))
+    d = make_subject(n_vertices=900, random_state=5)
+    np.testing.assert_array_equal(c.vertices, d.vertices)
+
+
 def test_proportions_are_applied():
     tall = make_subject(n_vertices=1000, proportions={"height": 1.95, "girth": 0.9})
     assert abs(tall.vertices[:, 2].max() - 1.95) < 0.02
@@ -300,6 +309,9 @@ def test_proportions_are_applied():
     ({"n_vertices": 2700.0}, TypeError, "n_vertices must be an int"),
     ({"proportions": {"heigth": 1.8}}, ValueError, "unknown proportion"),
     ({"proportions": {"girth": -1.0}}, ValueError, "'girth' must be a positive"),
+    ({"proportions": {"girth": "thick"}}, TypeError, "'girth' must be a number"),
+    ({"proportions": [("girth", 1.0)]}, TypeError, "proportions must be a dict"),
+    ({"random_state": "seed"}, TypeError, "random_state must be"),
     ({"proportions": {"hip_width": 0.02}}, ValueError, "limbs touch"),
     ({"proportions": {"arm_angle": 88.0}}, ValueError, "genus-0|limbs touch"),
 ])

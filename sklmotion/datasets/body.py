@@ -404,10 +404,30 @@ def _check_proportions(proportions: dict | None) -> dict:
     if unknown:
         raise ValueError(
             f"unknown proportion(s) {unknown}; known: {sorted(DEFAULT_PROPORTIONS)}")
+    checked = {}
     for key, value in proportions.items():
-        if not np.isfinite(value) or (key != "arm_angle" and value <= 0):
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            raise TypeError(f"proportion {key!r} must be a number; got {value!r}") from None
+        if not np.isfinite(number) or (key != "arm_angle" and number <= 0):
             raise ValueError(f"proportion {key!r} must be a positive finite number; got {value}")
-    return dict(proportions)
+        checked[key] = number
+    return checked
+
+
+def _generator(random_state) -> np.random.Generator | None:
+    """``None`` (no jitter), or a Generator from an int, a Generator or a RandomState."""
+    if random_state is None:
+        return None
+    if isinstance(random_state, np.random.RandomState):
+        return np.random.default_rng(random_state.randint(0, 2**31 - 1))
+    try:
+        return np.random.default_rng(random_state)
+    except (TypeError, ValueError):
+        raise TypeError(
+            "random_state must be None, an int, a numpy Generator or RandomState; "
+            f"got {random_state!r}") from None
 
 
 def make_subject(
@@ -431,7 +451,7 @@ def make_subject(
         Overrides of :data:`~sklmotion.datasets.skeleton.DEFAULT_PROPORTIONS` (height,
         limb lengths, ``girth`` scaling all radii, ...).
     name : str, default="subject"
-    random_state : int, numpy Generator or None
+    random_state : int, numpy Generator or RandomState, or None
         Seeds a small radius jitter of every primitive and the marching-cubes grid offset,
         so that shapes and connectivity differ between seeds. ``None`` gives the
         noise-free body on an unshifted grid. Same seed, identical arrays.
@@ -463,7 +483,7 @@ def make_subject(
     if n_vertices < MIN_VERTICES:
         raise ValueError(f"n_vertices must be at least {MIN_VERTICES}; got {n_vertices}")
     skeleton = make_skeleton(_check_proportions(proportions))
-    rng = None if random_state is None else np.random.default_rng(random_state)
+    rng = _generator(random_state)
     model = _body_model(skeleton, rng)
     offset = np.zeros(3) if rng is None else rng.uniform(0.0, 1.0, 3)
     h = _grid_spacing(int(n_vertices), skeleton.proportions["height"])
