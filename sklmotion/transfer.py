@@ -115,6 +115,9 @@ class MotionTransfer(BaseEstimator):
         re-expressed per source frame, see Notes).
     regressor_ : MotionTransferRegressor
     reconstructor_ : MeshReconstructor
+    start_offset_ : ndarray of shape (3,)
+        Mean offset of the target's first training frame from the source's, in the
+        source's body frame (the default start of :meth:`transfer`).
     target_faces_ : ndarray
     target_fps_ : float
 
@@ -225,7 +228,7 @@ class MotionTransfer(BaseEstimator):
             raise ValueError(f"the subjects' parts differ: {seg_s.names} vs {seg_t.names}; "
                              "parts are matched by name")
 
-        _, ls, self.source_rigid_, Zs, self.source_parts_ = self._encode_subject(src, seg_s)
+        Xs, ls, self.source_rigid_, Zs, self.source_parts_ = self._encode_subject(src, seg_s)
         Xt, lt, self.target_rigid_, Zt, self.target_parts_ = self._encode_subject(tgt, seg_t)
         Fs = np.split(self.source_parts_.transform(Zs), np.cumsum(ls)[:-1])
         Ft = np.split(self.target_parts_.transform(Zt), np.cumsum(lt)[:-1])
@@ -237,6 +240,12 @@ class MotionTransfer(BaseEstimator):
 
         # Target rigid displacement between the frames mapped to consecutive source frames.
         R_t, T_t = self.target_rigid_.placements(Xt)
+        R_s, T_s = self.source_rigid_.placements(Xs)
+        first_s, first_t = np.cumsum(ls) - ls, np.cumsum(lt) - lt
+        # Where the target stands relative to the source at the start of the training
+        # motions, in the source's body frame: the default start of a transfer.
+        self.start_offset_ = np.einsum(
+            "kba,kb->ka", R_s[first_s], T_t[first_t] - T_s[first_s]).mean(axis=0)
         offsets = np.concatenate([[0], np.cumsum(lt)[:-1]])
         rows = offsets[dense.pair] + dense.target_frame
         rows_per_pair = np.bincount(dense.pair, minlength=len(src))
@@ -289,7 +298,10 @@ class MotionTransfer(BaseEstimator):
             A motion of the source subject (its mesh topology).
         initial_rotation, initial_translation : array-like, optional
             Placement of the first transferred frame; default: the source sequence's
-            first placement (so the target starts where the source starts).
+            first placement, shifted by ``start_offset_`` (where the target stood
+            relative to the source at the start of the training motions, e.g. its
+            centroid is higher for a taller subject), so the target starts where the
+            source starts.
 
         Returns
         -------
@@ -303,7 +315,8 @@ class MotionTransfer(BaseEstimator):
         if initial_rotation is None or initial_translation is None:
             R0, T0 = self.source_rigid_.initial_placements(sequence.to_X())
             initial_rotation = R0[0] if initial_rotation is None else initial_rotation
-            initial_translation = T0[0] if initial_translation is None else initial_translation
+            if initial_translation is None:
+                initial_translation = T0[0] + R0[0] @ self.start_offset_
         parts = self.target_parts_.inverse_transform_parts(Y)
         out = self.reconstructor_.reconstruct(
             parts, rigid=Y[:, self.target_parts_.blocks_["rigid"]],
