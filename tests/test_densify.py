@@ -428,15 +428,16 @@ def _toy_pair(rng, f_s, f_t, warp_power):
 def test_densifier_on_time_warped_toy_pairs():
     rng = np.random.default_rng(8)
     pairs, truths = [], []
-    for f_s, f_t, p in [(40, 80, 1.6), (30, 45, 0.6), (50, 100, 1.0)]:
+    for f_s, f_t, p in [(40, 80, 1.6), (30, 45, 0.6), (50, 100, 1.0), (80, 40, 1.2)]:
         Xs, Xt, K, truth = _toy_pair(rng, f_s, f_t, p)
         pairs.append((Xs, Xt, K))
         truths.append(truth)
     densifier = DTWDensifier().fit(pairs)
     dense = densifier.dense_
-    assert len(dense) == 40 + 30 + 50 and dense.X.shape == (120, 3) and dense.Y.shape == (120, 5)
-    assert dense.groups.tolist() == [0] * 40 + [1] * 30 + [2] * 50
-    assert int(dense.is_keypose.sum()) == 12
+    # 25 vs 50 fps both ways (pairs 0, 2 and 3), a 2:3 rate ratio (pair 1)
+    assert len(dense) == 200 and dense.X.shape == (200, 3) and dense.Y.shape == (200, 5)
+    assert dense.groups.tolist() == [0] * 40 + [1] * 30 + [2] * 50 + [3] * 80
+    assert int(dense.is_keypose.sum()) == 16
     errors, interpolated = [], []
     for k, (Xs, Xt, K) in enumerate(pairs):
         rows, targets = densifier.mapping(k)
@@ -452,7 +453,7 @@ def test_densifier_on_time_warped_toy_pairs():
         assert admissible(densifier.paths_[k], 3, K.tolist())
         assert densifier.cost_matrices_[k].shape == (len(Xs), len(Xt))
     assert np.concatenate(errors).mean() < np.concatenate(interpolated).mean()
-    folds = list(GroupKFold(n_splits=3).split(dense.X, dense.Y, dense.groups))
+    folds = list(GroupKFold(n_splits=4).split(dense.X, dense.Y, dense.groups))
     assert all(len(np.unique(dense.groups[test])) == 1 for _, test in folds)
 
 
