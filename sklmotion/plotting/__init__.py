@@ -1,5 +1,7 @@
 """Pictures of mesh sequences (matplotlib, the optional ``plot`` extra, imported lazily)."""
 
+from sklmotion.plotting.correspondence import plot_correspondence
 from sklmotion.plotting.meshes import DEFAULT_COLORS, render_frames, save_figure, select_frames
 
-__all__ = ["render_frames", "save_figure", "select_frames", "DEFAULT_COLORS"]
+__all__ = ["render_frames", "save_figure", "select_frames", "DEFAULT_COLORS",
+           "plot_correspondence"]
