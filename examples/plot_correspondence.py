@@ -15,8 +15,6 @@ Run ``python examples/plot_correspondence.py --output correspondence.png``.
 """
 
 import argparse
-import os
-import tempfile
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -25,7 +23,7 @@ import numpy as np
 from sklmotion.datasets.transfer import make_transfer_dataset
 from sklmotion.densify import DTWDensifier
 from sklmotion.parts import BodyPartPCA
-from sklmotion.plotting.correspondence import plot_correspondence
+from sklmotion.plotting import plot_correspondence, save_figure
 from sklmotion.rigid import RigidDisplacementEncoder
 
 parser = argparse.ArgumentParser(description="Plot the densified correspondence of a walk.")
@@ -33,7 +31,7 @@ parser.add_argument("--output", default="plot_correspondence.png", help="PNG fil
 parser.add_argument("--overwrite", action="store_true", help="replace an existing file")
 args, _ = parser.parse_known_args()
 output = Path(args.output)
-if output.exists() and not args.overwrite:
+if output.exists() and not args.overwrite:  # checked before the slow part
     raise SystemExit(f"{output} exists; pass --overwrite to replace it")
 
 # %%
@@ -74,14 +72,5 @@ plot_correspondence(densifier.cost_matrices_[0], densifier.paths_[0], keyposes=K
                     title=f"walk: {pair.source.fps:g} fps source vs {pair.target.fps:g} fps "
                           f"target, median error {np.median(err):.0f} frame(s)")
 
-fd, tmp = tempfile.mkstemp(dir=output.parent if str(output.parent) else ".",
-                           prefix=f".{output.name}.", suffix=".tmp")
-try:
-    with os.fdopen(fd, "wb") as fh:
-        fig.savefig(fh, format="png", dpi=120)
-    os.replace(tmp, output)
-except BaseException:
-    if os.path.exists(tmp):
-        os.unlink(tmp)
-    raise
+save_figure(fig, output, overwrite=args.overwrite, dpi=120)
 print(f"wrote {output}")
