@@ -6,7 +6,9 @@ The program gives joint-angle channels (hip/knee/ankle flexion, arm swing at sho
 elbow, spine bend, pelvis tilt and twist, in degrees) and a root trajectory (forward
 travel, heading, flight height, floor height). The pelvis height then follows from the legs:
 every frame is lifted so that the lowest sole vertex stands on the floor (plus the flight
-height while airborne), which gives the vertical bob of a gait for free.
+height while airborne), which gives the vertical bob of a gait for free; and the body
+is shifted horizontally so that the sole vertices touching the ground do not slide (the
+programmed travel only moves it while airborne), so feet plant instead of skating.
 
 A *style* (a dict, see :func:`make_style`) makes people move differently: stride, arm swing,
 knee lift, cadence, posture lean, turn amount, crouch depth, jump height, and a monotone
@@ -81,6 +83,7 @@ _FINE = np.linspace(0.0, 1.0, 2001)  # phase grid for integrating rates
 _RANGE = {"hip": (-45.0, 90.0), "knee": (0.0, 100.0), "ankle": (-45.0, 30.0),
           "shoulder": (-70.0, 110.0), "elbow": (0.0, 120.0)}
 _SOLE_HEIGHT = 0.05  # m: rest vertices this close to the lowest one are the soles
+_CONTACT = 0.012  # m: a sole vertex this close to the floor touches it
 
 
 # ------------------------------------------------------------------------------ styles
@@ -462,10 +465,10 @@ def _stairs_motion(u, st, leg, up: bool):
     cycles = 2.0
     p = _walk_params(st)
     if up:
-        p.update(hip_amp=24.0 * st["stride"], hip_off=20.0, knee_amp=75.0 * st["knee_lift"],
+        p.update(hip_amp=12.0 * st["stride"], hip_off=22.0, knee_amp=75.0 * st["knee_lift"],
                  knee_stance=40.0)
     else:
-        p.update(hip_amp=20.0 * st["stride"], hip_off=10.0, knee_amp=45.0 * st["knee_lift"],
+        p.update(hip_amp=11.0 * st["stride"], hip_off=8.0, knee_amp=45.0 * st["knee_lift"],
                  knee_stance=35.0)
     c = 2 * np.pi * cycles * u
     ch = _gait(c, **p)
@@ -583,6 +586,28 @@ def _sole_vertices(rest_vertices: np.ndarray) -> np.ndarray:
     return np.flatnonzero(z < z.min() + _SOLE_HEIGHT)
 
 
+def _foot_lock(vertices: np.ndarray, feet: list[np.ndarray], floor: np.ndarray) -> np.ndarray:
+    """Horizontal root correction per frame that keeps the standing foot from sliding.
+
+    Between consecutive frames, the vertices of the lowest foot that touch the ground
+    (within ``_CONTACT`` of the floor) in both frames must not move horizontally; the
+    whole body is shifted by minus their mean slip. Airborne frames keep the programmed
+    travel. Returns the cumulative correction, shape (n_frames, 2).
+    """
+    n = len(vertices)
+    heights = [vertices[:, f, 2] - floor[:, None] for f in feet]  # per foot
+    correction = np.zeros((n, 2))
+    for i in range(1, n):
+        k = int(np.argmin([h[i].min() for h in heights]))
+        touching = (heights[k][i] < _CONTACT) & (heights[k][i - 1] < _CONTACT)
+        slip = np.zeros(2)
+        if touching.any():
+            idx = feet[k][touching]
+            slip = (vertices[i, idx, :2] - vertices[i - 1, idx, :2]).mean(axis=0)
+        correction[i] = correction[i - 1] - slip
+    return correction
+
+
 # ----------------------------------------------------------------------------- public
 
 
@@ -692,6 +717,10 @@ def make_motion(
             + ground - vertices[:, soles, 2].min(axis=1))
     vertices[:, :, 2] += lift[:, None]
     root[:, 2] = lift
+    feet = [soles[rest[soles, 0] < 0], soles[rest[soles, 0] >= 0]]  # left, right
+    correction = _foot_lock(vertices, feet, floor + ground)
+    vertices[:, :, :2] += correction[:, None]
+    root[:, :2] += correction
     metadata = {
         "kind": kind,
         "subject": subject.name,
