@@ -311,3 +311,68 @@ def test_fitted_encoders_survive_clone_only_when_frozen():
         # the encoder's blocks describe 13 target columns, not the source layout
         MotionTransferRegressor(source_blocks=source_encoder, target_blocks={"x": (0, 13)}
                                 ).fit(X, Y)
+
+
+# ------------------------------------------------------------ the synthetic benchmark
+def _encode_subject(sequences, subject):
+    """Fit RigidDisplacementEncoder + BodyPartPCA on a subject's stacked training takes."""
+    from sklmotion.parts import BodyPartPCA
+    from sklmotion.rigid import RigidDisplacementEncoder
+
+    X = np.vstack([seq.to_X() for seq in sequences])
+    lengths = [seq.n_frames for seq in sequences]
+    Z = RigidDisplacementEncoder().fit_transform(X, sequence_lengths=lengths)
+    pca = BodyPartPCA(segmentation=subject.segmentation, n_components=20, random_state=0)
+    return pca.fit_transform(Z), pca, np.cumsum([0, *lengths])
+
+
+@pytest.fixture(scope="module")
+def ground_truth_pairs():
+    """Dense ground-truth frame pairs of the default dataset, encoded (about 350 pairs)."""
+    transfer = pytest.importorskip("sklmotion.datasets.transfer")
+    dataset = transfer.make_transfer_dataset(random_state=0, test_kinds=())
+    S, source_pca, s_start = _encode_subject([p.source for p in dataset.train], dataset.source)
+    T, target_pca, t_start = _encode_subject([p.target for p in dataset.train], dataset.target)
+    rows_s = np.concatenate([s_start[k] + np.arange(p.source.n_frames)
+                             for k, p in enumerate(dataset.train)])
+    rows_t = np.concatenate([t_start[k] + p.correspondence for k, p in enumerate(dataset.train)])
+    return S[rows_s], T[rows_t], source_pca, target_pca
+
+
+def test_ordering_on_synthetic_dataset(ground_truth_pairs):
+    """Paper fig. 7 ordering: the ArcSine GP beats the affine mapping and the linear kernel.
+
+    70/30 random split of the ground-truth frame pairs (seed 0). The GPs use noise variance
+    0.01 on normalised targets: on this noise-free synthetic capture the paper's 0.1 (10% of
+    the mean coefficient variance here) over-smooths every GP alike, and 0.01 is what a
+    grid search picks (examples/plot_kernel_comparison.py); the 0.1 numbers are printed too.
+    """
+    from sklearn.frozen import FrozenEstimator
+    from sklearn.model_selection import train_test_split
+
+    X, Y, source_pca, target_pca = ground_truth_pairs
+    assert X.shape[1] == 106 and Y.shape[1] == 106 and 300 < len(X) < 400
+    X_tr, X_cv, Y_tr, Y_cv = train_test_split(X, Y, test_size=0.3, random_state=0)
+    shared = {"source_blocks": FrozenEstimator(source_pca),
+              "target_encoder": FrozenEstimator(target_pca)}
+    models = {
+        "affine": AffineMappingRegressor(**shared),
+        "linear": MotionTransferRegressor(DotProduct(1.0), alpha=0.01, **shared),
+        "squared exponential": MotionTransferRegressor(
+            ConstantKernel(1.0, (1e-5, 1e5)) * RBF(1.0), alpha=0.01, **shared),
+        "arcsine": MotionTransferRegressor(alpha=0.01, **shared),
+    }
+    cv_rmse = {}
+    for name, model in models.items():
+        model.fit(X_tr, Y_tr)
+        cv_rmse[name] = -vertex_rmse_scorer(model, X_cv, Y_cv)
+        train = -vertex_rmse_scorer(model, X_tr, Y_tr)
+        print(f"{name:>20}: train vertex RMSE {train:.5f}, cross-validation {cv_rmse[name]:.5f}")
+    paper_noise = clone(models["arcsine"]).set_params(alpha=0.1).fit(X_tr, Y_tr)
+    print(f"{'arcsine, alpha=0.1':>20}: cross-validation "
+          f"{-vertex_rmse_scorer(paper_noise, X_cv, Y_cv):.5f}")
+    assert cv_rmse["arcsine"] < cv_rmse["affine"]
+    assert cv_rmse["arcsine"] < cv_rmse["linear"]
+    assert models["arcsine"].block_names_ == list(target_pca.blocks_)
+    vertices = models["arcsine"].predict_vertices(X_cv[:2])
+    assert vertices.shape == (2, 3 * target_pca.n_vertices_)

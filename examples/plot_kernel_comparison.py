@@ -1,0 +1,94 @@
+"""
+Choosing the pose-mapping kernel with GridSearchCV
+==================================================
+
+The paper maps source body-part coefficients to target coefficients with one Gaussian
+process per part and compares four models (its fig. 7): the affine key-pose mapping of
+Baran et al. (2009), and GPs with a linear, a squared exponential and the arcsine
+("neural network") kernel. Here ``GridSearchCV`` makes that choice on the synthetic
+benchmark, scoring every candidate by the vertex RMSE of the decoded target meshes
+(:func:`sklmotion.metrics.vertex_rmse_scorer`).
+
+The folds leave one *motion* out (``GroupKFold`` over walk, jog, jump, long jump, bend and
+pick up): every fold predicts a motion the model has not seen, which is what transfer is
+for and where the kernels differ. The fitted encoders are wrapped in
+:class:`~sklearn.frozen.FrozenEstimator` so that ``clone`` keeps them fitted.
+"""
+
+import time
+
+import matplotlib.pyplot as plt
+import numpy as np
+from sklearn.frozen import FrozenEstimator
+from sklearn.gaussian_process.kernels import RBF, ConstantKernel, DotProduct
+from sklearn.model_selection import GridSearchCV, GroupKFold, cross_val_score
+
+from sklmotion.datasets.transfer import make_transfer_dataset
+from sklmotion.kernels import ArcSine
+from sklmotion.metrics import vertex_rmse_scorer
+from sklmotion.parts import BodyPartPCA
+from sklmotion.regression import AffineMappingRegressor, MotionTransferRegressor
+from sklmotion.rigid import RigidDisplacementEncoder
+
+
+def encode_subject(sequences, subject):
+    """Rigid displacements + per-part PCA (20 coefficients) of a subject's training takes."""
+    X = np.vstack([seq.to_X() for seq in sequences])
+    lengths = [seq.n_frames for seq in sequences]
+    Z = RigidDisplacementEncoder().fit_transform(X, sequence_lengths=lengths)
+    pca = BodyPartPCA(segmentation=subject.segmentation, n_components=20, random_state=0)
+    return pca.fit_transform(Z), pca, np.cumsum([0, *lengths])
+
+
+start = time.perf_counter()
+dataset = make_transfer_dataset(random_state=0, test_kinds=())
+S, source_pca, s_start = encode_subject([p.source for p in dataset.train], dataset.source)
+T, target_pca, t_start = encode_subject([p.target for p in dataset.train], dataset.target)
+
+# Ground-truth dense pairs: every source frame with its annotated target frame.
+rows_s = np.concatenate([s_start[k] + np.arange(p.source.n_frames)
+                         for k, p in enumerate(dataset.train)])
+rows_t = np.concatenate([t_start[k] + p.correspondence for k, p in enumerate(dataset.train)])
+X, Y = S[rows_s], T[rows_t]
+motion = np.concatenate([[k] * p.source.n_frames for k, p in enumerate(dataset.train)])
+print(f"{len(X)} pairs, {X.shape[1]} source / {Y.shape[1]} target features, blocks "
+      f"{list(target_pca.blocks_)} ({time.perf_counter() - start:.0f} s to build)")
+
+kernels = {
+    "linear": DotProduct(1.0),
+    "squared exponential": ConstantKernel(1.0, (1e-5, 1e5)) * RBF(1.0),
+    "arcsine": ConstantKernel(1.0, (1e-5, 1e5)) * ArcSine(1.0),
+}
+model = MotionTransferRegressor(source_blocks=FrozenEstimator(source_pca),
+                                target_encoder=FrozenEstimator(target_pca))
+cv = GroupKFold(n_splits=len(dataset.train))
+search = GridSearchCV(model, {"kernel": list(kernels.values()), "alpha": [0.1, 0.01]},
+                      scoring=vertex_rmse_scorer, cv=cv)
+search.fit(X, Y, groups=motion)
+print("best:", search.best_params_, f"CV vertex RMSE {-search.best_score_:.5f}")
+
+affine = AffineMappingRegressor(source_blocks=FrozenEstimator(source_pca),
+                                target_encoder=FrozenEstimator(target_pca))
+affine_rmse = -cross_val_score(affine, X, Y, groups=motion, cv=cv,
+                               scoring=vertex_rmse_scorer).mean()
+
+results = search.cv_results_
+labels, values = ["affine"], [affine_rmse]
+for alpha in (0.1, 0.01):
+    for name, kernel in kernels.items():
+        i = next(i for i, p in enumerate(results["params"])
+                 if p["alpha"] == alpha and p["kernel"] is kernel)
+        labels.append(f"{name}\nalpha={alpha}")
+        values.append(-results["mean_test_score"][i])
+for label, value in zip(labels, values, strict=True):
+    print(f"{label.replace(chr(10), ', '):>34}: leave-one-motion-out vertex RMSE {value:.5f}")
+
+fig, ax = plt.subplots(figsize=(8, 3.5))
+ax.bar(range(len(values)), np.array(values) * 1e3,
+       color=["grey"] + ["C0", "C1", "C2"] * 2)
+ax.set_xticks(range(len(values)), labels, fontsize=7)
+ax.set_ylabel("vertex RMSE (mm)")
+ax.set_title("Pose mapping models, leave-one-motion-out cross-validation")
+fig.tight_layout()
+print(f"total {time.perf_counter() - start:.0f} s")
+plt.show()
