@@ -1,0 +1,119 @@
+"""End-to-end tests of the MotionTransfer façade on small synthetic subjects."""
+
+import io
+
+import joblib
+import numpy as np
+import pytest
+
+from sklmotion.datasets.body import make_subject
+from sklmotion.datasets.transfer import make_transfer_dataset
+from sklmotion.metrics import vertex_rmse
+from sklmotion.procrustes import apply_rigid, rigid_align
+from sklmotion.sequence import MeshSequence
+from sklmotion.transfer import MotionTransfer
+
+
+@pytest.fixture(scope="module")
+def data():
+    source = make_subject(900, {"height": 1.65, "girth": 1.15}, name="source", random_state=1)
+    target = make_subject(1400, {"height": 1.85, "girth": 0.9}, name="target", random_state=2)
+    return make_transfer_dataset(0, subjects=(source, target),
+                                 train_kinds=("walk", "jog", "jump"), test_kinds=("walk",))
+
+
+def _fit(data, **kw):
+    kw.setdefault("n_components", 8)
+    kw.setdefault("random_state", 0)
+    return MotionTransfer(**kw).fit(
+        [p.source for p in data.train], [p.target for p in data.train],
+        [p.keyposes for p in data.train],
+        source_segmentation=data.source.segmentation,
+        target_segmentation=data.target.segmentation)
+
+
+@pytest.fixture(scope="module")
+def model(data):
+    return _fit(data)
+
+
+def _aligned_rmse(pred, truth):
+    R, t = rigid_align(pred, truth)
+    return vertex_rmse(truth, apply_rigid(pred, R, t))
+
+
+def test_transfer_gives_target_mesh_at_source_rate(data, model):
+    pair = data.test[0]
+    out = model.transfer(pair.source)
+    assert isinstance(out, MeshSequence)
+    assert out.n_frames == pair.source.n_frames
+    assert out.fps == pair.source.fps
+    assert out.n_vertices == data.target.n_vertices
+    np.testing.assert_array_equal(out.faces, data.target.faces)
+    assert np.all(np.isfinite(out.vertices))
+    std = out.metadata["posterior_std"]
+    assert std.shape == (pair.source.n_frames, len(out.metadata["blocks"]))
+    assert np.all(std > 0)
+
+
+def test_transferred_shapes_beat_the_mean_pose(data, model):
+    # A new take of a trained kind: the transfer must follow the motion, i.e. be much
+    # closer to the true target poses than the target's own mean training pose.
+    pair = data.test[0]
+    out = model.transfer(pair.source).vertices
+    truth = pair.target.vertices[pair.correspondence]
+    mean_pose = model.target_parts_.inverse_transform(
+        model.dense_.Y.mean(axis=0, keepdims=True))[:, 6:].reshape(1, -1, 3)
+    err = _aligned_rmse(out, truth)
+    baseline = _aligned_rmse(np.repeat(mean_pose, len(truth), axis=0), truth)
+    assert err < 0.5 * baseline, (err, baseline)
+    assert err < 0.05  # metres, on 1.85 m tall subject
+
+
+def test_transfer_travels_like_the_target(data, model):
+    # The rigid targets are re-expressed per source frame (25 vs 50 fps): the output
+    # must cover the target's distance at the output rate, and start at its place.
+    pair = data.test[0]
+    out = model.transfer(pair.source).vertices
+    truth = pair.target.vertices[pair.correspondence]
+    travel_out = np.linalg.norm(out[-1].mean(0) - out[0].mean(0))
+    travel_true = np.linalg.norm(truth[-1].mean(0) - truth[0].mean(0))
+    assert travel_true > 1.0
+    assert abs(travel_out - travel_true) < 0.2 * travel_true
+    assert np.linalg.norm(out[0].mean(0) - truth[0].mean(0)) < 0.05
+
+
+def test_persistence_and_determinism(data, model):
+    pair = data.test[0]
+    expected = model.transfer(pair.source).vertices
+    buf = io.BytesIO()
+    joblib.dump(model, buf)
+    buf.seek(0)
+    # factorisations are rebuilt after loading: equal to rounding, not bit for bit
+    np.testing.assert_allclose(joblib.load(buf).transfer(pair.source).vertices, expected,
+                               rtol=0, atol=1e-10)
+    again = _fit(data)
+    np.testing.assert_allclose(again.transfer(pair.source).vertices, expected, atol=1e-9)
+
+
+def test_raw_output_switch(data):
+    raw = _fit(data, correction=False, stitching=False)
+    out = raw.transfer(data.test[0].source)
+    assert np.all(np.isfinite(out.vertices))
+    np.testing.assert_array_equal(out.faces, data.target.faces)
+
+
+def test_bad_inputs_are_named(data, model):
+    src = [p.source for p in data.train]
+    tgt = [p.target for p in data.train]
+    keys = [p.keyposes for p in data.train]
+    with pytest.raises(ValueError, match="matching pairs"):
+        MotionTransfer().fit(src, tgt[:-1], keys)
+    with pytest.raises(ValueError, match="keyposes has"):
+        MotionTransfer().fit(src, tgt, keys[:-1])
+    with pytest.raises(ValueError, match="both subjects or for neither"):
+        MotionTransfer().fit(src, tgt, keys, source_segmentation=data.source.segmentation)
+    with pytest.raises(TypeError, match="list of MeshSequence"):
+        MotionTransfer().fit(src[0], tgt, keys)
+    with pytest.raises(ValueError, match="vertices"):
+        model.transfer(data.test[0].target)
