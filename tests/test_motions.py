@@ -227,3 +227,21 @@ def test_bad_types_raise(pair):
         make_motion(pair[0], "walk", n_frames=2.5)
     with pytest.raises(TypeError, match="subject must be a Subject"):
         make_motion(np.zeros((3, 3)), "walk")
+
+
+@pytest.mark.parametrize("kind", ["walk", "jog", "bend_pick_up"])
+def test_standing_foot_does_not_slide(motions, pair, kind):
+    seq = motions["source", kind]
+    rest = pair[0].vertices
+    soles = np.flatnonzero(rest[:, 2] < rest[:, 2].min() + 0.05)
+    feet = [soles[rest[soles, 0] < 0], soles[rest[soles, 0] >= 0]]
+    v = seq.vertices
+    height = v[:, :, 2] - seq.metadata["floor_height"][:, None] - rest[:, 2].min()
+    slips = []
+    for i in range(1, seq.n_frames):
+        lowest = min(feet, key=lambda f: height[i, f].min())
+        touch = lowest[(height[i, lowest] < 0.012) & (height[i - 1, lowest] < 0.012)]
+        if len(touch):
+            slips.append(np.linalg.norm((v[i, touch, :2] - v[i - 1, touch, :2]).mean(0)))
+    assert len(slips) > seq.n_frames // 3  # on the ground most of the time
+    assert max(slips) < 1e-9
