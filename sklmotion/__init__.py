@@ -1,8 +1,33 @@
-"""sklmotion: scikit-learn-compatible transfer of captured surface motion between subjects."""
+"""sklmotion: scikit-learn-compatible transfer of captured surface motion between subjects.
 
+The stages of the method, one module each: :mod:`~sklmotion.rigid` (rigid displacement),
+:mod:`~sklmotion.parts` (body-part PCA), :mod:`~sklmotion.densify` (DTW densification),
+:mod:`~sklmotion.kernels` and :mod:`~sklmotion.regression` (Gaussian process pose
+mapping), :mod:`~sklmotion.reconstruct` (correction, stitching, placement);
+:class:`MotionTransfer` chains them for mesh sequences.
+"""
+
+from sklmotion.densify import DTWDensifier, association_cost, constrained_dtw
+from sklmotion.io import SequenceFormatError, load_sequence, save_sequence
+from sklmotion.kernels import ArcSine
+from sklmotion.metrics import vertex_rmse
+from sklmotion.parts import BodyPartPCA
+from sklmotion.reconstruct import MeshReconstructor
+from sklmotion.regression import AffineMappingRegressor, MotionTransferRegressor
+from sklmotion.rigid import RigidDisplacementEncoder
+from sklmotion.segmentation import Segmentation, segment_from_curves, segment_from_labels
 from sklmotion.sequence import MeshSequence, flatten_vertices, stack_sequences, unflatten_vertices
+from sklmotion.transfer import MotionTransfer
 
 __version__ = "0.1.0"
 
-__all__ = ["MeshSequence", "flatten_vertices", "unflatten_vertices", "stack_sequences",
-           "__version__"]
+__all__ = [
+    "MeshSequence", "flatten_vertices", "unflatten_vertices", "stack_sequences",
+    "load_sequence", "save_sequence", "SequenceFormatError",
+    "Segmentation", "segment_from_curves", "segment_from_labels",
+    "RigidDisplacementEncoder", "BodyPartPCA",
+    "DTWDensifier", "association_cost", "constrained_dtw",
+    "ArcSine", "MotionTransferRegressor", "AffineMappingRegressor", "vertex_rmse",
+    "MeshReconstructor", "MotionTransfer",
+    "__version__",
+]
