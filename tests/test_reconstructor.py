@@ -187,3 +187,79 @@ def test_degenerate_prediction_stays_finite(subject, fitted):
     with pytest.warns(UserWarning, match="degenerate"):
         out = fitted.reconstruct(parts)
     assert np.all(np.isfinite(out))
+
+
+# --------------------------------------------------------------------------- end to end
+def _e2e_metrics(mesh, truth, edges):
+    from sklmotion.procrustes import apply_rigid, rigid_align
+
+    aligned = apply_rigid(mesh, *rigid_align(mesh, truth))
+    rmse = np.sqrt(np.mean(np.sum((aligned - truth) ** 2, axis=-1)))
+    lm = np.linalg.norm(mesh[:, edges[:, 0]] - mesh[:, edges[:, 1]], axis=-1)
+    lt = np.linalg.norm(truth[:, edges[:, 0]] - truth[:, edges[:, 1]], axis=-1)
+    return rmse, np.mean(np.abs(lm - lt) / lt)
+
+
+def test_end_to_end_synthetic_transfer():
+    """Source walk/jog/jump -> target, GP regression on part codes, new takes predicted.
+
+    The full reconstruction (correction + stitching) must not be worse than the raw
+    output in vertex RMSE (after rigid alignment to the truth: parts come back in the
+    root's reference placement) and must have a clearly lower edge-length distortion.
+    """
+    import warnings
+
+    from sklmotion.datasets.body import SOURCE_PROPORTIONS, TARGET_PROPORTIONS, make_subject
+    from sklmotion.datasets.transfer import make_transfer_dataset
+    from sklmotion.parts import BodyPartPCA
+    from sklmotion.regression import MotionTransferRegressor
+    from sklmotion.rigid import RigidDisplacementEncoder
+
+    src = make_subject(1200, SOURCE_PROPORTIONS, name="source", random_state=1)
+    tgt = make_subject(2000, TARGET_PROPORTIONS, name="target", random_state=2)
+    kinds = ("walk", "jog", "jump")
+    train = make_transfer_dataset(0, train_kinds=kinds, test_kinds=(), subjects=(src, tgt))
+    test = make_transfer_dataset(7, train_kinds=(), test_kinds=("walk", "jog"),
+                                 subjects=(src, tgt)).test
+
+    def encode(seqs):
+        X = np.vstack([s.to_X() for s in seqs])
+        lengths = [s.n_frames for s in seqs]
+        enc = RigidDisplacementEncoder().fit(X, sequence_lengths=lengths)
+        return enc, enc.transform(X, sequence_lengths=lengths), lengths
+
+    es, Zs, ls = encode([p.source for p in train.train])
+    et, Zt, lt = encode([p.target for p in train.train])
+    ps = BodyPartPCA(src.segmentation, n_components=20, random_state=0).fit(Zs)
+    pt = BodyPartPCA(tgt.segmentation, n_components=20, random_state=0).fit(Zt)
+    rows_s = np.concatenate([np.arange(n) + o for n, o in zip(ls, np.cumsum([0] + ls[:-1]),
+                                                                strict=True)])
+    rows_t = np.concatenate([p.correspondence + o for p, o in
+                             zip(train.train, np.cumsum([0] + lt[:-1]), strict=True)])
+    reg = MotionTransferRegressor(source_blocks=ps, target_blocks=pt, random_state=0)
+    reg.fit(ps.transform(Zs)[rows_s], pt.transform(Zt)[rows_t])
+    edges, _ = mesh_edges(tgt.faces)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # thin bands at 2000 vertices
+        recs = {name: MeshReconstructor(**cfg).fit(Zt[:, 6:], tgt.faces, tgt.segmentation)
+                for name, cfg in (("raw", dict(correction=False, stitching=False)),
+                                  ("stitched", dict(correction=False)), ("full", {}))}
+    sq = {name: [] for name in recs}
+    dist = {name: [] for name in recs}
+    for pair in test:
+        pred = reg.predict(ps.transform(es.transform(pair.source.to_X())))
+        truth = et.transform(pair.target.to_X())[pair.correspondence, 6:]
+        truth = truth.reshape(len(pred), -1, 3)
+        parts = pt.inverse_transform_parts(pred)
+        for name, rec in recs.items():
+            rmse, d = _e2e_metrics(rec.reconstruct(parts), truth, edges)
+            sq[name].append(rmse ** 2 * len(pred))
+            dist[name].append(d * len(pred))
+    n = sum(len(p.correspondence) for p in test)
+    rmse = {k: np.sqrt(sum(v) / n) for k, v in sq.items()}
+    distortion = {k: sum(v) / n for k, v in dist.items()}
+    print("end-to-end RMSE", rmse, "edge-length distortion", distortion)
+    assert rmse["full"] <= rmse["raw"]
+    assert rmse["stitched"] <= rmse["raw"] * (1 + 1e-3)
+    assert distortion["full"] < 0.75 * distortion["raw"]
+    assert distortion["stitched"] < distortion["raw"]
