@@ -58,7 +58,7 @@ def main() -> None:
     try:
         ms2 = _ms_per_frame(lambda: rec.set_params(n_jobs=2, chunk_size=50).reconstruct(
             parts, rigid=rigid), n)
-        print(f"  all on, n_jobs=2 (loky) {ms2:7.2f} ms/frame   {1e3 / ms2:7.1f} frames/s")
+        print(f"  all on, n_jobs=2 (threads) {ms2:7.2f} ms/frame   {1e3 / ms2:7.1f} frames/s")
     except Exception as exc:  # report and go on to the profile
         print(f"  all on, n_jobs=2 failed: {type(exc).__name__}: {exc}")
     rec.set_params(n_jobs=None, chunk_size=64)

@@ -419,15 +419,15 @@ def band_sides_batch(band: BandGraph, loops: list) -> np.ndarray:
     ndarray of bool, shape (n_frames, n_band_faces)
     """
     n, m, n_f = len(band.vertices), len(band.local_faces), len(loops)
-    keep = np.ones((n_f, len(band.face_pairs)), bool)
-    free_p = np.ones((n_f, len(band.parent_faces)), bool)
-    free_c = np.ones((n_f, len(band.child_faces)), bool)
-    for f, loop in enumerate(loops):
-        nxt = np.roll(loop, -1)
-        keys = np.minimum(loop, nxt) * n + np.maximum(loop, nxt)
-        keep[f] = ~np.isin(band.face_pair_edge, keys)
-        free_p[f] = ~np.isin(band.parent_edges, keys)
-        free_c[f] = ~np.isin(band.child_edges, keys)
+    # Seam edges of every frame marked in one (frame, edge key) table.
+    frame = np.repeat(np.arange(n_f), [len(lp) for lp in loops])
+    cur = np.concatenate(loops)
+    nxt = np.concatenate([np.roll(lp, -1) for lp in loops])
+    on_seam = np.zeros((n_f, n * n), bool)
+    on_seam[frame, np.minimum(cur, nxt) * n + np.maximum(cur, nxt)] = True
+    keep = ~on_seam[:, band.face_pair_edge]
+    free_p = ~on_seam[:, band.parent_edges]
+    free_c = ~on_seam[:, band.child_edges]
     fi, pi = np.nonzero(keep)
     a = band.face_pairs[pi, 0] + m * fi
     b = band.face_pairs[pi, 1] + m * fi
