@@ -184,19 +184,24 @@ def _dp_plain(C, lo, hi, i_first, start_col, blocked, checks):
     widths = hi - lo + 1
     offsets = np.concatenate([[0], np.cumsum(widths)])
     flags = np.empty((2, offsets[-1]), dtype=bool)
+    left_flags, diag_flags = flags
     n_cols = C.shape[1]
     prev = np.full(n_cols + 2, np.inf)  # padded: column j is index j + 1
     cur = np.full(n_cols + 2, np.inf)
-    end_value = np.inf
+    max_w = int(widths.max())
+    entry_buf, S_buf, t_buf = np.empty(max_w), np.empty(max_w), np.empty(max_w)
+    lo_l, hi_l, off_l = lo.tolist(), hi.tolist(), offsets.tolist()
+    minimum, add, inf = np.minimum, np.add, np.inf
     for r_idx in range(n_rows):
         i = i_first + r_idx
-        a, b = lo[r_idx], hi[r_idx]
-        sl = slice(offsets[r_idx], offsets[r_idx + 1])
+        a, b, o0 = lo_l[r_idx], hi_l[r_idx], off_l[r_idx]
+        n = b - a + 1
         c = C[i, a:b + 1]
+        entry, S, t = entry_buf[:n], S_buf[:n], t_buf[:n]
         if r_idx == 0:
-            entry = np.full(b - a + 1, np.inf)
+            entry[:] = inf
             entry[start_col - a] = c[start_col - a]
-            flags[1, sl] = False
+            diag_flags[o0:o0 + n] = False
         else:
             up = prev[a + 1:b + 2]
             diag = prev[a:b + 1]
@@ -204,18 +209,18 @@ def _dp_plain(C, lo, hi, i_first, start_col, blocked, checks):
                 diag = diag.copy()
                 for col in blocked[i]:
                     if a <= col <= b:
-                        diag[col - a] = np.inf
-            np.less_equal(diag, up, out=flags[1, sl])
-            entry = np.minimum(diag, up)
-            entry += c
+                        diag[col - a] = inf
+            np.less_equal(diag, up, out=diag_flags[o0:o0 + n])
+            minimum(diag, up, out=entry)
+            add(entry, c, out=entry)
         # In-row recurrence M_j = min(entry_j, c_j + M_{j-1}) = S_j + cummin_k<=j(entry_k - S_k)
-        S = np.cumsum(c)
-        t = entry - S
-        cm = np.minimum.accumulate(t)
-        np.greater(t, cm, out=flags[0, sl])
+        np.cumsum(c, out=S)
+        np.subtract(entry, S, out=t)
         row = cur[a + 1:b + 2]
-        np.add(S, cm, out=row)
-        cur[a] = np.inf
+        minimum.accumulate(t, out=row)
+        np.greater(t, row, out=left_flags[o0:o0 + n])
+        add(row, S, out=row)
+        cur[a] = inf
         if i in checks:
             _check_waypoint(checks[i], row, a)
         prev, cur = cur, prev
