@@ -555,11 +555,12 @@ def constrained_dtw(cost, anchors=None, max_run: int | None = 3,
 
     Notes
     -----
-    Dynamic programming, one vectorised numpy pass per row (no Python loop per cell), only
-    over the band of cells a feasible path can visit (bounding boxes of consecutive anchors,
-    narrowed by the slopes ``1 / (max_run + 1)`` and ``max_run + 1`` with a run limit).
+    Dynamic programming, one vectorised numpy pass per row (no Python loop per cell; on the
+    transposed matrix when the span has more source than target frames), only over the
+    band of cells a feasible path can visit (bounding boxes of consecutive anchors, narrowed
+    by the slopes ``1 / (max_run + 1)`` and ``max_run + 1`` with a run limit).
     Time ``O(B * max_run)`` with a run limit and ``O(B)`` without, for ``B <= n_source *
-    n_target`` band cells, in ``O(n_source)`` numpy calls (about 12 per row with
+    n_target`` band cells, in ``O(min(n_source, n_target))`` numpy calls (about 12 per row with
     ``max_run=3``); the backtrack is ``O(n_source + n_target)``. Memory per band cell: with a
     run limit the three state values (24 bytes) up to 4 million band cells, beyond that
     ``2 * max_run + 1`` bytes of decision flags; without a limit 2 bytes of flags; plus
@@ -596,6 +597,24 @@ def constrained_dtw(cost, anchors=None, max_run: int | None = 3,
             raise ValueError("span='anchors' needs at least one anchor")
         nodes = A
     _check_reachable(nodes, r, span)
+    n = len(nodes)
+    messages = [""] + [
+        f"no path can pass through {_describe(nodes[k - 1], k - 1, n, span)} and "
+        f"{_describe(nodes[k], k, n, span)} with at most max_run={r} consecutive horizontal "
+        "or vertical steps (a run would have to continue through the anchor)"
+        for k in range(1, n)]
+    # The DP makes one pass per row: run it on the transpose when that has fewer rows
+    # (the problem is symmetric in the two sequences).
+    if nodes[-1, 0] - nodes[0, 0] > nodes[-1, 1] - nodes[0, 1]:
+        path = _solve(np.ascontiguousarray(C.T), nodes[:, ::-1].copy(), r, messages)[:, ::-1]
+    else:
+        path = _solve(C, nodes, r, messages)
+    path = np.ascontiguousarray(path)
+    return path, float(C[path[:, 0], path[:, 1]].sum())
+
+
+def _solve(C: np.ndarray, nodes: np.ndarray, r: int | None, messages: list) -> np.ndarray:
+    """The DP and backtrack for validated waypoints ``nodes`` (start, anchors..., end)."""
     start, end = nodes[0], nodes[-1]
     i_first = int(start[0])
     lo, hi = _band(nodes, r)
@@ -603,27 +622,20 @@ def constrained_dtw(cost, anchors=None, max_run: int | None = 3,
         raise ValueError("the anchors leave no feasible path")
     blocked = _blocked_diagonals(nodes)
     checks: dict[int, list] = {}
-    n = len(nodes)
-    for k in range(1, n):
-        msg = (f"no path can pass through {_describe(nodes[k - 1], k - 1, n, span)} and "
-               f"{_describe(nodes[k], k, n, span)} with at most max_run={r} consecutive "
-               "horizontal or vertical steps (a run would have to continue through the "
-               "anchor)")
-        checks.setdefault(int(nodes[k, 0]), []).append((int(nodes[k, 1]), msg))
+    for k in range(1, len(nodes)):
+        checks.setdefault(int(nodes[k, 0]), []).append((int(nodes[k, 1]), messages[k]))
     if r is None:
-        flags, offsets, end_value = _dp_plain(C, lo, hi, i_first, int(start[1]), blocked,
-                                              checks)
+        flags, offsets, _ = _dp_plain(C, lo, hi, i_first, int(start[1]), blocked, checks)
         path = _backtrack_plain(flags, offsets, lo, i_first, start, end)
     elif int((hi - lo + 1).sum()) <= _VALUES_MAX_CELLS:
         store, offsets = _dp_run_limited_values(C, r, lo, hi, i_first, int(start[1]),
                                                 blocked, checks)
         path = _backtrack_values(store, offsets, lo, hi, i_first, C, r, start, end)
     else:
-        flags, offsets, end_value = _dp_run_limited(C, r, lo, hi, i_first, int(start[1]),
-                                                    blocked, checks)
+        flags, offsets, _ = _dp_run_limited(C, r, lo, hi, i_first, int(start[1]), blocked,
+                                            checks)
         path = _backtrack_run_limited(flags, offsets, lo, i_first, r, start, end)
-    path = np.asarray(path, dtype=np.int64)
-    return path, float(C[path[:, 0], path[:, 1]].sum())
+    return np.asarray(path, dtype=np.int64)
 
 
 # ---------------------------------------------------------------------------------------

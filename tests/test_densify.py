@@ -275,6 +275,11 @@ def test_runs_cannot_continue_through_an_anchor():
         constrained_dtw(np.zeros((3, 7)), anchors=[(1, 3)], max_run=1)
     path, _ = constrained_dtw(np.zeros((3, 7)), anchors=[(1, 3)], max_run=2)
     assert admissible(path, 2, [(1, 3)])
+    # the same with the sequences swapped (the DP then runs on the transpose): the message
+    # still names the anchors in the caller's (source, target) order
+    with pytest.raises(ValueError, match=r"no path can pass through anchor \(3, 1\) and the "
+                                         r"end \(6, 2\)"):
+        constrained_dtw(np.zeros((7, 3)), anchors=[(3, 1)], max_run=1)
 
 
 def test_bad_parameters_raise():
