@@ -36,7 +36,7 @@ def main() -> None:
     from sklmotion.reconstruct.reconstructor import MeshReconstructor
     from sklmotion.reconstruct.stitching import band_sides_batch, cheapest_closed_curves
 
-    X, F, seg, parts, rigid = make_problem()
+    X, F, seg, parts, rigid, pca, codes = make_problem()
     n = len(rigid)
     configs = {
         "raw decode": dict(correction=False, stitching=False, placement=False),
@@ -54,6 +54,10 @@ def main() -> None:
         fitted[name] = rec
         ms = _ms_per_frame(lambda rec=rec: rec.reconstruct(parts, rigid=rigid), n)
         print(f"  {name:22s} fit {fit_s:6.2f} s   {ms:7.2f} ms/frame   {1e3 / ms:7.1f} frames/s")
+    raw = fitted["raw decode"]
+    ms = _ms_per_frame(lambda: raw.reconstruct(pca.inverse_transform_parts(codes)), n)
+    print(f"  {'PCA decode + raw':22s}                {ms:7.2f} ms/frame   {1e3 / ms:7.1f} "
+          "frames/s")
     rec = fitted["+ placement (all on)"]
     try:
         ms2 = _ms_per_frame(lambda: rec.set_params(n_jobs=2, chunk_size=50).reconstruct(

@@ -25,7 +25,7 @@ STAGES = {
 
 
 def make_problem(n_vertices: int = N_VERTICES, n_test: int = N_TEST):
-    """``(X_train, faces, segmentation, predicted parts, rigid displacements)``."""
+    """``(X_train, faces, segmentation, parts, rigid, fitted BodyPartPCA, part codes)``."""
     from sklmotion.datasets.body import make_subject
     from sklmotion.datasets.motions import make_motion
     from sklmotion.parts import BodyPartPCA
@@ -40,8 +40,9 @@ def make_problem(n_vertices: int = N_VERTICES, n_test: int = N_TEST):
     Z_train = enc.transform(train, sequence_lengths=[60, 60])
     Z_test = enc.transform(test)
     pca = BodyPartPCA(segmentation=seg, n_components=20, random_state=0).fit(Z_train)
-    parts = pca.inverse_transform_parts(pca.transform(Z_test))
-    return Z_train[:, 6:], subject.faces, seg, parts, Z_test[:, :6]
+    codes = pca.transform(Z_test)
+    parts = pca.inverse_transform_parts(codes)
+    return Z_train[:, 6:], subject.faces, seg, parts, Z_test[:, :6], pca, codes
 
 
 def _ms_per_frame(func, n_frames: int, repeat: int = 3) -> float:
@@ -60,7 +61,7 @@ class ReconstructSuite:
         return make_problem()
 
     def setup(self, problem, stages):
-        X, F, seg, parts, rigid = problem
+        X, F, seg, parts, rigid = problem[:5]
         self.parts, self.rigid = parts, rigid
         self.rec = MeshReconstructor(progress=False, **STAGES[stages]).fit(X, F, seg)
         self.rec.reconstruct({n: p[:1] for n, p in parts.items()})  # build lazy solvers
@@ -84,8 +85,31 @@ class FitSuite:
         return make_problem(n_test=2)
 
     def time_fit_all_stages(self, problem):
-        X, F, seg, _, _ = problem
+        X, F, seg = problem[:3]
         MeshReconstructor().fit(X, F, seg)
+
+
+class DecodeSuite:
+    """Raw decode from the regressed codes: BodyPartPCA inverse + overlap average."""
+
+    number = 1
+    repeat = 3
+    timeout = 900
+
+    def setup_cache(self):
+        return make_problem()
+
+    def setup(self, problem):
+        X, F, seg, parts, rigid, self.pca, self.codes = problem
+        self.rec = MeshReconstructor(progress=False, **STAGES["raw"]).fit(X, F, seg)
+
+    def _decode(self):
+        return self.rec.reconstruct(self.pca.inverse_transform_parts(self.codes))
+
+    def track_decode_raw_ms_per_frame(self, problem):
+        return _ms_per_frame(self._decode, len(self.codes))
+
+    track_decode_raw_ms_per_frame.unit = "ms/frame"
 
 
 if __name__ == "__main__":  # quick numbers: python asv_bench/benchmarks/bench_reconstruct.py
@@ -95,3 +119,7 @@ if __name__ == "__main__":  # quick numbers: python asv_bench/benchmarks/bench_r
         suite.setup(problem, stages)
         ms = suite.track_ms_per_frame(problem, stages)
         print(f"{stages:22s} {ms:8.2f} ms/frame  {1e3 / ms:8.1f} frames/s")
+    decode = DecodeSuite()
+    decode.setup(problem)
+    ms = decode.track_decode_raw_ms_per_frame(problem)
+    print(f"{'PCA decode + raw':22s} {ms:8.2f} ms/frame  {1e3 / ms:8.1f} frames/s")
