@@ -864,6 +864,9 @@ _REPRESENTATIVES = ("middle", "least_cost", "first")
 class DenseCorrespondence:
     """The dense paired training set: one row per source frame of every training pair.
 
+    Rows are ordered by pair, then by increasing source frame (target frames are then
+    non-decreasing within a pair).
+
     Attributes
     ----------
     X : ndarray of shape (n_rows, n_source_features)
