@@ -91,8 +91,11 @@ class MeshReconstructor(BaseEstimator):
     Examples
     --------
     >>> import numpy as np
-    >>> from sklmotion.reconstruct.stitching import _tube_example
-    >>> V, F, seg = _tube_example()
+    >>> from sklmotion.reconstruct.stitching import tube_mesh
+    >>> from sklmotion.segmentation import segment_from_curves
+    >>> V, F, rings = tube_mesh()
+    >>> seg = segment_from_curves(len(V), F, {"torso": None, "low": "torso", "high": "torso"},
+    ...                           {"low": (rings[5], rings[2]), "high": (rings[9], rings[12])})
     >>> rng = np.random.default_rng(0)
     >>> X = V[None] * (1 + 0.05 * rng.normal(size=(6, 1, 1)))
     >>> rec = MeshReconstructor(correction=False).fit(X, F, seg)

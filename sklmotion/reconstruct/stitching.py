@@ -77,6 +77,7 @@ __all__ = [
     "align_children",
     "raw_merge",
     "triangle_stiffness",
+    "tube_mesh",
 ]
 
 
@@ -573,8 +574,10 @@ class PartStitcher:
     Examples
     --------
     >>> import numpy as np
-    >>> from sklmotion.reconstruct.stitching import PartStitcher, _tube_example
-    >>> V, F, seg = _tube_example()
+    >>> from sklmotion.segmentation import segment_from_curves
+    >>> V, F, rings = tube_mesh()          # a capsule: 15 rings of 12 vertices
+    >>> seg = segment_from_curves(len(V), F, {"torso": None, "low": "torso", "high": "torso"},
+    ...                           {"low": (rings[5], rings[2]), "high": (rings[9], rings[12])})
     >>> st = PartStitcher().fit(V, seg)
     >>> parts = {n: V[seg.parts[n]][None] for n in seg.names}
     >>> out = st.stitch(parts)
@@ -828,13 +831,3 @@ def tube_mesh(n_around: int = 12, heights=None, radius: float = 0.3):
     F.append(np.stack([np.full(n_around, bottom), np.roll(rings[0], -1), rings[0]], 1))
     F.append(np.stack([np.full(n_around, top), rings[-1], np.roll(rings[-1], -1)], 1))
     return V, np.vstack(F).astype(np.int64), rings
-
-
-def _tube_example():
-    """A 3-part tube (root in the middle, one child at each end) for doctests."""
-    from sklmotion.segmentation import segment_from_curves
-
-    V, F, rings = tube_mesh()
-    seg = segment_from_curves(len(V), F, {"torso": None, "low": "torso", "high": "torso"},
-                              {"low": (rings[5], rings[2]), "high": (rings[9], rings[12])})
-    return V, F, seg
