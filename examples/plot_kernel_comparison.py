@@ -13,6 +13,12 @@ The folds leave one *motion* out (``GroupKFold`` over walk, jog, jump, long jump
 pick up): every fold predicts a motion the model has not seen, which is what transfer is
 for and where the kernels differ. The fitted encoders are wrapped in
 :class:`~sklearn.frozen.FrozenEstimator` so that ``clone`` keeps them fitted.
+
+Measured (seed 0, 349 pairs): with the paper's noise variance 0.1 the search picks the
+arcsine kernel (vertex RMSE 4.1 mm, squared exponential 4.3, linear 4.5, affine 4.7).
+Letting it also choose the noise variance, the squared exponential kernel at 0.01 comes
+out best (3.9 mm; arcsine at 0.01: 4.1): on this synthetic data the preference for the
+arcsine kernel holds at the paper's setting, not over every noise level.
 """
 
 import time
@@ -62,17 +68,28 @@ kernels = {
 model = MotionTransferRegressor(source_blocks=FrozenEstimator(source_pca),
                                 target_encoder=FrozenEstimator(target_pca))
 cv = GroupKFold(n_splits=len(dataset.train))
-search = GridSearchCV(model, {"kernel": list(kernels.values()), "alpha": [0.1, 0.01]},
-                      scoring=vertex_rmse_scorer, cv=cv)
-search.fit(X, Y, groups=motion)
-print("best:", search.best_params_, f"CV vertex RMSE {-search.best_score_:.5f}")
+
+# %%
+# The paper's setting: the kernel is the only choice, noise variance 0.1 (the default, on
+# normalised targets).
+search = GridSearchCV(model, {"kernel": list(kernels.values())},
+                      scoring=vertex_rmse_scorer, cv=cv).fit(X, Y, groups=motion)
+print("kernel only, alpha=0.1 -> best:", search.best_params_["kernel"],
+      f"(CV vertex RMSE {-search.best_score_:.5f})")
+
+# %%
+# Letting the search also choose the noise variance.
+search_alpha = GridSearchCV(model, {"kernel": list(kernels.values()), "alpha": [0.1, 0.01]},
+                            scoring=vertex_rmse_scorer, cv=cv).fit(X, Y, groups=motion)
+print("kernel and alpha -> best:", search_alpha.best_params_,
+      f"(CV vertex RMSE {-search_alpha.best_score_:.5f})")
 
 affine = AffineMappingRegressor(source_blocks=FrozenEstimator(source_pca),
                                 target_encoder=FrozenEstimator(target_pca))
 affine_rmse = -cross_val_score(affine, X, Y, groups=motion, cv=cv,
                                scoring=vertex_rmse_scorer).mean()
 
-results = search.cv_results_
+results = search_alpha.cv_results_
 labels, values = ["affine"], [affine_rmse]
 for alpha in (0.1, 0.01):
     for name, kernel in kernels.items():

@@ -11,7 +11,6 @@ scikit-learn's optimizer signature.
 from __future__ import annotations
 
 import numbers
-import warnings
 from collections.abc import Callable, Mapping
 
 import numpy as np
@@ -20,7 +19,7 @@ from joblib import Parallel, delayed
 from scipy.linalg import lapack, solve_triangular
 from scipy.special import expit, logit
 from sklearn.base import BaseEstimator, RegressorMixin, clone
-from sklearn.exceptions import ConvergenceWarning, NotFittedError
+from sklearn.exceptions import NotFittedError
 from sklearn.frozen import FrozenEstimator
 from sklearn.gaussian_process.kernels import ConstantKernel, Kernel, Product
 from sklearn.utils import check_random_state
@@ -546,7 +545,7 @@ class MotionTransferRegressor(_BlockwiseRegressor):
     ----------
     kernel : Kernel, dict of str to Kernel, or None, default=None
         The kernel of every block, or a dict giving one per block name. None is
-        ``ConstantKernel(1.0, (1e-3, 1e3)) * ArcSine(1.0)`` (the paper's
+        ``ConstantKernel(1.0, (1e-5, 1e5)) * ArcSine(1.0)`` (the paper's
         :math:`s_f^2 \\arcsin(\\dots)`). ``DotProduct`` (linear) and ``RBF``
         (squared exponential) give the paper's other baselines.
     alpha : float, default=0.1
@@ -568,9 +567,10 @@ class MotionTransferRegressor(_BlockwiseRegressor):
     optimizer : {"fmin_l_bfgs_b", "cg"}, callable or None, default="fmin_l_bfgs_b"
         Maximiser of the log marginal likelihood. ``"cg"`` is
         :func:`conjugate_gradient`, the paper's choice. L-BFGS-B is the default: on the
-        synthetic benchmark blocks both reach the same likelihood and L-BFGS-B needs
-        fewer likelihood evaluations (see ``asv_bench/compare_gpy.py``). None keeps
-        the kernel's hyperparameters.
+        benchmark features of ``asv_bench/compare_gpy.py`` (6 blocks, 350 and 1000
+        pairs) both reach the same log marginal likelihood (within 0.01) but CG needs
+        about 4.5x more likelihood evaluations (394 vs 83 at 350 pairs, 357 vs 80 at
+        1000). None keeps the kernel's hyperparameters.
     n_restarts_optimizer : int, default=0
         Extra optimiser runs per block from log-uniform random starts in the bounds.
     n_jobs : int or None, default=None
@@ -633,7 +633,7 @@ class MotionTransferRegressor(_BlockwiseRegressor):
 
     def _block_kernel(self, name: str) -> Kernel:
         if self.kernel is None:
-            return ConstantKernel(1.0, (1e-3, 1e3)) * ArcSine(1.0)
+            return ConstantKernel(1.0, (1e-5, 1e5)) * ArcSine(1.0)
         if isinstance(self.kernel, Mapping):
             if name not in self.kernel:
                 raise ValueError(
@@ -684,12 +684,9 @@ class MotionTransferRegressor(_BlockwiseRegressor):
             )
             for name, seed in zip(self.block_names_, seeds, strict=True)
         ]
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ConvergenceWarning)
-            self.block_models_ = Parallel(n_jobs=self.n_jobs)(
-                delayed(model.fit)(Xb, Yb) for model, (Xb, Yb) in zip(models, blocks,
-                                                                        strict=True)
-            )
+        self.block_models_ = Parallel(n_jobs=self.n_jobs)(
+            delayed(model.fit)(Xb, Yb) for model, (Xb, Yb) in zip(models, blocks, strict=True)
+        )
         self.kernels_ = [model.kernel_ for model in self.block_models_]
         self.log_marginal_likelihood_ = np.array(
             [model.log_marginal_likelihood_ for model in self.block_models_]

@@ -90,7 +90,7 @@ def test_whole_body_equals_sklearn_gpr_on_normalised_data():
     Xn = (X - X.mean(0)) / np.sqrt(np.mean((X - X.mean(0)) ** 2))
     y_scale = np.sqrt(np.mean((Y - Y.mean(0)) ** 2))
     Yn = (Y - Y.mean(0)) / y_scale
-    gpr = GaussianProcessRegressor(ConstantKernel(1.0, (1e-3, 1e3)) * ArcSine(1.0), alpha=0.1)
+    gpr = GaussianProcessRegressor(ConstantKernel(1.0, (1e-5, 1e5)) * ArcSine(1.0), alpha=0.1)
     gpr.fit(Xn, Yn)
     assert model.log_marginal_likelihood_[0] == pytest.approx(
         gpr.log_marginal_likelihood_value_, abs=1e-4)
