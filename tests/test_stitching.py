@@ -299,3 +299,13 @@ def test_bad_parts_raise_named_errors(tube, stitcher):
         stitcher.stitch(nan)
     with pytest.raises(RuntimeError, match="not fitted"):
         PartStitcher().stitch(parts)
+
+
+def test_disconnected_mesh_refused():
+    from sklmotion.segmentation import Segmentation
+
+    V, F, _ = tube_mesh()
+    V2 = np.vstack([V, V + 5.0])
+    F2 = np.vstack([F, F + len(V)])
+    with pytest.raises(ValueError, match="connected.*2 pieces"):
+        PartStitcher().fit(V2, Segmentation.whole_body(len(V2), F2))

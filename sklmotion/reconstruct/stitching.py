@@ -22,7 +22,9 @@ they share. Stitching, per frame:
    cheapest of these loops is the seam. All cut vertices are tried (a band is a few
    rings wide, so this is a handful of Dijkstra runs on a few hundred nodes). The
    boundary loops themselves are excluded from the search graph, so the seam lies
-   strictly inside the band and separates its two boundaries. With positive costs the
+   strictly inside the band and separates its two boundaries (where the band is only
+   one triangle strip wide somewhere no such loop exists; the loop vertices are then
+   allowed too, with a warning at ``fit``). With positive costs the
    minimum over all cut vertices is a simple loop (a loop through a vertex twice would
    contain a cheaper loop through one of its cut vertices).
 3. **Poisson merge**: one least-squares gradient solve over the whole template. Each
@@ -612,6 +614,12 @@ class PartStitcher:
         if not self.epsilon > 0:
             raise ValueError(f"epsilon must be > 0; got {self.epsilon!r}")
         faces = np.asarray(seg.faces, np.int64)
+        n_pieces = connected_components(sp.coo_matrix(
+            (np.ones(2 * len(faces)), (faces[:, [0, 1]].ravel(), faces[:, [1, 2]].ravel())),
+            shape=(seg.n_vertices,) * 2), directed=False)[0]
+        if n_pieces != 1:
+            raise ValueError(f"the mesh must be connected to be stitched; it has {n_pieces} "
+                             "pieces (or unused vertices)")
         self.segmentation_ = seg
         self.bands_ = {c: cut_open_band(seg, c, V) for c in seg.names if seg.parents[c]}
         self._build_slots(seg, faces)
