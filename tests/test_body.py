@@ -73,7 +73,7 @@ def test_vertex_count_matches_request(pair, small):
 
 def test_triangles_are_well_shaped(subject):
     angles = np.degrees(igl.internal_angles(subject.vertices, subject.faces))
-    assert angles.min() > 10.0
+    assert angles.min() > 15.0
     assert np.percentile(angles.min(axis=1), 5) > 30.0
 
 
@@ -299,8 +299,10 @@ def test_random_state_accepts_randomstate_and_generator():
 
 
 def test_proportions_are_applied():
-    tall = make_subject(n_vertices=1000, proportions={"height": 1.95, "girth": 0.9})
+    tall = make_subject(n_vertices=1000, proportions={"height": 1.95, "girth": 0.9,
+                                                      "leg_length": 1.0, "head_size": 0.26})
     assert abs(tall.vertices[:, 2].max() - 1.95) < 0.02
+    assert abs(tall.vertices[:, 2].min()) < 0.02
     assert tall.skeleton.proportions["girth"] == 0.9
 
 

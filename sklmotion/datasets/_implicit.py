@@ -243,6 +243,83 @@ def relax(v: np.ndarray, f: np.ndarray, model: BodyModel, iterations: int = 5,
     return project(v, model, steps=2)
 
 
+def _corner_angles(v: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """Angles (radians) at the three corners of triangles ``tri`` (k, 3)."""
+    p = v[tri]
+    out = np.empty(tri.shape)
+    for i in range(3):
+        a = p[:, (i + 1) % 3] - p[:, i]
+        b = p[:, (i + 2) % 3] - p[:, i]
+        cos = np.sum(a * b, axis=1) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1))
+        out[:, i] = np.arccos(np.clip(cos, -1.0, 1.0))
+    return out
+
+
+def flip_slivers(v: np.ndarray, f: np.ndarray, min_angle_deg: float = 20.0,
+                 passes: int = 4) -> np.ndarray:
+    """Flip the longest edge of triangles with an angle below ``min_angle_deg``.
+
+    A flip is kept only if it raises the smaller minimum angle of the two triangles,
+    keeps both normals within 60 degrees of the old ones (no fold on the curved
+    surface), creates no duplicate edge and leaves every vertex with valence >= 3, so
+    the mesh stays a closed 2-manifold with the same vertices.
+    """
+    f = f.copy()
+    limit = np.deg2rad(min_angle_deg)
+    for _ in range(passes):
+        ang = _corner_angles(v, f)
+        bad = np.flatnonzero(ang.min(axis=1) < limit)
+        if len(bad) == 0:
+            break
+        edge_faces: dict[tuple[int, int], int] = {}
+        for fi, (a, b, c) in enumerate(f.tolist()):
+            edge_faces[(a, b)] = fi
+            edge_faces[(b, c)] = fi
+            edge_faces[(c, a)] = fi
+        valence = np.bincount(_edges(f).ravel(), minlength=len(v))
+        touched = np.zeros(len(f), bool)
+        flipped = False
+        for fi in bad[np.argsort(ang[bad].min(axis=1))]:
+            if touched[fi]:
+                continue
+            k = int(np.argmax(ang[fi]))  # the longest edge is opposite the largest angle
+            c = int(f[fi, k])
+            a, b = int(f[fi, (k + 1) % 3]), int(f[fi, (k + 2) % 3])
+            fj = edge_faces.get((b, a))
+            if fj is None or touched[fj] or valence[a] <= 3 or valence[b] <= 3:
+                continue
+            d = int(next(x for x in f[fj] if x != a and x != b))
+            if c == d or (c, d) in edge_faces or (d, c) in edge_faces:
+                continue
+            new = np.array([[a, d, c], [d, b, c]])
+            old = f[[fi, fj]]
+            if _corner_angles(v, new).min() <= _corner_angles(v, old).min():
+                continue
+            n_old = _unit_normals(v, old)
+            n_new = _unit_normals(v, new)
+            if np.min(n_new @ n_old.T) < 0.5:
+                continue
+            f[fi], f[fj] = new
+            touched[[fi, fj]] = True
+            valence[[a, b]] -= 1
+            valence[[c, d]] += 1
+            for tri_index, (x, y, z) in ((fi, new[0]), (fj, new[1])):
+                edge_faces[(x, y)] = tri_index
+                edge_faces[(y, z)] = tri_index
+                edge_faces[(z, x)] = tri_index
+            edge_faces.pop((a, b), None)
+            edge_faces.pop((b, a), None)
+            flipped = True
+        if not flipped:
+            break
+    return f
+
+
+def _unit_normals(v: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    n = np.cross(v[tri[:, 1]] - v[tri[:, 0]], v[tri[:, 2]] - v[tri[:, 0]])
+    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+
+
 def project(v: np.ndarray, model: BodyModel, steps: int = 3) -> np.ndarray:
     """Newton steps ``x -= f grad f / |grad f|^2`` onto the zero level set."""
     for _ in range(steps):
@@ -287,6 +364,8 @@ def mesh_body(model: BodyModel, n_vertices: int, h: float, offset: np.ndarray
             "n_vertices or random_state"
         )
     u = relax(u, g, model)
+    g = flip_slivers(u, g)
+    u = relax(u, g, model, iterations=2)
     return u, g
 
 

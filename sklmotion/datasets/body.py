@@ -84,7 +84,10 @@ def _body_model(skeleton: Skeleton, rng: np.random.Generator | None) -> BodyMode
     p = skeleton.proportions
     pos = {n: skeleton.rest_positions[i] for i, n in enumerate(skeleton.names)}
     g = p["girth"]
-    vs = p["height"] / 1.75
+    # Vertical sizes follow the skeleton's own segment lengths (make_skeleton rescales
+    # the chain so that the head top lands at the requested height).
+    trunk = pos["neck"][2] - pos["l_hip"][2]
+    head_len = float(np.linalg.norm(pos["head_top"] - pos["head"]))
 
     def jitter() -> float:
         if rng is None:
@@ -102,20 +105,19 @@ def _body_model(skeleton: Skeleton, rng: np.random.Generator | None) -> BodyMode
                          skeleton.index(joint))
 
     hw = p["hip_width"] / 2
-    hs = p["head_size"]
     up = np.array([0.0, 0.0, 1.0])
     torso = [
-        (ell(pos["pelvis"] + [0, -0.01, 0.0], [hw + 0.07 * g, 0.10 * g, 0.12 * vs], "pelvis"),
+        (ell(pos["pelvis"] + [0, -0.01, 0.0], [hw + 0.07 * g, 0.10 * g, 0.225 * trunk], "pelvis"),
          0.0),
-        (ell(pos["spine"], [0.135 * g, 0.095 * g, 0.13 * vs], "spine"), 0.08),
-        (ell(pos["chest"] + [0, 0.005, 0.01], [0.16 * g, 0.105 * g, 0.14 * vs], "chest"),
+        (ell(pos["spine"], [0.135 * g, 0.095 * g, 0.245 * trunk], "spine"), 0.08),
+        (ell(pos["chest"] + [0, 0.005, 0.01], [0.16 * g, 0.105 * g, 0.263 * trunk], "chest"),
          0.08),
         (cone(pos["l_clavicle"], pos["l_shoulder"], 0.055 * g, 0.05 * g, "l_clavicle"), 0.05),
         (cone(pos["r_clavicle"], pos["r_shoulder"], 0.055 * g, 0.05 * g, "r_clavicle"), 0.05),
         (cone(pos["neck"] - 0.03 * up, pos["head"] + 0.02 * up, 0.055 * g, 0.05 * g, "neck"),
          0.04),
-        (ell(pos["head"] + [0, 0.015, 0.5 * hs * vs], [0.33 * hs, 0.41 * hs, 0.5 * hs * vs],
-             "head"), 0.03),
+        (ell(pos["head"] + [0, 0.015, 0.5 * head_len],
+             [0.33 * head_len, 0.41 * head_len, 0.5 * head_len], "head"), 0.03),
     ]
     groups = {"torso": torso}
     for side in "lr":
@@ -137,7 +139,8 @@ def _body_model(skeleton: Skeleton, rng: np.random.Generator | None) -> BodyMode
             (cone(knee, ank, 0.047 * g, 0.032 * g, f"{side}_knee"), 0.04),
             # Calf muscle, a third of the way down the shank, slightly behind the bone.
             (ell(knee + 0.32 * (ank - knee) + [0, -0.012 * g, 0],
-                 [0.05 * g, 0.052 * g, 0.11 * vs], f"{side}_knee"), 0.04),
+                 [0.05 * g, 0.052 * g, 0.27 * np.linalg.norm(ank - knee)],
+                 f"{side}_knee"), 0.04),
             (ell([ank[0], ank[1] + 0.25 * foot, 0.04], [0.045 * g, 0.6 * foot, 0.04],
                  f"{side}_ankle"), 0.03),
         ]
@@ -384,10 +387,16 @@ def limb_loops(vertices: np.ndarray, faces: np.ndarray, model: BodyModel,
 
 
 def _check_limbs_apart(vertices: np.ndarray, model: BodyModel, tol: float) -> None:
-    """Raise if two limbs (or a limb and a non-adjacent body part) touch."""
+    """Raise if two limbs touch away from the torso.
+
+    Near the crotch both legs come close inside the torso's blend; elsewhere a surface
+    point within ``tol`` of two limbs means they touch (and the hip loops could not go
+    round one leg each).
+    """
     limb_groups = [g for g in model.groups if g != model.root]
     near = np.stack([model.group_field(g, vertices) < tol for g in limb_groups], axis=1)
-    both = near.sum(axis=1) > 1
+    away = model.group_field(model.root, vertices) > model.max_blend()
+    both = (near.sum(axis=1) > 1) & away
     if both.any():
         pairs = sorted({tuple(np.asarray(limb_groups)[row].tolist()) for row in near[both]})
         raise ValueError(
