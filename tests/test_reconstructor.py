@@ -263,3 +263,14 @@ def test_end_to_end_synthetic_transfer():
     assert rmse["stitched"] <= rmse["raw"] * (1 + 1e-3)
     assert distortion["full"] < 0.75 * distortion["raw"]
     assert distortion["stitched"] < distortion["raw"]
+
+
+def test_progress_bar_on_request_only(subject, capsys):
+    pytest.importorskip("tqdm")
+    X, F, seg = subject
+    rec = MeshReconstructor(correction=False, chunk_size=2, progress=True).fit(X, F, seg)
+    out = rec.reconstruct(parts_of(X, seg))
+    assert "reconstruct" in capsys.readouterr().err
+    rec.set_params(progress=False)
+    assert np.array_equal(rec.reconstruct(parts_of(X, seg)), out)
+    assert capsys.readouterr().err == ""
