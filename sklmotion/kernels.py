@@ -199,7 +199,8 @@ class ArcSine(Kernel):
         n = X.shape[0]
         blocks = []
         # g = darcsin(u)/du
-        g = 1.0 - u * u
+        g = np.multiply(u, u)
+        np.subtract(1.0, g, out=g)
         np.maximum(g, _MIN_ONE_MINUS_U2, out=g)
         np.sqrt(g, out=g)
         np.reciprocal(g, out=g)
@@ -218,8 +219,8 @@ class ArcSine(Kernel):
             else:
                 # sum_d of the above: (z - b)/sqrt(a_x a_y) = u - b/sqrt(a_x a_y)
                 half_q = 0.5 * (p_x - b) * inv_a  # 1/2 sum_d w_d x_d^2 / a_x
-                grad = half_q[:, None] + half_q[None, :]
-                np.subtract(1.0, grad, out=grad)
+                grad = np.add.outer(-half_q, -half_q)
+                grad += 1.0
                 grad *= u
                 if b:
                     grad -= b * inv_sqrt_axay

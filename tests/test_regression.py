@@ -376,3 +376,9 @@ def test_ordering_on_synthetic_dataset(ground_truth_pairs):
     assert models["arcsine"].block_names_ == list(target_pca.blocks_)
     vertices = models["arcsine"].predict_vertices(X_cv[:2])
     assert vertices.shape == (2, 3 * target_pca.n_vertices_)
+    # features that do not match the fitted encoders' blocks
+    with pytest.raises(ValueError, match="'right_leg' spans columns 86:106 but the data has "
+                                         "only 100 columns; do the features match"):
+        clone(models["affine"]).fit(X_tr[:, :100], Y_tr)
+    with pytest.raises(ValueError, match="target block 'right_leg' spans columns 86:106"):
+        clone(models["affine"]).fit(X_tr, Y_tr[:, :100])
