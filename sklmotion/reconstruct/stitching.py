@@ -774,7 +774,7 @@ class PartStitcher:
                 seams[f].append((bg.vertices[loop], 0.5 * (pp[f, loop] + cc[f, loop])))
                 curves[f][c] = bg.vertices[loop]
         rhs = np.delete(rhs, self.anchor_, axis=0)
-        y = solver.lu.solve(rhs).reshape(-1, n_frames, 3)
+        y = _solve_in_blocks(solver.lu, rhs).reshape(-1, n_frames, 3)
         out = self._apply_seams(y, seams, solver, placed)
         return (out, curves) if return_curves else out
 
@@ -806,6 +806,18 @@ class PartStitcher:
         x = y + trans[None] - (solver.Z @ lam.reshape(len(lam), -1)).reshape(y.shape)
         out[:] = np.insert(x, self.anchor_, trans, axis=0).transpose(1, 0, 2)
         return out
+
+
+def _solve_in_blocks(lu, rhs: np.ndarray, block: int = 12) -> np.ndarray:
+    """SuperLU back substitution a few columns at a time.
+
+    Measured on the 5000-vertex body: 4 frames (12 columns) per call is about twice as
+    fast per frame as 32 frames per call (the wide right-hand side falls out of cache).
+    """
+    out = np.empty_like(rhs)
+    for start in range(0, rhs.shape[1], block):
+        out[:, start:start + block] = lu.solve(np.ascontiguousarray(rhs[:, start:start + block]))
+    return out
 
 
 def _mean_edge(V: np.ndarray, bg: BandGraph) -> float:
