@@ -520,7 +520,18 @@ def make_subject_pair(random_state: int | None = 0) -> tuple[Subject, Subject]:
     """The default source and target subjects: two different people.
 
     Source: 2700 vertices, shorter and stockier (:data:`SOURCE_PROPORTIONS`); target:
-    5000 vertices, taller, slimmer, longer legs (:data:`TARGET_PROPORTIONS`).
+    5000 vertices, taller, slimmer, longer legs (:data:`TARGET_PROPORTIONS`). Builds in
+    about 2 s of CPU time; nothing is cached.
+
+    Parameters
+    ----------
+    random_state : int or None, default=0
+        Seeds both subjects (each gets its own derived seed).
+
+    Returns
+    -------
+    source, target : Subject
+        Named ``"source"`` and ``"target"``.
 
     Examples
     --------
