@@ -3,8 +3,19 @@
 ``sklmotion demo --out DIR`` runs the main job on the built-in data, as a list of steps
 (:data:`DEMO_STEPS`): build the default transfer dataset, write it under ``DIR/dataset``
 (one ``.npz`` per subject and motion, the pairs' keyposes and ground truth in
-``pairs.json``, the walk of both subjects as Blender ``.pc2`` + ``.obj``) and save a
-preview picture ``DIR/preview.png``. Later steps (the transfer itself) append to the list.
+``pairs.json``, the walk of both subjects as Blender ``.pc2`` + ``.obj``), save a
+preview picture ``DIR/preview.png``, fit a :class:`~sklmotion.transfer.MotionTransfer`
+on the training pairs, transfer every novel source motion to the target subject
+(``DIR/transfer/<kind>.pc2`` + ``.obj`` and ``.npz``), report its error against the
+ground truth (raw output vs corrected and stitched) and draw ``DIR/transfer.png``.
+
+For your own captures:
+
+- ``sklmotion fit PAIRS.json --model MODEL.joblib``: fit a transfer model from a JSON file
+  listing the training pairs (see :func:`load_pairs_file`).
+- ``sklmotion transfer MODEL.joblib INPUT --out OUTPUT [--preview PNG]``: transfer a
+  source motion (a folder of OBJ/PLY/OFF frames, ``.npz`` or ``.pc2``) and write the
+  target's sequence (folder of frames, ``.npz`` or ``.pc2`` + ``.obj``, by suffix).
 
 Exit codes: 0 success, 1 a failure while running, 2 a usage error (bad arguments, an
 output folder that is not empty without ``--overwrite``).
@@ -40,6 +51,8 @@ class DemoContext:
     seed: int = 0
     quick: bool = False
     dataset: object = None
+    model: object = None
+    transferred: dict = field(default_factory=dict)
     written: list[Path] = field(default_factory=list)
     timings: dict[str, float] = field(default_factory=dict)
 
@@ -117,10 +130,25 @@ def _step_write_dataset(ctx: DemoContext) -> None:
     pairs_path = root / "pairs.json"
     _write_text_atomic(pairs_path, json.dumps(meta, indent=1), ctx.overwrite)
     ctx.written.append(pairs_path)
+    # The same training data in the format `sklmotion fit` reads (see load_pairs_file).
+    for who, subject in (("source", ds.source), ("target", ds.target)):
+        seg = subject.segmentation
+        seg_spec = {"parents": seg.parents,
+                    "curves": {c: [a.tolist(), b.tolist()] for c, (a, b) in seg.loops.items()}}
+        seg_path = root / f"{who}_segmentation.json"
+        _write_text_atomic(seg_path, json.dumps(seg_spec), ctx.overwrite)
+        ctx.written.append(seg_path)
+    fit_spec = {"pairs": [{"source": f"source/{p.kind}.npz", "target": f"target/{p.kind}.npz",
+                           "keyposes": p.keyposes.tolist()} for p in ds.train],
+                "source_segmentation": "source_segmentation.json",
+                "target_segmentation": "target_segmentation.json"}
+    train_path = root / "train_pairs.json"
+    _write_text_atomic(train_path, json.dumps(fit_spec, indent=1), ctx.overwrite)
+    ctx.written.append(train_path)
     n_seq = 2 * len(ds.train + ds.test)
     ctx.log(f"  {n_seq} sequences in {root}/source and {root}/target (.npz), keyposes and "
             f"ground truth in {pairs_path.name}, the walk as Blender .pc2 + .obj in "
-            f"{root / 'blender'}")
+            f"{root / 'blender'}; `sklmotion fit {train_path}` reads {train_path.name}")
 
 
 def _step_preview(ctx: DemoContext) -> None:
@@ -136,11 +164,79 @@ def _step_preview(ctx: DemoContext) -> None:
     ctx.log(f"  {path}")
 
 
+def _step_fit(ctx: DemoContext) -> None:
+    from sklmotion.transfer import MotionTransfer
+
+    ds = ctx.dataset
+    ctx.model = MotionTransfer(random_state=ctx.seed).fit(
+        [p.source for p in ds.train], [p.target for p in ds.train],
+        [p.keyposes for p in ds.train], source_segmentation=ds.source.segmentation,
+        target_segmentation=ds.target.segmentation)
+    dense = ctx.model.dense_
+    ctx.log(f"  {len(dense)} dense frame pairs from {int(dense.is_keypose.sum())} keyposes "
+            f"over {len(ds.train)} training pairs; one Gaussian process per block "
+            f"({', '.join(ctx.model.regressor_.block_names_)})")
+
+
+def _shape_rmse(pred, truth) -> float:
+    from sklmotion.metrics import vertex_rmse
+    from sklmotion.procrustes import apply_rigid, rigid_align
+
+    R, t = rigid_align(pred, truth)
+    return vertex_rmse(truth, apply_rigid(pred, R, t))
+
+
+def _step_transfer(ctx: DemoContext) -> None:
+    from sklmotion.io import save_sequence
+    from sklmotion.metrics import vertex_rmse
+
+    folder = ctx.out / "transfer"
+    folder.mkdir(exist_ok=True)
+    ctx.log("  motion        shape RMSE raw -> full (m)   placed RMSE (m)   posterior std")
+    ctx.transferred = {}
+    for pair in ctx.dataset.test:
+        t0 = time.perf_counter()
+        out = ctx.model.transfer(pair.source)
+        rate = out.n_frames / (time.perf_counter() - t0)
+        raw = ctx.model.transfer(pair.source, raw=True)
+        truth = pair.target.vertices[pair.correspondence]
+        ctx.transferred[pair.kind] = out
+        ctx.log(f"  {pair.kind:<13} {_shape_rmse(raw.vertices, truth):.4f} -> "
+                f"{_shape_rmse(out.vertices, truth):.4f}            "
+                f"{vertex_rmse(truth, out.vertices):.3f}             "
+                f"{out.metadata['posterior_std'].mean():.3f}   ({rate:.0f} frames/s)")
+        out.metadata.clear()
+        pc2 = save_sequence(out, folder / f"{pair.kind}.pc2", overwrite=ctx.overwrite)
+        ctx.written += [pc2, pc2.with_suffix(".obj"),
+                        save_sequence(out, folder / f"{pair.kind}.npz", overwrite=ctx.overwrite)]
+    ctx.log(f"  shape RMSE: after a rigid alignment per frame; placed RMSE: as placed by the "
+            f"integrated rigid displacements. Sequences in {folder}")
+
+
+def _step_transfer_preview(ctx: DemoContext) -> None:
+    from sklmotion.plotting import render_frames
+
+    pair = ctx.dataset.test[0]
+    out = ctx.transferred[pair.kind]
+    truth = pair.target[pair.correspondence]
+    path = ctx.out / "transfer.png"
+    frames = np.linspace(0, pair.source.n_frames - 1, 6).round().astype(int)
+    render_frames([pair.source, out, truth], frames=frames.tolist(), path=path,
+                  azimuth=-60.0, overwrite=ctx.overwrite,
+                  titles=[f"source {pair.kind} (input)", "transferred to the target",
+                          "target ground truth"])
+    ctx.written.append(path)
+    ctx.log(f"  {path}")
+
+
 #: The demo, in order: (title, step). Each step reads and extends the context.
 DEMO_STEPS: list[tuple[str, Callable[[DemoContext], None]]] = [
     ("build the default transfer dataset", _step_build_dataset),
     ("write the dataset", _step_write_dataset),
     ("draw a preview", _step_preview),
+    ("fit the transfer model on the training pairs", _step_fit),
+    ("transfer the novel motions to the target", _step_transfer),
+    ("draw the transfer", _step_transfer_preview),
 ]
 
 
@@ -170,6 +266,152 @@ def run_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+# ------------------------------------------------------------------- own captures
+
+
+def _resolve(base: Path, value, what: str) -> Path:
+    if not isinstance(value, str) or not value:
+        raise UsageError(f"{what} must be a path string; got {value!r}")
+    path = Path(value)
+    return path if path.is_absolute() else base / path
+
+
+def _load_segmentation(spec, base: Path, n_vertices: int, faces, who: str):
+    """A segmentation from the pairs file: inline dict or a path to a JSON file."""
+    from sklmotion.segmentation import segment_from_curves, segment_from_labels
+
+    if spec is None:
+        return None
+    if isinstance(spec, str):
+        path = _resolve(base, spec, f"{who}_segmentation")
+        try:
+            spec = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise UsageError(f"{who}_segmentation {path}: cannot read JSON ({exc})") from None
+    if not isinstance(spec, dict) or "parents" not in spec:
+        raise UsageError(f"{who}_segmentation needs 'parents' and 'curves' or 'labels'")
+    try:
+        if "curves" in spec:
+            curves = {c: (np.asarray(a, np.int64), np.asarray(b, np.int64))
+                      for c, (a, b) in spec["curves"].items()}
+            return segment_from_curves(n_vertices, faces, spec["parents"], curves)
+        if "labels" in spec:
+            return segment_from_labels(n_vertices, faces, spec["labels"], spec["parents"],
+                                       band_width=spec.get("band_width", 1))
+    except ValueError as exc:
+        raise ValueError(f"{who}_segmentation: {exc}") from None
+    raise UsageError(f"{who}_segmentation needs 'curves' or 'labels' besides 'parents'")
+
+
+def load_pairs_file(path: str | os.PathLike) -> dict:
+    """Read a training description for ``sklmotion fit``.
+
+    The JSON file holds ``{"pairs": [{"source": PATH, "target": PATH, "keyposes":
+    [[i_s, i_t], ...]}, ...], "source_segmentation": SEG, "target_segmentation": SEG}``.
+    Paths (sequence folders of OBJ/PLY/OFF frames, ``.npz``, ``.pc2``) are relative to
+    the file. ``SEG`` (optional, both or neither) is a path to a JSON file or an inline
+    object: ``{"parents": {"torso": null, "left_arm": "torso", ...}, "curves":
+    {"left_arm": [[parent-side loop vertex ids], [child-side loop vertex ids]], ...}}``
+    or ``{"parents": ..., "labels": [part name per vertex], "band_width": 2}``.
+
+    Returns
+    -------
+    dict with ``source``, ``target`` (lists of MeshSequence), ``keyposes`` and the two
+    segmentations (None when not given).
+    """
+    from sklmotion.io import load_sequence
+
+    path = Path(path)
+    try:
+        spec = json.loads(path.read_text())
+    except OSError as exc:
+        raise UsageError(f"cannot read {path}: {exc.strerror}") from None
+    except json.JSONDecodeError as exc:
+        raise UsageError(f"{path} is not valid JSON: {exc}") from None
+    pairs = spec.get("pairs") if isinstance(spec, dict) else None
+    if not isinstance(pairs, list) or not pairs:
+        raise UsageError(f"{path}: needs a non-empty list 'pairs' of "
+                         "{source, target, keyposes} objects")
+    base = path.parent
+    out = {"source": [], "target": [], "keyposes": []}
+    for k, pair in enumerate(pairs):
+        if not isinstance(pair, dict) or not {"source", "target", "keyposes"} <= set(pair):
+            raise UsageError(f"{path}: pairs[{k}] needs 'source', 'target' and 'keyposes'")
+        for who in ("source", "target"):
+            out[who].append(load_sequence(_resolve(base, pair[who], f"pairs[{k}].{who}")))
+        keys = np.asarray(pair["keyposes"])
+        if keys.ndim != 2 or keys.shape[1] != 2 or not np.issubdtype(keys.dtype, np.integer):
+            raise UsageError(f"{path}: pairs[{k}].keyposes must be a list of [source frame, "
+                             "target frame] integer pairs")
+        out["keyposes"].append(keys)
+    for who in ("source", "target"):
+        first = out[who][0]
+        out[f"{who}_segmentation"] = _load_segmentation(
+            spec.get(f"{who}_segmentation"), base, first.n_vertices, first.faces, who)
+    return out
+
+
+def run_fit(args: argparse.Namespace) -> int:
+    import joblib
+
+    from sklmotion.transfer import MotionTransfer
+
+    model_path = Path(args.model)
+    if model_path.exists() and not args.overwrite:
+        raise UsageError(f"--model {model_path} exists; pass --overwrite to replace it")
+    data = load_pairs_file(args.pairs)
+    print(f"fitting on {len(data['source'])} training pairs ...", flush=True)
+    t0 = time.perf_counter()
+    model = MotionTransfer(n_components=args.n_components, random_state=args.seed,
+                           n_jobs=args.n_jobs).fit(
+        data["source"], data["target"], data["keyposes"],
+        source_segmentation=data["source_segmentation"],
+        target_segmentation=data["target_segmentation"])
+    print(f"  {len(model.dense_)} dense frame pairs, fitted in "
+          f"{time.perf_counter() - t0:.1f} s", flush=True)
+    fd, tmp = tempfile.mkstemp(dir=model_path.parent, prefix=f".{model_path.name}.")
+    os.close(fd)
+    try:
+        joblib.dump(model, tmp)
+        os.replace(tmp, model_path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    print(f"wrote {model_path}")
+    return 0
+
+
+def run_transfer(args: argparse.Namespace) -> int:
+    import joblib
+
+    from sklmotion.io import load_sequence, save_sequence
+    from sklmotion.transfer import MotionTransfer
+
+    try:
+        model = joblib.load(args.model)
+    except FileNotFoundError:
+        raise UsageError(f"model {args.model} not found") from None
+    if not isinstance(model, MotionTransfer):
+        raise UsageError(f"{args.model} holds a {type(model).__name__}, not a MotionTransfer")
+    source = load_sequence(args.input)
+    out = model.transfer(source, raw=args.raw)
+    std = out.metadata.pop("posterior_std")
+    blocks = out.metadata.pop("blocks")
+    written = save_sequence(out, args.out, overwrite=args.overwrite)
+    print(f"wrote {written}: {out.n_frames} frames of the target mesh "
+          f"({out.n_vertices} vertices) at {out.fps:g} fps")
+    worst = std.max(axis=0)
+    print("posterior std (max over frames): " + ", ".join(
+        f"{b} {w:.3g}" for b, w in zip(blocks, worst, strict=True)))
+    if args.preview:
+        from sklmotion.plotting import render_frames
+
+        render_frames([source, out], frames=6, path=args.preview, overwrite=args.overwrite,
+                      titles=["input (source)", "transferred (target)"])
+        print(f"wrote {args.preview}")
+    return 0
+
+
 # ----------------------------------------------------------------------------- parser
 
 
@@ -193,6 +435,33 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--quick", action="store_true",
                       help="only the walk (training) and duck (test) pairs: a fast check")
     demo.set_defaults(func=run_demo)
+
+    fit = sub.add_parser(
+        "fit", help="fit a transfer model on your own paired captures",
+        description="Fit a MotionTransfer model from a JSON file of training pairs "
+                    "(see sklmotion.cli.load_pairs_file) and save it with joblib.")
+    fit.add_argument("pairs", help="JSON file listing the training pairs and keyposes")
+    fit.add_argument("--model", required=True, help="where to write the model (.joblib)")
+    fit.add_argument("--n-components", type=int, default=20,
+                     help="PCA coefficients per body part (default 20)")
+    fit.add_argument("--seed", type=int, default=0, help="random_state")
+    fit.add_argument("--n-jobs", type=int, default=None, help="parallel jobs")
+    fit.add_argument("--overwrite", action="store_true", help="replace an existing model")
+    fit.set_defaults(func=run_fit)
+
+    tr = sub.add_parser(
+        "transfer", help="transfer a source motion to the target subject",
+        description="Apply a fitted model to a motion of the source subject and write the "
+                    "target's sequence (format from the --out suffix: folder of .obj "
+                    "frames, .npz, or .pc2 with an .obj beside it).")
+    tr.add_argument("model", help="model written by 'sklmotion fit'")
+    tr.add_argument("input", help="source motion: folder of OBJ/PLY/OFF frames, .npz or .pc2")
+    tr.add_argument("--out", required=True, help="output sequence path")
+    tr.add_argument("--preview", help="also draw input and output frames into this PNG")
+    tr.add_argument("--raw", action="store_true",
+                    help="skip part correction and stitching (the paper's raw output)")
+    tr.add_argument("--overwrite", action="store_true", help="replace existing outputs")
+    tr.set_defaults(func=run_transfer)
     return parser
 
 

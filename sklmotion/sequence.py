@@ -153,10 +153,20 @@ class MeshSequence:
         return cls(unflatten_vertices(X), faces, fps=fps, name=name)
 
     def __getitem__(self, index) -> MeshSequence:
-        """Frames by index or slice, as a new sequence with the same faces."""
+        """Frames by index, slice or index array, as a new sequence with the same faces.
+
+        Metadata arrays with one entry per frame (first axis of length ``n_frames``, e.g.
+        ``"phase"``) are indexed with the frames; other entries are copied.
+        """
+        if isinstance(index, (int, np.integer)):
+            index = [index]
         v = self.vertices[index]
-        return MeshSequence(v, self.faces, fps=self.fps, name=self.name,
-                            metadata=dict(self.metadata))
+        meta = {}
+        for key, value in self.metadata.items():
+            if isinstance(value, np.ndarray) and value.ndim >= 1 and len(value) == self.n_frames:
+                value = value[index]
+            meta[key] = value
+        return MeshSequence(v, self.faces, fps=self.fps, name=self.name, metadata=meta)
 
     def __len__(self) -> int:
         return self.n_frames

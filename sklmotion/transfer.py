@@ -18,6 +18,7 @@ Every piece stays reachable as a fitted attribute, so the sklearn-level tools
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Sequence
 
 import numpy as np
@@ -289,6 +290,7 @@ class MotionTransfer(BaseEstimator):
         sequence: MeshSequence,
         initial_rotation=None,
         initial_translation=None,
+        raw: bool = False,
     ) -> MeshSequence:
         """The source motion ``sequence`` performed by the target subject.
 
@@ -302,6 +304,10 @@ class MotionTransfer(BaseEstimator):
             relative to the source at the start of the training motions, e.g. its
             centroid is higher for a taller subject), so the target starts where the
             source starts.
+        raw : bool, default=False
+            Skip correction and stitching: the parts decoded from PCA, the limbs
+            re-attached to the torso on their bands (unless their placement is
+            regressed), overlaps averaged, then placed (the paper's "raw output").
 
         Returns
         -------
@@ -317,9 +323,13 @@ class MotionTransfer(BaseEstimator):
             initial_rotation = R0[0] if initial_rotation is None else initial_rotation
             if initial_translation is None:
                 initial_translation = T0[0] + R0[0] @ self.start_offset_
-        parts = self.target_parts_.inverse_transform_parts(Y)
-        out = self.reconstructor_.reconstruct(
-            parts, rigid=Y[:, self.target_parts_.blocks_["rigid"]],
+        reconstructor = self.reconstructor_
+        if raw:  # same fitted state, stages off: a shallow copy with other parameters
+            reconstructor = copy.copy(reconstructor)
+            reconstructor.correction = reconstructor.stitching = False
+        out = reconstructor.reconstruct(
+            self.target_parts_.inverse_transform_parts(Y),
+            rigid=Y[:, self.target_parts_.blocks_["rigid"]],
             initial_rotation=initial_rotation, initial_translation=initial_translation,
             as_sequence=True, fps=sequence.fps)
         out.name = f"{sequence.name} -> target" if sequence.name else "transferred"

@@ -64,3 +64,51 @@ def test_usage_errors_exit_2(tmp_path, capsys):
 def test_demo_is_made_of_named_steps():
     titles = [t for t, _ in DEMO_STEPS]
     assert titles[0].startswith("build") and len(titles) >= 3
+
+
+def test_demo_transfers_the_novel_motion(demo_dir, capsys):
+    out = load_sequence(demo_dir / "transfer" / "duck.pc2")
+    walk_t = load_sequence(demo_dir / "dataset" / "target" / "walk.npz")
+    duck_s = load_sequence(demo_dir / "dataset" / "source" / "duck.npz")
+    assert out.n_vertices == walk_t.n_vertices and out.n_frames == duck_s.n_frames
+    np.testing.assert_array_equal(out.faces, walk_t.faces)
+    assert np.all(np.isfinite(out.vertices))
+    png = demo_dir / "transfer.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_fit_and_transfer_own_captures(tmp_path, demo_dir, capsys):
+    pairs = demo_dir / "dataset" / "train_pairs.json"  # written by the demo for `fit`
+    model = tmp_path / "model.joblib"
+    assert main(["fit", str(pairs), "--model", str(model), "--n-components", "6"]) == 0
+    assert model.is_file()
+    assert main(["fit", str(pairs), "--model", str(model)]) == 2  # refuses to overwrite
+    assert "exists" in capsys.readouterr().err
+    duck = demo_dir / "dataset" / "source" / "duck.npz"
+    out = tmp_path / "duck_frames"
+    assert main(["transfer", str(model), str(duck), "--out", str(out),
+                 "--preview", str(tmp_path / "p.png")]) == 0
+    seq = load_sequence(out)
+    assert seq.n_frames == load_sequence(duck).n_frames
+    assert (tmp_path / "p.png").is_file()
+    printed = capsys.readouterr().out
+    assert "posterior std" in printed and "left_arm" in printed
+    # an existing output is refused, and left as it was
+    assert main(["transfer", str(model), str(duck), "--out", str(out)]) == 1
+    assert load_sequence(out).n_frames == seq.n_frames
+
+
+def test_fit_reports_bad_pairs_files(tmp_path, demo_dir, capsys):
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    assert main(["fit", str(bad), "--model", str(tmp_path / "m.joblib")]) == 2
+    assert "not valid JSON" in capsys.readouterr().err
+    bad.write_text(json.dumps({"pairs": [{"source": "nope.npz"}]}))
+    assert main(["fit", str(bad), "--model", str(tmp_path / "m.joblib")]) == 2
+    assert "pairs[0] needs" in capsys.readouterr().err
+    missing = tmp_path / "missing.json"
+    missing.write_text(json.dumps({"pairs": [{"source": "nope.npz", "target": "nope.npz",
+                                              "keyposes": [[0, 0]]}]}))
+    assert main(["fit", str(missing), "--model", str(tmp_path / "m.joblib")]) == 1
+    assert "nope.npz" in capsys.readouterr().err
+    assert not (tmp_path / "m.joblib").exists()
