@@ -44,6 +44,8 @@ _DIAG, _HORIZ, _VERT = 0, 1, 2
 # Bands up to this many cells keep the DP state values (24 bytes per cell, fewer numpy
 # calls per row); larger ones keep 2r+1 decision flags per cell (bytes).
 _VALUES_MAX_CELLS = 4_000_000
+# Rows of that DP are computed on windows trimmed to multiples of this many columns.
+_WIDTH_QUANTUM = 64
 
 
 def _check_cost(cost) -> np.ndarray:
@@ -301,75 +303,106 @@ def _dp_run_limited(C, r, lo, hi, i_first, start_col, blocked, checks):
     return flags, offsets, end_value
 
 
+def _band_windows(C, lo, hi, i_first):
+    """Each band row in a window of fixed width W = max band width, starting at its ``lo``.
+
+    Returns ``(Cwin, W)`` with ``Cwin[r, x] = C[i_first + r, lo[r] + x]`` inside the band and
+    ``inf`` beyond it: every row of the DP then has the same shape, so all its numpy views
+    but the row's own can be built once.
+    """
+    widths = hi - lo + 1
+    W = int(widths.max())
+    Cwin = np.full((len(lo), W), np.inf)
+    for r_idx, (a, b) in enumerate(zip(lo.tolist(), hi.tolist(), strict=True)):
+        Cwin[r_idx, :b - a + 1] = C[i_first + r_idx, a:b + 1]
+    return Cwin, W
+
+
 def _dp_run_limited_values(C, r, lo, hi, i_first, start_col, blocked, checks):
     """The run-limited DP of :func:`_dp_run_limited`, storing the state values instead.
 
-    Keeps ``D``, ``V`` and ``H`` (the best cost ending in each state kind) for every band
-    cell, 24 bytes per cell instead of ``2r+1`` flag bytes, but each row needs about a third
-    fewer numpy calls (the values are written in place by the calls that compute them); the
-    backtrack re-derives the decisions from the values (:func:`_backtrack_values`).
+    Keeps ``D``, ``V`` and ``H`` (the best cost ending in each state kind) for every cell of
+    the band windows (:func:`_band_windows`), 24 bytes per cell instead of ``2r+1`` flag
+    bytes, but each row needs fewer numpy calls (the values are written in place by the
+    calls that compute them) and few new views: a row is computed on its window trimmed to
+    a multiple of ``_WIDTH_QUANTUM`` columns, whose views are cached. The backtrack
+    re-derives the decisions from the values (:func:`_backtrack_values`).
     """
     n_rows = len(lo)
-    widths = hi - lo + 1
-    offsets = np.concatenate([[0], np.cumsum(widths)])
-    store = np.empty((3, offsets[-1]))  # rows D, V, H
-    n_cols = C.shape[1]
-    bufs = [np.full((r + 2, n_cols + 2), np.inf), np.full((r + 2, n_cols + 2), np.inf)]
-    max_w = int(widths.max())
-    G = np.full((r, max_w), np.inf)
-    E_buf = np.empty(max_w)
-    lo_l, hi_l, off_l = lo.tolist(), hi.tolist(), offsets.tolist()
-    minimum, add, inf = np.minimum, np.add, np.inf
+    Cwin, W = _band_windows(C, lo, hi, i_first)
+    store = np.empty((3, n_rows, W))  # D, V, H per window cell
+    lo_l = lo.tolist()
+    shifts = [0] + np.diff(lo).tolist()
+    Q = _WIDTH_QUANTUM
+    trimmed = np.minimum(-(-(hi - lo + 1) // Q) * Q, W).tolist()
+    inf = np.inf
+    # double-buffered previous-row states [All, DH, V_1..V_r] in window coordinates, padded
+    # by one inf cell on the left (column lo - 1) and max-shift inf cells on the right
+    P = W + 1 + max(shifts)
+    bufs = [np.full((r + 2, P), inf), np.full((r + 2, P), inf)]
+    written = [0, 0]  # window width last written into each buffer
+    G = np.full((r, W), inf)  # G[k-1, x]: horizontal run of k steps ending at x
+    E_buf = np.empty(W)
+    views: dict = {}
+
+    def make_views(parity, s, w):
+        old, new = bufs[1 - parity], bufs[parity]
+        return (old[0, s:s + w], old[1:r + 1, s + 1:s + 1 + w],
+                new[0, 1:w + 1], new[1, 1:w + 1], new[2:, 1:w + 1],
+                E_buf[:w], E_buf[:w - 1], G[0, 1:w],
+                [(k, G[k - 2, k - 1:w - 1], G[k - 1, k:w]) for k in range(2, min(r, w - 1) + 1)],
+                list(G[:, :w]))
+
+    minimum, add = np.minimum, np.add
     for r_idx in range(n_rows):
         i = i_first + r_idx
-        a, b, o0 = lo_l[r_idx], hi_l[r_idx], off_l[r_idx]
-        n = b - a + 1
-        c = C[i, a:b + 1]
-        old, new = bufs[(r_idx + 1) % 2], bufs[r_idx % 2]
-        D, V_end, H_end = store[:, o0:o0 + n]
-        E = E_buf[:n]
+        w = trimmed[r_idx]
+        parity = r_idx % 2
+        key = (parity, shifts[r_idx], w)
+        if key not in views:
+            views[key] = make_views(*key)
+        diag, up, new_all, new_dh, V, E, E_head, g0_tail, g_steps, g_rows = views[key]
+        if written[parity] > w:  # stale values of an older, wider row
+            bufs[parity][:, w + 1:written[parity] + 1] = inf
+        written[parity] = w
+        c = Cwin[r_idx, :w]
+        D, V_end, H_end = store[0, r_idx, :w], store[1, r_idx, :w], store[2, r_idx, :w]
         if r_idx == 0:
             D[:] = inf
-            D[start_col - a] = c[start_col - a]
-            new[2:, a + 1:b + 2] = inf
+            D[start_col - lo_l[0]] = c[start_col - lo_l[0]]
             V_end[:] = inf
         else:
-            add(c, old[0, a:b + 1], out=D)
+            add(c, diag, out=D)
             if i in blocked:
                 for col in blocked[i]:
-                    if a <= col <= b:
-                        D[col - a] = inf
-            V = new[2:, a + 1:b + 2]
-            add(c, old[1:r + 1, a + 1:b + 2], out=V)
+                    x = col - lo_l[r_idx]
+                    if 0 <= x < w:
+                        D[x] = inf
+            add(c, up, out=V)
             minimum(V[0], V[min(1, r - 1)], out=V_end)
             for k in range(2, r):
                 minimum(V_end, V[k], out=V_end)
         minimum(D, V_end, out=E)
-        # g[k-1, :k] is never written, so it stays inf from the allocation
-        g = G[:, :n]
-        add(c[1:], E[:-1], out=g[0, 1:])
-        for k in range(2, min(r, n - 1) + 1):
-            add(c[k:], g[k - 2, k - 1:n - 1], out=g[k - 1, k:])
-        if n <= r:
-            g[n - 1:, :] = inf
-        minimum(g[0], g[min(1, r - 1)], out=H_end)
+        # G_1(x) = c_x + E(x-1); G_k(x) = c_x + G_{k-1}(x-1); G[k-1, :k] stays inf
+        add(c[1:], E_head, out=g0_tail)
+        for k, src, dst in g_steps:
+            add(c[k:], src, out=dst)
+        minimum(g_rows[0], g_rows[min(1, r - 1)], out=H_end)
         for k in range(2, r):
-            minimum(H_end, g[k], out=H_end)
-        minimum(H_end, E, out=new[0, a + 1:b + 2])
-        minimum(H_end, D, out=new[1, a + 1:b + 2])
-        # column a-1 of this buffer may hold a stale value of the row two rows up
-        if r_idx < 2 or lo_l[r_idx - 2] < a:
-            new[:, a] = inf
+            minimum(H_end, g_rows[k], out=H_end)
+        minimum(H_end, E, out=new_all)
+        minimum(H_end, D, out=new_dh)
         if i in checks:
-            _check_waypoint(checks[i], new[0, a + 1:b + 2], a)
-    return store, offsets
+            _check_waypoint(checks[i], new_all, lo_l[r_idx])
+    return store
 
 
-def _backtrack_values(store, offsets, lo, hi, i_first, C, r, start, end):
+def _backtrack_values(store, lo, hi, i_first, C, r, start, end):
     """Backtrack of :func:`_dp_run_limited_values`: at each cell pick the state kind and run
     length whose recomputed cost is least (ties: any optimal predecessor is valid)."""
-    lo_l, hi_l, off_l = lo.tolist(), hi.tolist(), offsets.tolist()
-    D_, V_, H_ = (row.item for row in store)
+    lo_l, hi_l = lo.tolist(), hi.tolist()
+    W = store.shape[2]
+    D_, V_, H_ = (s.item for s in store.reshape(3, -1))
     cost = C.item
     inf = np.inf
 
@@ -377,7 +410,7 @@ def _backtrack_values(store, offsets, lo, hi, i_first, C, r, start, end):
         k = i - i_first
         if k < 0 or j < lo_l[k] or j > hi_l[k]:
             return -1
-        return off_l[k] + j - lo_l[k]
+        return k * W + j - lo_l[k]
 
     def best_kind(idx, vertical=True, horizontal=True):
         d = D_(idx)
@@ -627,10 +660,9 @@ def _solve(C: np.ndarray, nodes: np.ndarray, r: int | None, messages: list) -> n
     if r is None:
         flags, offsets, _ = _dp_plain(C, lo, hi, i_first, int(start[1]), blocked, checks)
         path = _backtrack_plain(flags, offsets, lo, i_first, start, end)
-    elif int((hi - lo + 1).sum()) <= _VALUES_MAX_CELLS:
-        store, offsets = _dp_run_limited_values(C, r, lo, hi, i_first, int(start[1]),
-                                                blocked, checks)
-        path = _backtrack_values(store, offsets, lo, hi, i_first, C, r, start, end)
+    elif len(lo) * int((hi - lo).max() + 1) <= _VALUES_MAX_CELLS:
+        store = _dp_run_limited_values(C, r, lo, hi, i_first, int(start[1]), blocked, checks)
+        path = _backtrack_values(store, lo, hi, i_first, C, r, start, end)
     else:
         flags, offsets, _ = _dp_run_limited(C, r, lo, hi, i_first, int(start[1]), blocked,
                                             checks)

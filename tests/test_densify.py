@@ -89,6 +89,7 @@ def dp_storage(request, monkeypatch):
     import sklmotion.densify as densify
 
     monkeypatch.setattr(densify, "_VALUES_MAX_CELLS", 10**12 if request.param == "values" else 0)
+    monkeypatch.setattr(densify, "_WIDTH_QUANTUM", 2)  # exercise the trimmed row windows
     return request.param
 
 
@@ -130,6 +131,28 @@ def test_exhaustive_on_full_7x7_with_anchor_and_run_limit(dp_storage):
             best = brute_force(cost, (0, 0), (6, 6), max_run, anchors)
             _, total = constrained_dtw(cost, anchors or None, max_run=max_run)
             assert total == pytest.approx(best, rel=1e-12)
+
+
+@pytest.mark.parametrize("quantum", [1, 3, 64])
+def test_value_and_flag_storage_agree_on_larger_problems(quantum, monkeypatch):
+    import sklmotion.densify as densify
+
+    rng = np.random.default_rng(quantum)
+    for _ in range(12):
+        max_run = int(rng.integers(1, 5))
+        truth = random_path(rng, max_run, int(rng.integers(50, 250)))
+        f_s, f_t = truth[-1] + 1
+        cost = rng.gamma(1.0, size=(f_s, f_t))
+        anchors = truth[rng.choice(len(truth), size=int(rng.integers(0, 6)), replace=False)]
+        monkeypatch.setattr(densify, "_WIDTH_QUANTUM", quantum)
+        path_v, total_v = constrained_dtw(cost, anchors, max_run)
+        monkeypatch.setattr(densify, "_VALUES_MAX_CELLS", 0)
+        path_f, total_f = constrained_dtw(cost, anchors, max_run)
+        monkeypatch.setattr(densify, "_VALUES_MAX_CELLS", 10**12)
+        for path in (path_v, path_f):
+            assert admissible(path, max_run, anchors.tolist())
+            assert tuple(path[-1]) == (f_s - 1, f_t - 1)
+        assert total_v == pytest.approx(total_f, rel=1e-12)
 
 
 def test_run_limit_changes_the_answer():
