@@ -594,10 +594,11 @@ def constrained_dtw(cost, anchors=None, max_run: int | None = 3,
     by the slopes ``1 / (max_run + 1)`` and ``max_run + 1`` with a run limit).
     Time ``O(B * max_run)`` with a run limit and ``O(B)`` without, for ``B <= n_source *
     n_target`` band cells, in ``O(min(n_source, n_target))`` numpy calls (about 12 per row with
-    ``max_run=3``); the backtrack is ``O(n_source + n_target)``. Memory per band cell: with a
-    run limit the three state values (24 bytes) up to 4 million band cells, beyond that
-    ``2 * max_run + 1`` bytes of decision flags; without a limit 2 bytes of flags; plus
-    ``O(max_run * n_target)`` floats of row buffers.
+    ``max_run=3``); the backtrack is ``O(n_source + n_target)``. Memory: with a run limit,
+    up to 4 million cells of band windows (rows x widest band row) the three state values
+    and the windowed costs (32 bytes per window cell), beyond that ``2 * max_run + 1``
+    bytes of decision flags per band cell; without a limit 2 bytes of flags per band cell;
+    plus ``O(max_run * n_target)`` floats of row buffers.
 
     With a run limit the DP has three state kinds per cell: entered diagonally, or at the
     end of a horizontal / vertical run of 1..``max_run`` steps (a run is entered only from a
