@@ -399,62 +399,60 @@ def _dp_run_limited_values(C, r, lo, hi, i_first, start_col, blocked, checks):
 
 def _backtrack_values(store, lo, hi, i_first, C, r, start, end):
     """Backtrack of :func:`_dp_run_limited_values`: at each cell pick the state kind and run
-    length whose recomputed cost is least (ties: any optimal predecessor is valid)."""
+    length whose recomputed cost is least (ties: any optimal predecessor is valid).
+
+    Written inline (no helper calls per cell): it runs once per path cell in Python.
+    """
     lo_l, hi_l = lo.tolist(), hi.tolist()
     W = store.shape[2]
     D_, V_, H_ = (s.item for s in store.reshape(3, -1))
     cost = C.item
     inf = np.inf
-
-    def index(i, j):
-        k = i - i_first
-        if k < 0 or j < lo_l[k] or j > hi_l[k]:
-            return -1
-        return k * W + j - lo_l[k]
-
-    def best_kind(idx, vertical=True, horizontal=True):
-        d = D_(idx)
-        v = V_(idx) if vertical else inf
-        h = H_(idx) if horizontal else inf
-        if h < d and h < v:
-            return _HORIZ
-        return _VERT if v < d else _DIAG
-
     i, j = int(end[0]), int(end[1])
     si, sj = int(start[0]), int(start[1])
-    kind = best_kind(index(i, j))
+    idx = (i - i_first) * W + j - lo_l[i - i_first]
+    d, v, h = D_(idx), V_(idx), H_(idx)
     path = []
     while True:
-        if kind == _DIAG:
+        if h < d and h < v:  # a horizontal run of k steps ends here
+            best, best_k, run = inf, 1, 0.0
+            row = i - i_first
+            base, low = row * W - lo_l[row], lo_l[row]
+            for k in range(1, r + 1):
+                run += cost(i, j - k + 1)
+                if j - k < low:
+                    break
+                e = min(D_(base + j - k), V_(base + j - k))
+                if run + e < best:
+                    best, best_k = run + e, k
+            path.extend([(i, j - t) for t in range(best_k)])
+            j -= best_k
+            idx = base + j
+            d, v, h = D_(idx), V_(idx), inf
+        elif v < d:  # a vertical run of k steps ends here
+            best, best_k, run = inf, 1, 0.0
+            for k in range(1, r + 1):
+                run += cost(i - k + 1, j)
+                row = i - k - i_first
+                if row < 0 or j > hi_l[row]:
+                    break
+                q = row * W + j - lo_l[row]
+                e = min(D_(q), H_(q))
+                if run + e < best:
+                    best, best_k = run + e, k
+            path.extend([(i - t, j) for t in range(best_k)])
+            i -= best_k
+            row = i - i_first
+            idx = row * W + j - lo_l[row]
+            d, v, h = D_(idx), inf, H_(idx)
+        else:  # entered diagonally (or the start)
             path.append((i, j))
             if i == si and j == sj:
                 break
             i, j = i - 1, j - 1
-            kind = best_kind(index(i, j))
-            continue
-        horizontal = kind == _HORIZ
-        other = V_ if horizontal else H_
-        best, best_k, run = inf, 1, 0.0
-        for k in range(1, r + 1):
-            if horizontal:
-                run += cost(i, j - k + 1)
-                idx = index(i, j - k) if j - k >= 0 else -1
-            else:
-                run += cost(i - k + 1, j)
-                idx = index(i - k, j)
-            if idx < 0:
-                break
-            v = run + min(D_(idx), other(idx))
-            if v < best:
-                best, best_k = v, k
-        if horizontal:
-            path.extend((i, j - t) for t in range(best_k))
-            j -= best_k
-            kind = best_kind(index(i, j), horizontal=False)
-        else:
-            path.extend((i - t, j) for t in range(best_k))
-            i -= best_k
-            kind = best_kind(index(i, j), vertical=False)
+            row = i - i_first
+            idx = row * W + j - lo_l[row]
+            d, v, h = D_(idx), V_(idx), H_(idx)
     return path[::-1]
 
 
