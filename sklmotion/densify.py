@@ -41,8 +41,10 @@ __all__ = [
 # ---------------------------------------------------------------------------------------
 
 _DIAG, _HORIZ, _VERT = 0, 1, 2
-# Bands up to this many cells keep the DP state values (24 bytes per cell, fewer numpy
-# calls per row); larger ones keep 2r+1 decision flags per cell (bytes).
+# Run-limited DPs whose band windows (rows x widest band row) have up to this many cells
+# keep the state values (32 bytes per cell, fewer numpy calls per row, faster); larger ones
+# keep 2r+1 decision flags (bytes) per band cell, which is faster once the values no longer
+# fit in cache-friendly memory (measured: 2000 x 2000 values win, 3000 x 3000 flags win).
 _VALUES_MAX_CELLS = 4_000_000
 # Rows of that DP are computed on windows trimmed to multiples of this many columns.
 _WIDTH_QUANTUM = 64
@@ -226,8 +228,7 @@ def _dp_plain(C, lo, hi, i_first, start_col, blocked, checks):
         if i in checks:
             _check_waypoint(checks[i], row, a)
         prev, cur = cur, prev
-    end_value = prev[hi[-1] + 1]
-    return flags, offsets, end_value
+    return flags, offsets
 
 
 def _dp_run_limited(C, r, lo, hi, i_first, start_col, blocked, checks):
@@ -299,8 +300,7 @@ def _dp_run_limited(C, r, lo, hi, i_first, start_col, blocked, checks):
         new[:, a] = np.inf
         if i in checks:
             _check_waypoint(checks[i], new[0, cols], a)
-    end_value = bufs[(n_rows - 1) % 2][0, hi[-1] + 1]
-    return flags, offsets, end_value
+    return flags, offsets
 
 
 def _band_windows(C, lo, hi, i_first):
@@ -657,14 +657,14 @@ def _solve(C: np.ndarray, nodes: np.ndarray, r: int | None, messages: list) -> n
     for k in range(1, len(nodes)):
         checks.setdefault(int(nodes[k, 0]), []).append((int(nodes[k, 1]), messages[k]))
     if r is None:
-        flags, offsets, _ = _dp_plain(C, lo, hi, i_first, int(start[1]), blocked, checks)
+        flags, offsets = _dp_plain(C, lo, hi, i_first, int(start[1]), blocked, checks)
         path = _backtrack_plain(flags, offsets, lo, i_first, start, end)
     elif len(lo) * int((hi - lo).max() + 1) <= _VALUES_MAX_CELLS:
         store = _dp_run_limited_values(C, r, lo, hi, i_first, int(start[1]), blocked, checks)
         path = _backtrack_values(store, lo, hi, i_first, C, r, start, end)
     else:
-        flags, offsets, _ = _dp_run_limited(C, r, lo, hi, i_first, int(start[1]), blocked,
-                                            checks)
+        flags, offsets = _dp_run_limited(C, r, lo, hi, i_first, int(start[1]), blocked,
+                                         checks)
         path = _backtrack_run_limited(flags, offsets, lo, i_first, r, start, end)
     return np.asarray(path, dtype=np.int64)
 
