@@ -348,7 +348,7 @@ def _dp_run_limited_values(C, r, lo, hi, i_first, start_col, blocked, checks):
     def make_views(parity, s, w):
         old, new = bufs[1 - parity], bufs[parity]
         return (old[0, s:s + w], old[1:r + 1, s + 1:s + 1 + w],
-                new[0, 1:w + 1], new[1, 1:w + 1], new[2:, 1:w + 1],
+                new[0, 1:w + 1], new[1, 1:w + 1], new[2:, 1:w + 1], list(new[2:, 1:w + 1]),
                 E_buf[:w], E_buf[:w - 1], G[0, 1:w],
                 [(k, G[k - 2, k - 1:w - 1], G[k - 1, k:w]) for k in range(2, min(r, w - 1) + 1)],
                 list(G[:, :w]))
@@ -361,7 +361,7 @@ def _dp_run_limited_values(C, r, lo, hi, i_first, start_col, blocked, checks):
         key = (parity, shifts[r_idx], w)
         if key not in views:
             views[key] = make_views(*key)
-        diag, up, new_all, new_dh, V, E, E_head, g0_tail, g_steps, g_rows = views[key]
+        diag, up, new_all, new_dh, V, V_rows, E, E_head, g0_tail, g_steps, g_rows = views[key]
         if written[parity] > w:  # stale values of an older, wider row
             bufs[parity][:, w + 1:written[parity] + 1] = inf
         written[parity] = w
@@ -379,9 +379,9 @@ def _dp_run_limited_values(C, r, lo, hi, i_first, start_col, blocked, checks):
                     if 0 <= x < w:
                         D[x] = inf
             add(c, up, out=V)
-            minimum(V[0], V[min(1, r - 1)], out=V_end)
+            minimum(V_rows[0], V_rows[min(1, r - 1)], out=V_end)
             for k in range(2, r):
-                minimum(V_end, V[k], out=V_end)
+                minimum(V_end, V_rows[k], out=V_end)
         minimum(D, V_end, out=E)
         # G_1(x) = c_x + E(x-1); G_k(x) = c_x + G_{k-1}(x-1); G[k-1, :k] stays inf
         add(c[1:], E_head, out=g0_tail)
