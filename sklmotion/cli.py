@@ -27,7 +27,6 @@ import argparse
 import json
 import os
 import sys
-import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -90,17 +89,9 @@ def _pair_record(pair, split: str) -> dict:
 
 
 def _write_text_atomic(path: Path, text: str, overwrite: bool) -> None:
-    if path.exists() and not overwrite:
-        raise FileExistsError(f"{path} exists; pass --overwrite to replace it")
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    from sklmotion.io import atomic_write
+
+    atomic_write(path, lambda fh: fh.write(text.encode("utf-8")), overwrite)
 
 
 def _step_write_dataset(ctx: DemoContext) -> None:
@@ -354,6 +345,7 @@ def load_pairs_file(path: str | os.PathLike) -> dict:
 def run_fit(args: argparse.Namespace) -> int:
     import joblib
 
+    from sklmotion.io import atomic_write
     from sklmotion.transfer import MotionTransfer
 
     model_path = Path(args.model)
@@ -369,14 +361,7 @@ def run_fit(args: argparse.Namespace) -> int:
         target_segmentation=data["target_segmentation"])
     print(f"  {len(model.dense_)} dense frame pairs, fitted in "
           f"{time.perf_counter() - t0:.1f} s", flush=True)
-    fd, tmp = tempfile.mkstemp(dir=model_path.parent, prefix=f".{model_path.name}.")
-    os.close(fd)
-    try:
-        joblib.dump(model, tmp)
-        os.replace(tmp, model_path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    atomic_write(model_path, lambda fh: joblib.dump(model, fh), overwrite=args.overwrite)
     print(f"wrote {model_path}")
     return 0
 

@@ -471,13 +471,44 @@ def _infer_format(path: Path, format: str | None) -> str:
     return "obj"
 
 
+def _default_mode(directory: bool = False) -> int:
+    """Permissions a plain ``open()``/``mkdir()`` would give under the current umask.
+
+    ``tempfile`` creates private (0600/0700) files and folders; outputs renamed into place
+    must not stay private.
+    """
+    mask = os.umask(0)
+    os.umask(mask)
+    return (0o777 if directory else 0o666) & ~mask
+
+
+def atomic_write(path: str | os.PathLike, write, overwrite: bool = False) -> Path:
+    """Write a file atomically: ``write(binary_file)`` into a temporary file beside
+    ``path``, flushed to disk, then renamed over ``path``.
+
+    Refuses to replace an existing file unless ``overwrite`` (``FileExistsError``); on
+    any failure the temporary file is removed and ``path`` is left as it was.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> target = pathlib.Path(tempfile.mkdtemp()) / "note.txt"
+    >>> atomic_write(target, lambda fh: fh.write(b"hello")).read_text()
+    'hello'
+    """
+    target = Path(path)
+    _write_atomic_many([(target, write)], overwrite)
+    return target
+
+
 def _write_atomic(target: Path, data: bytes, overwrite: bool) -> None:
     """Write ``data`` to a temporary file next to ``target``, then ``os.replace`` it."""
     _write_atomic_many([(target, data)], overwrite)
 
 
-def _write_atomic_many(items: list[tuple[Path, bytes]], overwrite: bool) -> None:
-    """Write each ``(target, data)`` to a temporary file beside it, then move all in place.
+def _write_atomic_many(items: list, overwrite: bool) -> None:
+    """Write each ``(target, bytes or writer)`` to a temporary file beside it, then move
+    all into place.
 
     Every target is checked and every temporary file written before the first rename, so
     a refusal or a failed write leaves no target touched and no temporary file behind.
@@ -491,9 +522,13 @@ def _write_atomic_many(items: list[tuple[Path, bytes]], overwrite: bool) -> None
                                        suffix=".tmp")
             temps.append(tmp)
             with os.fdopen(fd, "wb") as fh:
-                fh.write(data)
+                if callable(data):
+                    data(fh)
+                else:
+                    fh.write(data)
                 fh.flush()
                 os.fsync(fh.fileno())
+            os.chmod(tmp, _default_mode())
         for (target, _), tmp in zip(items, temps, strict=True):
             os.replace(tmp, target)
     except BaseException:
@@ -563,6 +598,7 @@ def _save_folder(sequence: MeshSequence, folder: Path, fmt: str, overwrite: bool
                 f"{folder} holds files save_sequence did not write ({foreign[0].name}, ...); "
                 "refusing to delete them: choose another folder")
     tmp = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}.", suffix=".tmp"))
+    os.chmod(tmp, _default_mode(directory=True))
     try:
         writer = _WRITERS[fmt]
         for i, frame in enumerate(sequence.vertices):

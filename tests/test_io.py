@@ -450,3 +450,24 @@ def test_sidecar_contents(tmp_path):
     (folder / "sequence.json").write_text('{"fps": -1}')
     with pytest.raises(SequenceFormatError, match="fps must be a positive number"):
         load_sequence(folder)
+
+
+def test_outputs_are_not_left_private(tmp_path):
+    # tempfile makes 0600 files / 0700 folders; what is renamed into place must get the
+    # permissions a plain open() would give under the umask.
+    import os
+    import stat
+
+    from sklmotion.io import atomic_write
+
+    mask = os.umask(0o022)
+    try:
+        seq = MeshSequence(np.zeros((2, 3, 3)), np.array([[0, 1, 2]]))
+        f = save_sequence(seq, tmp_path / "a.npz")
+        d = save_sequence(seq, tmp_path / "frames", format="obj")
+        t = atomic_write(tmp_path / "t.bin", lambda fh: fh.write(b"x"))
+    finally:
+        os.umask(mask)
+    assert stat.S_IMODE(f.stat().st_mode) == 0o644
+    assert stat.S_IMODE(t.stat().st_mode) == 0o644
+    assert stat.S_IMODE(d.stat().st_mode) == 0o755

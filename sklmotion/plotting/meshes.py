@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import numbers
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
+from sklmotion.io import atomic_write
 from sklmotion.sequence import MeshSequence
 
 __all__ = ["render_frames", "save_figure", "select_frames", "DEFAULT_COLORS"]
@@ -344,13 +344,6 @@ def save_figure(fig, path: str | os.PathLike, overwrite: bool = False,
         raise FileExistsError(f"{path} exists; pass overwrite=True to replace it")
     if not path.parent.is_dir():
         raise FileNotFoundError(f"folder {path.parent} does not exist (writing {path})")
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fig.savefig(fh, format="png", dpi=dpi if dpi is not None else fig.dpi)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return atomic_write(
+        path, lambda fh: fig.savefig(fh, format="png", dpi=dpi if dpi is not None else fig.dpi),
+        overwrite=overwrite)
