@@ -7,16 +7,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from sklmotion.plotting.meshes import _require_matplotlib
+
 __all__ = ["plot_correspondence"]
 
 
 def _new_axes():
-    try:
-        from matplotlib.figure import Figure
-    except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise ImportError(
-            "drawing pictures needs matplotlib, the optional 'plot' extra: "
-            "pip install 'sklmotion[plot]' (or pip install matplotlib)") from exc
+    Figure = _require_matplotlib()
     fig = Figure(figsize=(6.4, 4.8), layout="constrained")
     return fig.add_subplot()
 
