@@ -37,27 +37,25 @@ import sys
 import time
 from pathlib import Path
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.ticker import FuncFormatter
+from sklearn.base import clone
+from sklearn.gaussian_process.kernels import RBF, ConstantKernel, DotProduct
+from sklearn.model_selection import learning_curve
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from sklearn.base import clone  # noqa: E402
-from sklearn.gaussian_process.kernels import RBF, ConstantKernel, DotProduct  # noqa: E402
-from sklearn.model_selection import learning_curve  # noqa: E402
-
-from sklmotion.datasets.body import make_subject  # noqa: E402
-from sklmotion.datasets.transfer import make_transfer_dataset  # noqa: E402
-from sklmotion.evaluation import (  # noqa: E402
+from sklmotion.datasets.body import make_subject
+from sklmotion.datasets.transfer import make_transfer_dataset
+from sklmotion.evaluation import (
     DIRECTIONS,
     dtw_pairs,
     encode_subject,
     ground_truth_pairs,
     train_cv_split,
 )
-from sklmotion.metrics import vertex_rmse_scorer  # noqa: E402
-from sklmotion.plotting import save_figure  # noqa: E402
-from sklmotion.regression import AffineMappingRegressor, MotionTransferRegressor  # noqa: E402
+from sklmotion.metrics import vertex_rmse_scorer
+from sklmotion.plotting import save_figure
+from sklmotion.regression import AffineMappingRegressor, MotionTransferRegressor
 
 FULL_FRACTIONS = (0.05, 0.1, 0.2, 0.35, 0.5, 0.75, 1.0)
 QUICK_FRACTIONS = (0.3, 0.6, 1.0)
@@ -178,6 +176,7 @@ TITLES = {
 
 
 def plot(results):
+    plt.switch_backend("Agg")  # headless: the figure is only written to a file
     fig, axes = plt.subplots(4, 2, figsize=(11, 15), sharex="col")
     for col, direction in enumerate(DIRECTIONS):
         for row, key in enumerate(TITLES):
@@ -195,6 +194,10 @@ def plot(results):
             ax.set_title(f"{direction}: {TITLES[key]}", fontsize=9)
             ax.set_ylabel("vertex RMSE (mm)")
             ax.set_yscale("log")
+            plain = FuncFormatter(lambda value, _: f"{value:g}")
+            ax.yaxis.set_major_formatter(plain)
+            ax.yaxis.set_minor_formatter(plain)
+            ax.tick_params(axis="y", which="minor", labelsize=7)
             ax.grid(True, which="both", alpha=0.3)
             ax.legend(fontsize=7)
         axes[-1, col].set_xlabel("training rows")

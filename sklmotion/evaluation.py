@@ -250,7 +250,7 @@ def _check_pairs(pairs, source: EncodedSubject, target: EncodedSubject) -> list:
     for k, p in enumerate(pairs):
         for name, enc, seq in (("source", source, p.source), ("target", target, p.target)):
             if len(enc.features[k]) != seq.n_frames:
-                raise ValueError(f"pair {k} ({getattr(p, 'kind', '?')}): its {name} has "
+                raise ValueError(f"pair {k} ({getattr(p, 'kind', '?')!r}): its {name} has "
                                  f"{seq.n_frames} frames but the {name} encoding of motion "
                                  f"{k} has {len(enc.features[k])}: encode the same motions, "
                                  "in the same order")
