@@ -27,6 +27,7 @@ import numpy as np
 from sklearn.frozen import FrozenEstimator
 from sklearn.utils import check_random_state
 
+from sklmotion.datasets.transfer import phase_correspondence
 from sklmotion.densify import DTWDensifier
 from sklmotion.parts import BodyPartPCA
 from sklmotion.rigid import RigidDisplacementEncoder
@@ -127,13 +128,11 @@ def encode_subject(
 
 def _inverse_mapping(correspondence: np.ndarray, n_target: int) -> np.ndarray:
     """For each target frame, the source frame whose mapped target frame is nearest."""
-    order = np.arange(len(correspondence))
-    right = np.clip(np.searchsorted(correspondence, np.arange(n_target)), 0,
-                    len(correspondence) - 1)
-    left = np.clip(right - 1, 0, None)
     j = np.arange(n_target)
+    right = np.clip(np.searchsorted(correspondence, j), 0, len(correspondence) - 1)
+    left = np.clip(right - 1, 0, None)
     pick_left = np.abs(correspondence[left] - j) <= np.abs(correspondence[right] - j)
-    return order[np.where(pick_left, left, right)].astype(np.int64)
+    return np.where(pick_left, left, right).astype(np.int64)
 
 
 def true_frames(pair, direction: str = "source->target") -> np.ndarray:
@@ -165,8 +164,6 @@ def true_frames(pair, direction: str = "source->target") -> np.ndarray:
     >>> true_frames(pair, "target->source").tolist()
     [0, 0, 1, 1, 2, 2]
     """
-    from sklmotion.datasets.transfer import phase_correspondence
-
     forward = _check_direction(direction)
     corr = np.asarray(pair.correspondence, dtype=np.int64)
     if forward:
@@ -284,6 +281,17 @@ def ground_truth_pairs(
     Returns
     -------
     FramePairs
+
+    Examples
+    --------
+    >>> from sklmotion.datasets import make_transfer_dataset  # doctest: +SKIP
+    >>> data = make_transfer_dataset(0, test_kinds=())  # doctest: +SKIP
+    >>> source = encode_subject([p.source for p in data.train],  # doctest: +SKIP
+    ...                         data.source.segmentation)
+    >>> target = encode_subject([p.target for p in data.train],  # doctest: +SKIP
+    ...                         data.target.segmentation)
+    >>> ground_truth_pairs(data.train, source, target, "target->source")  # doctest: +SKIP
+    FramePairs(target->source, n_rows=803, n_motions=5, n_keypose_rows=25, X=106 / Y=106 features)
     """
     forward = _check_direction(direction)
     pairs = _check_pairs(pairs, source, target)
