@@ -140,8 +140,11 @@ def _get_optimizer(optimizer):
 
 # ------------------------------------------------------------------------ block GP core
 def _cholesky(K: np.ndarray):
-    """Lower Cholesky factor of K (overwritten), or None if K is not positive definite."""
-    c, info = lapack.dpotrf(K, lower=1, clean=1, overwrite_a=1)
+    """Lower Cholesky factor of a symmetric K (overwritten), or None if not positive definite.
+
+    ``K.T`` is the same matrix in Fortran order, so LAPACK factors it in place (no copy).
+    """
+    c, info = lapack.dpotrf(K.T, lower=1, clean=1, overwrite_a=1)
     return c if info == 0 else None
 
 
@@ -187,11 +190,7 @@ def block_log_marginal_likelihood(
     if L is None:
         return (-np.inf, np.zeros(kernel.theta.shape)) if eval_gradient else -np.inf
     a, _ = lapack.dpotrs(L, Y, lower=1)
-    lml = (
-        -0.5 * np.einsum("ij,ij->", Y, a)
-        - n_out * np.log(np.diag(L)).sum()
-        - 0.5 * n * n_out * np.log(2 * np.pi)
-    )
+    lml = _lml_from_factor(L, Y, a)
     if not eval_gradient:
         return lml
     if kernel.n_dims == 0:
@@ -220,6 +219,16 @@ def block_log_marginal_likelihood(
     else:
         parts.append(contract(dK))
     return lml, np.concatenate(parts)
+
+
+def _lml_from_factor(L: np.ndarray, Y: np.ndarray, a: np.ndarray) -> float:
+    """Summed Gaussian log likelihood of the columns of Y given chol(K) and a = K^-1 Y."""
+    n, n_out = Y.shape
+    return float(
+        -0.5 * np.einsum("ij,ij->", Y, a)
+        - n_out * np.log(np.diag(L)).sum()
+        - 0.5 * n * n_out * np.log(2 * np.pi)
+    )
 
 
 def _split_constant(kernel):
@@ -279,9 +288,7 @@ class _BlockGP:
         self.L_ = L
         self.dual_coef_, _ = lapack.dpotrs(L, Y, lower=1)
         self.X_train_ = X
-        self.log_marginal_likelihood_ = block_log_marginal_likelihood(
-            kernel, X, Y, self.alpha, eval_gradient=False
-        )
+        self.log_marginal_likelihood_ = _lml_from_factor(L, Y, self.dual_coef_)
         return self
 
     def predict(self, X, return_std=False):
