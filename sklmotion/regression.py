@@ -576,8 +576,8 @@ class MotionTransferRegressor(_BlockwiseRegressor):
         :func:`conjugate_gradient`, the paper's choice. L-BFGS-B is the default: on the
         benchmark features of ``asv_bench/compare_gpy.py`` (6 blocks, 350 and 1000
         pairs) both reach the same log marginal likelihood (within 0.01) but CG needs
-        about 4.5x more likelihood evaluations (394 vs 83 at 350 pairs, 357 vs 80 at
-        1000). None keeps the kernel's hyperparameters.
+        about 4x more likelihood evaluations (329 vs 76 at 350 pairs, 295 vs 76 at
+        1000), so it is 4x slower. None keeps the kernel's hyperparameters.
     n_restarts_optimizer : int, default=0
         Extra optimiser runs per block from log-uniform random starts in the bounds.
     n_jobs : int or None, default=None
