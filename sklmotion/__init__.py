@@ -10,10 +10,14 @@ mapping), :mod:`~sklmotion.reconstruct` (correction, stitching, placement);
 from sklmotion.densify import DTWDensifier, association_cost, constrained_dtw
 from sklmotion.io import SequenceFormatError, load_sequence, save_sequence
 from sklmotion.kernels import ArcSine
-from sklmotion.metrics import vertex_rmse
+from sklmotion.metrics import vertex_rmse, vertex_rmse_scorer
 from sklmotion.parts import BodyPartPCA
 from sklmotion.reconstruct import MeshReconstructor
-from sklmotion.regression import AffineMappingRegressor, MotionTransferRegressor
+from sklmotion.regression import (
+    AffineMappingRegressor,
+    MotionTransferRegressor,
+    conjugate_gradient,
+)
 from sklmotion.rigid import RigidDisplacementEncoder
 from sklmotion.segmentation import Segmentation, segment_from_curves, segment_from_labels
 from sklmotion.sequence import MeshSequence, flatten_vertices, stack_sequences, unflatten_vertices
@@ -27,7 +31,8 @@ __all__ = [
     "Segmentation", "segment_from_curves", "segment_from_labels",
     "RigidDisplacementEncoder", "BodyPartPCA",
     "DTWDensifier", "association_cost", "constrained_dtw",
-    "ArcSine", "MotionTransferRegressor", "AffineMappingRegressor", "vertex_rmse",
+    "ArcSine", "MotionTransferRegressor", "AffineMappingRegressor", "conjugate_gradient",
+    "vertex_rmse", "vertex_rmse_scorer",
     "MeshReconstructor", "MotionTransfer",
     "__version__",
 ]
