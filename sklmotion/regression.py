@@ -11,6 +11,7 @@ scikit-learn's optimizer signature.
 from __future__ import annotations
 
 import numbers
+import warnings
 from collections.abc import Callable, Mapping
 
 import numpy as np
@@ -19,7 +20,7 @@ from joblib import Parallel, delayed
 from scipy.linalg import lapack, solve_triangular
 from scipy.special import expit, logit
 from sklearn.base import BaseEstimator, RegressorMixin, clone
-from sklearn.exceptions import NotFittedError
+from sklearn.exceptions import ConvergenceWarning, NotFittedError
 from sklearn.frozen import FrozenEstimator
 from sklearn.gaussian_process.kernels import ConstantKernel, Kernel, Product
 from sklearn.utils import check_random_state
@@ -299,6 +300,25 @@ class _BlockGP:
         v = solve_triangular(self.L_, K_star.T, lower=True, check_finite=False)
         var = self.kernel_.diag(X) - np.einsum("ij,ij->j", v, v)
         return mean, np.sqrt(np.maximum(var, 0.0))
+
+
+def _warn_at_bounds(kernel: Kernel, block: str) -> None:
+    """Warn (naming the block) for fitted hyperparameters that ended on a bound."""
+    free = [h for h in kernel.hyperparameters if not h.fixed]
+    if not free:
+        return
+    theta, bounds = kernel.theta, kernel.bounds
+    at_low = np.isclose(theta, bounds[:, 0], rtol=0, atol=1e-5)
+    at_high = np.isclose(theta, bounds[:, 1], rtol=0, atol=1e-5)
+    names = [h.name for h in free for _ in range(h.n_elements)]
+    for k in np.flatnonzero(at_low | at_high):
+        side = "lower" if at_low[k] else "upper"
+        bound = np.exp(bounds[k, 0 if at_low[k] else 1])
+        warnings.warn(
+            f"block {block!r}: the fitted hyperparameter {names[k]} = "
+            f"{np.exp(theta[k]):.3g} is at its {side} bound {bound:.3g}; "
+            "widen the kernel's bounds or consider another kernel",
+            ConvergenceWarning, stacklevel=3)
 
 
 # -------------------------------------------------------------------------------- blocks
@@ -695,6 +715,9 @@ class MotionTransferRegressor(_BlockwiseRegressor):
             delayed(model.fit)(Xb, Yb) for model, (Xb, Yb) in zip(models, blocks, strict=True)
         )
         self.kernels_ = [model.kernel_ for model in self.block_models_]
+        if self.optimizer is not None:
+            for name, kernel in zip(self.block_names_, self.kernels_, strict=True):
+                _warn_at_bounds(kernel, name)
         self.log_marginal_likelihood_ = np.array(
             [model.log_marginal_likelihood_ for model in self.block_models_]
         )

@@ -382,3 +382,16 @@ def test_ordering_on_synthetic_dataset(ground_truth_pairs):
         clone(models["affine"]).fit(X_tr[:, :100], Y_tr)
     with pytest.raises(ValueError, match="target block 'right_leg' spans columns 86:106"):
         clone(models["affine"]).fit(X_tr, Y_tr[:, :100])
+
+
+def test_hyperparameter_at_bound_warns_with_block_name():
+    from sklearn.exceptions import ConvergenceWarning
+
+    rng = np.random.RandomState(0)
+    X = rng.normal(size=(40, 3))
+    Y = X @ rng.normal(size=(3, 2))  # linear: an RBF length scale runs to its upper bound
+    kernel = ConstantKernel(1.0, (1e-3, 1e3)) * RBF(1.0, (1e-2, 1e1))
+    blocks = {"arm": (0, 3)}
+    with pytest.warns(ConvergenceWarning, match="block 'arm'.*length_scale.*upper bound"):
+        MotionTransferRegressor(kernel, source_blocks=blocks,
+                                target_blocks={"arm": (0, 2)}).fit(X, Y)
