@@ -183,7 +183,12 @@ def _blocked_diagonals(nodes: np.ndarray) -> dict[int, list[int]]:
 
 
 def _dp_plain(C, lo, hi, i_first, start_col, blocked, checks):
-    """Monotone DTW on the band; returns per-cell flags (came-from-left, diagonal-vs-up)."""
+    """Monotone DTW on the band; returns per-cell flags (came-from-left, diagonal-vs-up).
+
+    The in-row recurrence ``M_j = min(c_j + m_j, c_j + M_{j-1})`` with ``m = min(diag, up)``
+    is ``M_j = S_j + cummin_k<=j(m_k - S_{k-1})`` with ``S`` the row's prefix sums (``S_{-1}
+    = 0``): seven numpy calls per row, two of them scans.
+    """
     n_rows = len(lo)
     widths = hi - lo + 1
     offsets = np.concatenate([[0], np.cumsum(widths)])
@@ -193,18 +198,20 @@ def _dp_plain(C, lo, hi, i_first, start_col, blocked, checks):
     prev = np.full(n_cols + 2, np.inf)  # padded: column j is index j + 1
     cur = np.full(n_cols + 2, np.inf)
     max_w = int(widths.max())
-    entry_buf, S_buf, t_buf = np.empty(max_w), np.empty(max_w), np.empty(max_w)
+    m_buf, t_buf = np.empty(max_w), np.empty(max_w)
+    S_buf = np.zeros(max_w + 1)  # S_buf[x + 1] = S_x, S_buf[0] = 0
     lo_l, hi_l, off_l = lo.tolist(), hi.tolist(), offsets.tolist()
-    minimum, add, inf = np.minimum, np.add, np.inf
+    minimum, add, subtract, inf = np.minimum, np.add, np.subtract, np.inf
+    cumsum, cummin = np.add.accumulate, np.minimum.accumulate
     for r_idx in range(n_rows):
         i = i_first + r_idx
         a, b, o0 = lo_l[r_idx], hi_l[r_idx], off_l[r_idx]
         n = b - a + 1
         c = C[i, a:b + 1]
-        entry, S, t = entry_buf[:n], S_buf[:n], t_buf[:n]
+        m, t = m_buf[:n], t_buf[:n]
         if r_idx == 0:
-            entry[:] = inf
-            entry[start_col - a] = c[start_col - a]
+            m[:] = inf
+            m[start_col - a] = 0.0
             diag_flags[o0:o0 + n] = False
         else:
             up = prev[a + 1:b + 2]
@@ -215,13 +222,12 @@ def _dp_plain(C, lo, hi, i_first, start_col, blocked, checks):
                     if a <= col <= b:
                         diag[col - a] = inf
             np.less_equal(diag, up, out=diag_flags[o0:o0 + n])
-            minimum(diag, up, out=entry)
-            add(entry, c, out=entry)
-        # In-row recurrence M_j = min(entry_j, c_j + M_{j-1}) = S_j + cummin_k<=j(entry_k - S_k)
-        np.cumsum(c, out=S)
-        np.subtract(entry, S, out=t)
+            minimum(diag, up, out=m)
+        S = S_buf[1:n + 1]
+        cumsum(c, out=S)
+        subtract(m, S_buf[:n], out=t)
         row = cur[a + 1:b + 2]
-        minimum.accumulate(t, out=row)
+        cummin(t, out=row)
         np.greater(t, row, out=left_flags[o0:o0 + n])
         add(row, S, out=row)
         cur[a] = inf
@@ -401,50 +407,54 @@ def _backtrack_values(store, lo, hi, i_first, C, r, start, end):
     """Backtrack of :func:`_dp_run_limited_values`: at each cell pick the state kind and run
     length whose recomputed cost is least (ties: any optimal predecessor is valid).
 
-    Written inline (no helper calls per cell): it runs once per path cell in Python.
+    Written inline (no helper calls per cell, values read through memoryviews, cheaper
+    than ``ndarray.item``): it runs once per path cell in Python.
     """
     lo_l, hi_l = lo.tolist(), hi.tolist()
     W = store.shape[2]
-    D_, V_, H_ = (s.item for s in store.reshape(3, -1))
-    cost = C.item
+    NW = store.shape[1] * W  # offset of V from D, and of H from V
+    flat = memoryview(store.reshape(-1))
+    cost = memoryview(C.reshape(-1))
+    n_cols = C.shape[1]
     inf = np.inf
     i, j = int(end[0]), int(end[1])
     si, sj = int(start[0]), int(start[1])
     idx = (i - i_first) * W + j - lo_l[i - i_first]
-    d, v, h = D_(idx), V_(idx), H_(idx)
+    d, v, h = flat[idx], flat[idx + NW], flat[idx + 2 * NW]
     path = []
     while True:
         if h < d and h < v:  # a horizontal run of k steps ends here
             best, best_k, run = inf, 1, 0.0
             row = i - i_first
             base, low = row * W - lo_l[row], lo_l[row]
+            ci = i * n_cols
             for k in range(1, r + 1):
-                run += cost(i, j - k + 1)
+                run += cost[ci + j - k + 1]
                 if j - k < low:
                     break
-                e = min(D_(base + j - k), V_(base + j - k))
+                e = min(flat[base + j - k], flat[base + NW + j - k])
                 if run + e < best:
                     best, best_k = run + e, k
             path.extend([(i, j - t) for t in range(best_k)])
             j -= best_k
             idx = base + j
-            d, v, h = D_(idx), V_(idx), inf
+            d, v, h = flat[idx], flat[idx + NW], inf
         elif v < d:  # a vertical run of k steps ends here
             best, best_k, run = inf, 1, 0.0
             for k in range(1, r + 1):
-                run += cost(i - k + 1, j)
+                run += cost[(i - k + 1) * n_cols + j]
                 row = i - k - i_first
                 if row < 0 or j > hi_l[row]:
                     break
                 q = row * W + j - lo_l[row]
-                e = min(D_(q), H_(q))
+                e = min(flat[q], flat[q + 2 * NW])
                 if run + e < best:
                     best, best_k = run + e, k
             path.extend([(i - t, j) for t in range(best_k)])
             i -= best_k
             row = i - i_first
             idx = row * W + j - lo_l[row]
-            d, v, h = D_(idx), inf, H_(idx)
+            d, v, h = flat[idx], inf, flat[idx + 2 * NW]
         else:  # entered diagonally (or the start)
             path.append((i, j))
             if i == si and j == sj:
@@ -452,7 +462,7 @@ def _backtrack_values(store, lo, hi, i_first, C, r, start, end):
             i, j = i - 1, j - 1
             row = i - i_first
             idx = row * W + j - lo_l[row]
-            d, v, h = D_(idx), V_(idx), H_(idx)
+            d, v, h = flat[idx], flat[idx + NW], flat[idx + 2 * NW]
     return path[::-1]
 
 
@@ -483,10 +493,11 @@ def _check_waypoint(items, row_values, a):
 def _backtrack_plain(flags, offsets, lo, i_first, start, end):
     i, j = int(end[0]), int(end[1])
     si, sj = int(start[0]), int(start[1])
-    left, diag = flags[0], flags[1]
+    left, diag = memoryview(flags[0]), memoryview(flags[1])  # Python bools, cheap to read
+    row_base = (offsets[:-1] - lo).tolist()  # flag index of (i, j): row_base[i - i_first] + j
     path = [(i, j)]
-    while (i, j) != (si, sj):
-        idx = offsets[i - i_first] + j - lo[i - i_first]
+    while i != si or j != sj:
+        idx = row_base[i - i_first] + j
         if left[idx]:
             j -= 1
         elif diag[idx]:
@@ -500,20 +511,24 @@ def _backtrack_plain(flags, offsets, lo, i_first, start, end):
 
 def _backtrack_run_limited(flags, offsets, lo, i_first, r, start, end):
     _, f_dv, f_all, f_dh = _flag_rows(r)
+    n_flags = flags.shape[1]
+    flat = memoryview(flags.reshape(-1))  # flag row k of cell index idx: k * n_flags + idx
+    row_base = (offsets[:-1] - lo).tolist()
+    dv, all_, dh = f_dv * n_flags, f_all * n_flags, f_dh * n_flags
 
     def index(i, j):
-        return offsets[i - i_first] + j - lo[i - i_first]
+        return row_base[i - i_first] + j
 
     def run_length(base, idx):
         for k in range(r, 1, -1):
-            if flags[base + k - 2, idx]:
+            if flat[(base + k - 2) * n_flags + idx]:
                 return k
         return 1
 
     def best_kind(idx):
-        if flags[f_all, idx]:
+        if flat[all_ + idx]:
             return _HORIZ
-        return _VERT if flags[f_dv, idx] else _DIAG
+        return _VERT if flat[dv + idx] else _DIAG
 
     i, j = int(end[0]), int(end[1])
     si, sj = int(start[0]), int(start[1])
@@ -523,7 +538,7 @@ def _backtrack_run_limited(flags, offsets, lo, i_first, r, start, end):
         idx = index(i, j)
         if kind == _DIAG:
             path.append((i, j))
-            if (i, j) == (si, sj):
+            if i == si and j == sj:
                 break
             i, j = i - 1, j - 1
             kind = best_kind(index(i, j))
@@ -531,12 +546,12 @@ def _backtrack_run_limited(flags, offsets, lo, i_first, r, start, end):
             k = run_length(r, idx)
             path.extend((i, j - t) for t in range(k))
             j -= k
-            kind = _VERT if flags[f_dv, index(i, j)] else _DIAG
+            kind = _VERT if flat[dv + index(i, j)] else _DIAG
         else:
             k = run_length(0, idx)
             path.extend((i - t, j) for t in range(k))
             i -= k
-            kind = _HORIZ if flags[f_dh, index(i, j)] else _DIAG
+            kind = _HORIZ if flat[dh + index(i, j)] else _DIAG
     return path[::-1]
 
 
