@@ -317,3 +317,53 @@ def test_triangle_rotations_are_polar_factors_of_deformation_gradients(leg_data)
         np.testing.assert_allclose(R[0, k], polar_rotation(D), atol=1e-9)
         for f in range(0, len(faces), 37):
             np.testing.assert_allclose(R[0, k, f], polar(D[f])[0], atol=1e-9)
+
+
+# ----------------------------------------------- fixed (band) vertices, prediction weight
+
+
+def _boundary(faces):
+    return np.sort(np.asarray(igl.boundary_loop(faces), dtype=np.int64))  # the hip ring
+
+
+def test_fixed_vertices_keep_the_prediction_and_the_rest_is_corrected(leg_data):
+    train, truth, faces = leg_data
+    fixed = _boundary(faces)  # where stitching attaches the leg
+    pc = PartCorrector().fit(train, faces, fixed=fixed)
+    # identity: a training mesh, rigidly moved, comes back unchanged
+    R = Rotation.from_rotvec([0.3, 0.1, -0.5]).as_matrix()
+    moved = train[5] @ R.T + [0.1, 0.2, -0.3]
+    np.testing.assert_allclose(pc.correct(moved)[0], moved, atol=1e-6 * _bbox_diag(moved))
+    pred = _shrink_and_bump(truth, faces, centre_vertex=len(truth) // 2,
+                            radius=0.25 * _bbox_diag(truth))
+    out = pc.correct(pred)[0]
+    assert np.array_equal(out[fixed], pred[fixed])
+    # away from the pinned ring the edge lengths are brought back as without it
+    far = np.ones(len(truth), bool)
+    far[fixed] = False
+    keep = far[faces].all(axis=1)
+    free_faces = faces[keep]
+    before = _edge_length_error(pred, truth, free_faces)
+    after = _edge_length_error(out, truth, free_faces)
+    assert after <= 0.5 * before, (before, after)
+
+
+def test_prediction_weight_blends_prediction_and_correction_linearly(leg_data):
+    train, truth, faces = leg_data
+    pred = _shrink_and_bump(truth, faces, 7, 0.2 * _bbox_diag(truth))[None]
+    for fixed in (None, _boundary(faces)):
+        base = PartCorrector(placement="centroid").fit(train, faces, fixed=fixed)
+        full = base.correct(pred)
+        half = clone(base).set_params(prediction_weight=0.3).fit(
+            train, faces, fixed=fixed).correct(pred)
+        np.testing.assert_allclose(half, 0.3 * pred + 0.7 * full,
+                                   atol=1e-9 * _bbox_diag(truth))
+    # the paper's blend is the default; the weight must be in [0, 1)
+    assert PartCorrector().prediction_weight == 0.0
+    for bad in (1.0, -0.1, "half"):
+        with pytest.raises(ValueError, match="prediction_weight"):
+            PartCorrector(prediction_weight=bad).fit(train, faces)
+    with pytest.raises(ValueError, match="fixed vertices of part 'leg'"):
+        PartCorrector(name="leg").fit(train, faces, fixed=[0, len(truth)])
+    with pytest.raises(ValueError, match="duplicates"):
+        PartCorrector().fit(train, faces, fixed=[0, 0])

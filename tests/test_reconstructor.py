@@ -9,6 +9,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 from sklearn.base import clone
 
+from sklmotion.procrustes import apply_rigid, rigid_align
 from sklmotion.reconstruct.reconstructor import MeshReconstructor
 from sklmotion.reconstruct.stitching import tube_mesh
 from sklmotion.segmentation import mesh_edges, segment_from_curves
@@ -116,6 +117,39 @@ def test_stages_switch_off(subject, fitted):
     assert np.allclose(off.reconstruct(parts, rigid=displacements(R, T)), full)
 
 
+def test_bands_and_child_placement_follow_the_prediction(subject, fitted):
+    """Children are placed on the predicted bands; keep_bands leaves the bands untouched."""
+    X, F, seg = subject
+    rng = np.random.default_rng(3)
+    parts = {n: p + 0.003 * rng.normal(size=p.shape)
+             for n, p in parts_of(X[:3] * 0.97, seg).items()}
+    Rc = Rotation.from_rotvec([0.2, -0.1, 0.3]).as_matrix()
+    parts["high"] = parts["high"] @ Rc.T + 0.2  # a child away from its place
+    raw = clone(fitted).set_params(correction=False, stitching=False).fit(X, F, seg)
+    out_raw = raw.reconstruct(parts)
+    bands = np.unique(np.concatenate(list(seg.bands.values())))
+    kept = clone(fitted).set_params(stitching=False, keep_bands=True).fit(X, F, seg)
+    out = kept.reconstruct(parts)
+    np.testing.assert_allclose(out[:, bands], out_raw[:, bands], atol=1e-12)
+    assert not np.allclose(out, out_raw)
+    # the default corrects the bands too, but places each corrected child with the
+    # rigid map found on the *predicted* bands
+    full = clone(fitted).set_params(stitching=False).fit(X, F, seg).reconstruct(parts)
+    placed = raw.stitcher_.place(parts)
+    for child in ("low", "high"):
+        corrected = fitted.correctors_[child].correct(parts[child])
+        R, t = rigid_align(parts[child], placed[child])
+        expected = apply_rigid(corrected, R, t)
+        only_child = np.setdiff1d(seg.parts[child], bands)
+        pos = np.searchsorted(seg.parts[child], only_child)
+        np.testing.assert_allclose(full[:, only_child], expected[:, pos], atol=1e-9)
+    # identity still holds with both options
+    both = clone(fitted).set_params(keep_bands=True, prediction_weight=0.5).fit(X, F, seg)
+    np.testing.assert_allclose(both.reconstruct(parts_of(X, seg)), X, atol=1e-6 * diag(X))
+    with pytest.raises(ValueError, match="prediction_weight"):
+        clone(fitted).set_params(prediction_weight=1.5).fit(X, F, seg)
+
+
 def test_placement_round_trip_with_sequences(subject):
     X, F, seg = subject
     rng = np.random.default_rng(2)
@@ -191,8 +225,6 @@ def test_degenerate_prediction_stays_finite(subject, fitted):
 
 # --------------------------------------------------------------------------- end to end
 def _e2e_metrics(mesh, truth, edges):
-    from sklmotion.procrustes import apply_rigid, rigid_align
-
     aligned = apply_rigid(mesh, *rigid_align(mesh, truth))
     rmse = np.sqrt(np.mean(np.sum((aligned - truth) ** 2, axis=-1)))
     lm = np.linalg.norm(mesh[:, edges[:, 0]] - mesh[:, edges[:, 1]], axis=-1)
@@ -243,7 +275,9 @@ def test_end_to_end_synthetic_transfer():
         warnings.simplefilter("ignore", RuntimeWarning)  # thin bands at 2000 vertices
         recs = {name: MeshReconstructor(**cfg).fit(Zt[:, 6:], tgt.faces, tgt.segmentation)
                 for name, cfg in (("raw", dict(correction=False, stitching=False)),
-                                  ("stitched", dict(correction=False)), ("full", {}))}
+                                  ("stitched", dict(correction=False)), ("full", {}),
+                                  ("kept", dict(keep_bands=True)),
+                                  ("blend", dict(keep_bands=True, prediction_weight=0.5)))}
     sq = {name: [] for name in recs}
     dist = {name: [] for name in recs}
     for pair in test:
@@ -263,6 +297,10 @@ def test_end_to_end_synthetic_transfer():
     assert rmse["stitched"] <= rmse["raw"] * (1 + 1e-3)
     assert distortion["full"] < 0.75 * distortion["raw"]
     assert distortion["stitched"] < distortion["raw"]
+    # the options for novel poses: bands kept as predicted, prediction in the blend
+    assert rmse["kept"] <= rmse["raw"] and rmse["blend"] <= rmse["raw"]
+    assert distortion["kept"] < 0.75 * distortion["raw"]
+    assert distortion["blend"] < distortion["raw"]
 
 
 def test_progress_bar_on_request_only(subject, capsys):

@@ -30,7 +30,23 @@ magnified: PCA and regression average shapes. The correction replaces the predic
    the separately rebuilt meshes; that is what is done (one solve instead of
    ``n_neighbors``; all frames of a batch share one back substitution).
 5. Placed onto the prediction: centroid matched, then (``placement="rigid"``, default)
-   the rotation about it that best matches the prediction (Kabsch).
+   the rotation about it that best matches the prediction (Kabsch). With ``fixed``
+   vertices (:meth:`PartCorrector.fit`) these keep the prediction's positions instead
+   (Dirichlet condition of the Poisson solve) and place the rebuilt mesh.
+
+Two options the paper does not have (both off by default):
+
+- ``fixed`` vertices, e.g. the part's overlap bands. Stitching aligns a child to its
+  parent by Procrustes on their shared band, so any change of a band's shape tilts the
+  whole limb (the band error grows about linearly along the limb). On novel motions the
+  neighbours' band shapes are further from the truth than the prediction's, and
+  correcting the bands made the whole-body error worse; keeping them as predicted
+  leaves the child's placement exactly that of the raw output.
+- ``prediction_weight`` ``beta``: the prediction's own edges take part in the blend with
+  weight ``beta`` (the neighbours share ``1 - beta``). The solve is linear, so this is
+  exactly ``beta * prediction + (1 - beta) * correction`` when both are placed alike. It
+  is meant for poses far from the training meshes, whose local shape the neighbours
+  reproduce less well than the regression does (see ``examples/correction_study.py``).
 
 Robustness: a predicted triangle that is degenerate (area below ``degenerate_tol`` times
 its template area) or folded over (its normal opposes the area-weighted normals of the
@@ -155,6 +171,10 @@ class PartCorrector(BaseEstimator):
     warn_degenerate : bool, default=True
         Warn (once per :meth:`correct` call, with the count) when triangles were
         regularised. Set False to collect the count with ``return_n_degenerate``.
+    prediction_weight : float, default=0.0
+        Weight ``beta`` in [0, 1) of the prediction's own triangle edges in the blend
+        (the neighbours share ``1 - beta``); 0 is the paper. Triangles regularised as
+        degenerate or folded do not use the prediction's edges.
     batch_size : int, default=8
         Frames processed together (vectorised; memory about
         ``batch_size * n_neighbors * n_faces * 0.5 kB``). 4-16 is fastest; larger
@@ -190,13 +210,15 @@ class PartCorrector(BaseEstimator):
 
     def __init__(self, n_neighbors: int = 3, weighting: str = "inverse", align: bool = True,
                  placement: str = "rigid", degenerate_tol: float = 1e-6,
-                 warn_degenerate: bool = True, batch_size: int = 8, name: str | None = None):
+                 warn_degenerate: bool = True, prediction_weight: float = 0.0,
+                 batch_size: int = 8, name: str | None = None):
         self.n_neighbors = n_neighbors
         self.weighting = weighting
         self.align = align
         self.placement = placement
         self.degenerate_tol = degenerate_tol
         self.warn_degenerate = warn_degenerate
+        self.prediction_weight = prediction_weight
         self.batch_size = batch_size
         self.name = name
 
@@ -218,10 +240,14 @@ class PartCorrector(BaseEstimator):
             raise ValueError(f"placement must be one of {_PLACEMENTS}; got {self.placement!r}")
         if not (0 <= self.degenerate_tol < 1):
             raise ValueError(f"degenerate_tol must lie in [0, 1); got {self.degenerate_tol!r}")
+        if not (isinstance(self.prediction_weight, (int, float, np.floating, np.integer))
+                and 0 <= self.prediction_weight < 1):
+            raise ValueError(
+                f"prediction_weight must lie in [0, 1); got {self.prediction_weight!r}")
         if not (isinstance(self.batch_size, (int, np.integer)) and self.batch_size >= 1):
             raise ValueError(f"batch_size must be a positive int; got {self.batch_size!r}")
 
-    def fit(self, X, faces, reference=None) -> PartCorrector:
+    def fit(self, X, faces, reference=None, fixed=None) -> PartCorrector:
         """Store the training meshes and factorise the part's Poisson system.
 
         Parameters
@@ -233,6 +259,10 @@ class PartCorrector(BaseEstimator):
         reference : array-like of shape (n_vertices, 3), optional
             Template geometry for the Poisson system (cotangent weights, areas). Default:
             the training mesh nearest to the training mean.
+        fixed : array-like of int, optional
+            Local vertex indices kept at the prediction's positions by every correction
+            (Dirichlet vertices of the Poisson solve, e.g. the part's overlap bands); the
+            rebuilt mesh is then placed by them rather than by ``placement``.
 
         Returns
         -------
@@ -251,8 +281,9 @@ class PartCorrector(BaseEstimator):
             ref = train[np.argmin(((train - mean) ** 2).sum(axis=(1, 2)))]
         else:
             ref = _as_frames(reference, n_v, f"reference of {self._label}")[0]
+        fixed_idx = self._check_fixed(fixed, n_v)
         try:
-            solver = PoissonSolver(ref, F).factorize()
+            solver = PoissonSolver(ref, F, fixed=fixed_idx).factorize()
         except ValueError as exc:
             raise ValueError(f"{self._label}: cannot build the Poisson system: {exc}") from exc
         ref_frames = triangle_frames(ref, F)
@@ -260,6 +291,7 @@ class PartCorrector(BaseEstimator):
         self.faces_ = F.astype(np.int64)
         self.reference_vertices_ = ref
         self.solver_ = solver
+        self.fixed_ = fixed_idx
         self.n_vertices_ = n_v
         self._scale = float(np.linalg.norm(np.ptp(ref, axis=0)))
         self._ref_double_area = np.einsum("fi,fi->f", ref_frames[..., 2], ref_frames[..., 2])
@@ -283,6 +315,18 @@ class PartCorrector(BaseEstimator):
         adj.eliminate_zeros()
         self._face_adjacency = adj
         return self
+
+    def _check_fixed(self, fixed, n_v: int) -> np.ndarray:
+        if fixed is None:
+            return np.zeros(0, np.int64)
+        idx = np.asarray(fixed)
+        if idx.ndim != 1 or (idx.size and not np.issubdtype(idx.dtype, np.integer)):
+            raise ValueError(f"fixed vertices of {self._label} must be a 1-D integer array")
+        if idx.size and (idx.min() < 0 or idx.max() >= n_v):
+            raise ValueError(f"fixed vertices of {self._label} must lie in [0, {n_v})")
+        if len(np.unique(idx)) != len(idx):
+            raise ValueError(f"fixed vertices of {self._label} contain duplicates")
+        return idx.astype(np.int64)
 
     # ------------------------------------------------------------------------------------
     def kneighbors(self, X) -> tuple[np.ndarray, np.ndarray]:
@@ -428,7 +472,10 @@ class PartCorrector(BaseEstimator):
         tol = self.degenerate_tol * self._ref_double_area
         bad_p = ~(lp["double_area"] > tol) | self._folded(lp["cross"])
         bad = bad_p[:, None] | ~(ln["double_area"] > tol)
-        wk = np.where(bad, 0.0, w[:, :, None])
+        beta = float(self.prediction_weight)
+        keep = np.where(bad_p, 0.0, beta) if beta else None  # (b, f) prediction's share
+        w_f = w[:, :, None] if keep is None else w[:, :, None] * (1.0 - keep[:, None])
+        wk = np.where(bad, 0.0, w_f)
         # the neighbour's edges turned by R, in the prediction's local frame (t1, t2):
         # R e1 = l1 (cos, sin);  R e2 = (a2 cos - b2 sin, a2 sin + b2 cos)
         l1, a2, b2 = ln["l1"], ln["a2"], ln["b2"]
@@ -439,13 +486,20 @@ class PartCorrector(BaseEstimator):
         target = np.empty((self.faces_.shape[0], 2, n_b, 3))  # the solver's rhs layout
         target[:, 0] = (u1x[:, None] * t1 + u1y[:, None] * t2).transpose(2, 0, 1)
         target[:, 1] = (u2x[:, None] * t1 + u2y[:, None] * t2).transpose(2, 0, 1)
+        if keep is not None:  # the prediction's own edges, with their share
+            target[:, 0] += (keep[:, None] * pe1).transpose(2, 0, 1)
+            target[:, 1] += (keep[:, None] * pe2).transpose(2, 0, 1)
         if bad.any():
             # regularised triangles: the neighbour's edges turned by its rigid rotation
             b_i, k_i, f_i = np.nonzero(bad)
-            wr = w[b_i, k_i, None, None] * R_rigid[b_i, k_i]
+            w_bad = w[b_i, k_i] if keep is None else w[b_i, k_i] * (1.0 - keep[b_i, f_i])
+            wr = w_bad[:, None, None] * R_rigid[b_i, k_i]
             target[f_i, 0, b_i] += np.einsum("nij,nj->ni", wr, ne1[b_i, k_i, :, f_i])
             target[f_i, 1, b_i] += np.einsum("nij,nj->ni", wr, ne2[b_i, k_i, :, f_i])
         rhs = self.solver_.edge_divergence @ target.reshape(-1, 3 * n_b)
+        if len(self.fixed_):
+            return (self.solver_._solve_from_rhs(rhs, False, P[:, self.fixed_], None),
+                    int(bad.any(axis=1).sum()))
         X = self.solver_._solve_from_rhs(rhs, False, None, P.mean(axis=1))
         if self.placement == "rigid":
             R, t = rigid_align(X, P)

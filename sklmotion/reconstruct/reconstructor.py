@@ -6,7 +6,12 @@ Stages, each switchable so the paper's "raw output" and every improvement can be
    against the subject's training meshes of that part
    (:class:`sklmotion.reconstruct.correction.PartCorrector`, which measures neighbour
    distances after rigid alignment and puts the corrected mesh back onto the
-   prediction, so the stage never changes where a part sits).
+   prediction, so the stage never changes where a part sits). The children are aligned
+   to their parents on the *predicted* (uncorrected) bands before the correction: the
+   band-to-band Procrustes turns any change of a band's shape into a tilt of the whole
+   limb, and the corrected bands carry the training neighbours' band shape. With
+   ``keep_bands=True`` the band vertices keep their predicted positions in the
+   correction too (Dirichlet vertices of the part's Poisson solve).
 2. **Stitching** (``stitching=True``, paper 6.2): children aligned to their parents on
    the overlap bands, a seam curve per band, one Poisson merge for the whole body
    (:class:`sklmotion.reconstruct.stitching.PartStitcher`). With ``stitching=False`` the
@@ -20,6 +25,8 @@ frames, in parallel with ``n_jobs`` (joblib).
 """
 
 from __future__ import annotations
+
+import copy
 
 import numpy as np
 from joblib import Parallel, delayed
@@ -46,6 +53,15 @@ def _progress(iterable, enabled, total: int, desc: str):
     return tqdm(iterable, total=total, desc=desc, disable=None if enabled is None else False)
 
 
+def _band_vertices(seg: Segmentation, name: str) -> np.ndarray:
+    """Local indices, in ``seg.parts[name]``, of every overlap band the part holds."""
+    bands = [seg.bands[c] for c in seg.names
+             if seg.parents[c] is not None and name in (c, seg.parents[c])]
+    if not bands:
+        return np.zeros(0, np.int64)
+    return np.searchsorted(seg.parts[name], np.unique(np.concatenate(bands)))
+
+
 class MeshReconstructor(BaseEstimator):
     """Turn predicted body-part meshes into one clean, placed target mesh per frame.
 
@@ -63,6 +79,17 @@ class MeshReconstructor(BaseEstimator):
         placed relative to the root (``BodyPartPCA(child_placement=True)``).
     n_neighbors : int, default=3
         Training meshes blended by the part correction.
+    keep_bands : bool, default=False
+        Keep the overlap-band vertices of every part at their predicted positions in the
+        correction (only the rest of each part is rebuilt). Measured on the default
+        synthetic dataset's novel motions (``examples/correction_study.py``): lower
+        whole-body RMSE than correcting the bands, which takes the training neighbours'
+        band shapes.
+    prediction_weight : float, default=0.0
+        Share in [0, 1) of the prediction's own triangle edges in the correction's blend
+        (:class:`~sklmotion.reconstruct.correction.PartCorrector`); 0 is the paper's
+        correction. For poses far from the training meshes, whose local shape the
+        regression predicts better than the nearest training meshes.
     epsilon : float, default=1e-3
         Seam-search cost offset, in band mean edge lengths (see :class:`PartStitcher`).
     chunk_size : int, default=32
@@ -112,6 +139,8 @@ class MeshReconstructor(BaseEstimator):
         placement: bool = True,
         align_children: bool = True,
         n_neighbors: int = 3,
+        keep_bands: bool = False,
+        prediction_weight: float = 0.0,
         epsilon: float = 1e-3,
         chunk_size: int = 32,
         n_jobs: int | None = None,
@@ -122,6 +151,8 @@ class MeshReconstructor(BaseEstimator):
         self.placement = placement
         self.align_children = align_children
         self.n_neighbors = n_neighbors
+        self.keep_bands = keep_bands
+        self.prediction_weight = prediction_weight
         self.epsilon = epsilon
         self.chunk_size = chunk_size
         self.n_jobs = n_jobs
@@ -179,16 +210,22 @@ class MeshReconstructor(BaseEstimator):
                                  "training frames")
             for name in segmentation.names:
                 idx, local_faces = segmentation.submesh(name)
+                fixed = _band_vertices(segmentation, name) if self.keep_bands else None
                 self.correctors_[name] = PartCorrector(
-                    n_neighbors=self.n_neighbors, name=name).fit(frames[:, idx], local_faces)
+                    n_neighbors=self.n_neighbors, prediction_weight=self.prediction_weight,
+                    name=name).fit(frames[:, idx], local_faces, fixed=fixed)
         return self
 
     def _check_params(self) -> None:
-        for p in ("correction", "stitching", "placement", "align_children"):
+        for p in ("correction", "stitching", "placement", "align_children", "keep_bands"):
             if getattr(self, p) not in (True, False):
                 raise ValueError(f"{p} must be a bool; got {getattr(self, p)!r}")
         if not (isinstance(self.n_neighbors, int | np.integer) and self.n_neighbors >= 1):
             raise ValueError(f"n_neighbors must be an int >= 1; got {self.n_neighbors!r}")
+        if not (isinstance(self.prediction_weight, int | float | np.integer | np.floating)
+                and 0 <= self.prediction_weight < 1):
+            raise ValueError(
+                f"prediction_weight must lie in [0, 1); got {self.prediction_weight!r}")
         if not (isinstance(self.chunk_size, int | np.integer) and self.chunk_size >= 1):
             raise ValueError(f"chunk_size must be an int >= 1; got {self.chunk_size!r}")
         if self.progress not in (None, True, False):
@@ -253,11 +290,19 @@ class MeshReconstructor(BaseEstimator):
         return out
 
     def _reconstruct_chunk(self, parts: dict) -> np.ndarray:
-        if self.correction:
-            parts = {n: self.correctors_[n].correct(p) for n, p in parts.items()}
+        if not self.correction:
+            if self.stitching:
+                return self.stitcher_.stitch(parts)
+            return raw_merge(self.stitcher_.place(parts), self.segmentation_)
+        # children placed on the predicted bands, then corrected (the correction keeps a
+        # part where it is), then merged without aligning again
+        placed = self.stitcher_.place(parts)
+        placed = {n: self.correctors_[n].correct(p) for n, p in placed.items()}
         if self.stitching:
-            return self.stitcher_.stitch(parts)
-        return raw_merge(self.stitcher_.place(parts), self.segmentation_)
+            stitcher = copy.copy(self.stitcher_)  # shares the factorised merge system
+            stitcher.align_children = False
+            return stitcher.stitch(placed)
+        return raw_merge(placed, self.segmentation_)
 
     def _place(self, out, rigid, initial_rotation, initial_translation, sequence_lengths):
         from sklmotion.rigid import RigidDisplacementEncoder
