@@ -347,27 +347,34 @@ def _dp_run_limited_values(C, r, lo, hi, i_first, start_col, blocked, checks):
     P = W + 1 + max(shifts)
     bufs = [np.full((r + 2, P), inf), np.full((r + 2, P), inf)]
     written = [0, 0]  # window width last written into each buffer
-    G = np.full((r, W), inf)  # G[k-1, x]: horizontal run of k steps ending at x
-    E_buf = np.empty(W)
+    # G[k-1, x + 1]: horizontal run of k steps ending at x, E_pad[x + 1] = E(x); column 0 is
+    # the inf cell left of the window, so every run step adds the whole row of costs
+    G = np.full((r, W + 1), inf)
+    E_pad = np.full(W + 1, inf)
     views: dict = {}
+    second = min(1, r - 1)
 
     def make_views(parity, s, w):
         old, new = bufs[1 - parity], bufs[parity]
-        return (old[0, s:s + w], old[1:r + 1, s + 1:s + 1 + w],
-                new[0, 1:w + 1], new[1, 1:w + 1], new[2:, 1:w + 1], list(new[2:, 1:w + 1]),
-                E_buf[:w], E_buf[:w - 1], G[0, 1:w],
-                [(k, G[k - 2, k - 1:w - 1], G[k - 1, k:w]) for k in range(2, min(r, w - 1) + 1)],
-                list(G[:, :w]))
+        V_rows = list(new[2:, 1:w + 1])
+        g_rows = list(G[:, 1:w + 1])
+        # G_1(x) = c_x + E(x-1); G_k(x) = c_x + G_{k-1}(x-1)
+        g_steps = [(E_pad[:w], g_rows[0])] + [(G[k - 1, :w], g_rows[k]) for k in range(1, r)]
+        return (old[0, s:s + w], old[1:r + 1, s + 1:s + 1 + w], new[0, 1:w + 1],
+                new[1, 1:w + 1], new[2:, 1:w + 1], V_rows[0], V_rows[second], V_rows[2:],
+                E_pad[1:w + 1], g_steps, g_rows[0], g_rows[second], g_rows[2:])
 
     minimum, add = np.minimum, np.add
     for r_idx in range(n_rows):
         i = i_first + r_idx
         w = trimmed[r_idx]
-        parity = r_idx % 2
+        parity = r_idx & 1
         key = (parity, shifts[r_idx], w)
-        if key not in views:
-            views[key] = make_views(*key)
-        diag, up, new_all, new_dh, V, V_rows, E, E_head, g0_tail, g_steps, g_rows = views[key]
+        cached = views.get(key)
+        if cached is None:
+            cached = views[key] = make_views(*key)
+        (diag, up, new_all, new_dh, V, V_first, V_second, V_more, E, g_steps, g_first,
+         g_second, g_more) = cached
         if written[parity] > w:  # stale values of an older, wider row
             bufs[parity][:, w + 1:written[parity] + 1] = inf
         written[parity] = w
@@ -385,17 +392,15 @@ def _dp_run_limited_values(C, r, lo, hi, i_first, start_col, blocked, checks):
                     if 0 <= x < w:
                         D[x] = inf
             add(c, up, out=V)
-            minimum(V_rows[0], V_rows[min(1, r - 1)], out=V_end)
-            for k in range(2, r):
-                minimum(V_end, V_rows[k], out=V_end)
+            minimum(V_first, V_second, out=V_end)
+            for V_k in V_more:
+                minimum(V_end, V_k, out=V_end)
         minimum(D, V_end, out=E)
-        # G_1(x) = c_x + E(x-1); G_k(x) = c_x + G_{k-1}(x-1); G[k-1, :k] stays inf
-        add(c[1:], E_head, out=g0_tail)
-        for k, src, dst in g_steps:
-            add(c[k:], src, out=dst)
-        minimum(g_rows[0], g_rows[min(1, r - 1)], out=H_end)
-        for k in range(2, r):
-            minimum(H_end, g_rows[k], out=H_end)
+        for src, dst in g_steps:
+            add(c, src, out=dst)
+        minimum(g_first, g_second, out=H_end)
+        for g_k in g_more:
+            minimum(H_end, g_k, out=H_end)
         minimum(H_end, E, out=new_all)
         minimum(H_end, D, out=new_dh)
         if i in checks:
