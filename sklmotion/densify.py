@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from itertools import chain
 
 import numpy as np
 from scipy.linalg import cho_factor, cho_solve
@@ -203,37 +204,41 @@ def _dp_plain(C, lo, hi, i_first, start_col, blocked, checks):
     lo_l, hi_l, off_l = lo.tolist(), hi.tolist(), offsets.tolist()
     minimum, add, subtract, inf = np.minimum, np.add, np.subtract, np.inf
     cumsum, cummin = np.add.accumulate, np.minimum.accumulate
+    less_equal, greater = np.less_equal, np.greater
+    bufs = (prev, cur)
+    views: dict = {}  # per (parity, a, b): the row's buffer views (rows often repeat)
     for r_idx in range(n_rows):
         i = i_first + r_idx
         a, b, o0 = lo_l[r_idx], hi_l[r_idx], off_l[r_idx]
         n = b - a + 1
+        key = (r_idx & 1, a, b)
+        cached = views.get(key)
+        if cached is None:
+            old, new = bufs[key[0]], bufs[1 - key[0]]
+            cached = views[key] = (old[a:b + 1], old[a + 1:b + 2], new[a + 1:b + 2],
+                                   m_buf[:n], t_buf[:n], S_buf[1:n + 1], S_buf[:n])
+        diag, up, row, m, t, S, S_before = cached
         c = C[i, a:b + 1]
-        m, t = m_buf[:n], t_buf[:n]
         if r_idx == 0:
             m[:] = inf
             m[start_col - a] = 0.0
             diag_flags[o0:o0 + n] = False
         else:
-            up = prev[a + 1:b + 2]
-            diag = prev[a:b + 1]
             if i in blocked:
                 diag = diag.copy()
                 for col in blocked[i]:
                     if a <= col <= b:
                         diag[col - a] = inf
-            np.less_equal(diag, up, out=diag_flags[o0:o0 + n])
+            less_equal(diag, up, out=diag_flags[o0:o0 + n])
             minimum(diag, up, out=m)
-        S = S_buf[1:n + 1]
         cumsum(c, out=S)
-        subtract(m, S_buf[:n], out=t)
-        row = cur[a + 1:b + 2]
+        subtract(m, S_before, out=t)
         cummin(t, out=row)
-        np.greater(t, row, out=left_flags[o0:o0 + n])
+        greater(t, row, out=left_flags[o0:o0 + n])
         add(row, S, out=row)
-        cur[a] = inf
+        bufs[1 - key[0]][a] = inf
         if i in checks:
             _check_waypoint(checks[i], row, a)
-        prev, cur = cur, prev
     return flags, offsets
 
 
@@ -437,7 +442,9 @@ def _backtrack_values(store, lo, hi, i_first, C, r, start, end):
                 run += cost[ci + j - k + 1]
                 if j - k < low:
                     break
-                e = min(flat[base + j - k], flat[base + NW + j - k])
+                e, ev = flat[base + j - k], flat[base + NW + j - k]
+                if ev < e:
+                    e = ev
                 if run + e < best:
                     best, best_k = run + e, k
             path.extend([(i, j - t) for t in range(best_k)])
@@ -452,7 +459,9 @@ def _backtrack_values(store, lo, hi, i_first, C, r, start, end):
                 if row < 0 or j > hi_l[row]:
                     break
                 q = row * W + j - lo_l[row]
-                e = min(flat[q], flat[q + 2 * NW])
+                e, eh = flat[q], flat[q + 2 * NW]
+                if eh < e:
+                    e = eh
                 if run + e < best:
                     best, best_k = run + e, k
             path.extend([(i - t, j) for t in range(best_k)])
@@ -686,7 +695,8 @@ def _solve(C: np.ndarray, nodes: np.ndarray, r: int | None, messages: list) -> n
         flags, offsets = _dp_run_limited(C, r, lo, hi, i_first, int(start[1]), blocked,
                                          checks)
         path = _backtrack_run_limited(flags, offsets, lo, i_first, r, start, end)
-    return np.asarray(path, dtype=np.int64)
+    return np.fromiter(chain.from_iterable(path), dtype=np.int64,
+                       count=2 * len(path)).reshape(-1, 2)
 
 
 # ---------------------------------------------------------------------------------------
