@@ -26,8 +26,6 @@ frames, in parallel with ``n_jobs`` (joblib).
 
 from __future__ import annotations
 
-import copy
-
 import numpy as np
 from joblib import Parallel, delayed
 from sklearn.base import BaseEstimator
@@ -299,10 +297,19 @@ class MeshReconstructor(BaseEstimator):
         placed = self.stitcher_.place(parts)
         placed = {n: self.correctors_[n].correct(p) for n, p in placed.items()}
         if self.stitching:
-            stitcher = copy.copy(self.stitcher_)  # shares the factorised merge system
-            stitcher.align_children = False
-            return stitcher.stitch(placed)
+            return self._stitcher_without_alignment().stitch(placed)
         return raw_merge(placed, self.segmentation_)
+
+    def _stitcher_without_alignment(self):
+        """The fitted stitcher sharing its factorised merge system, children not re-aligned.
+
+        (``copy.copy`` would go through ``__getstate__``, which drops the factorisation.)
+        """
+        self.stitcher_._get_solver()
+        stitcher = object.__new__(type(self.stitcher_))
+        stitcher.__dict__.update(self.stitcher_.__dict__)
+        stitcher.align_children = False
+        return stitcher
 
     def _place(self, out, rigid, initial_rotation, initial_translation, sequence_lengths):
         from sklmotion.rigid import RigidDisplacementEncoder
