@@ -74,6 +74,16 @@ def _check_max_run(max_run) -> int | None:
     return int(max_run)
 
 
+def _unique_rows(A: np.ndarray) -> np.ndarray:
+    """The distinct rows of an (n, 2) integer array in lexicographic order, as
+    ``np.unique(A, axis=0)`` but without its structured-dtype overhead (a few times faster
+    on the handful of anchors of a call)."""
+    A = A[np.lexsort((A[:, 1], A[:, 0]))]
+    keep = np.ones(len(A), dtype=bool)
+    keep[1:] = (A[1:] != A[:-1]).any(axis=1)
+    return A[keep]
+
+
 def _check_anchors(anchors, shape: tuple[int, int]) -> np.ndarray:
     """Validate anchors: integer (i, j) pairs in range, pairwise in order; sorted, unique."""
     if anchors is None:
@@ -94,7 +104,7 @@ def _check_anchors(anchors, shape: tuple[int, int]) -> np.ndarray:
     if out.any():
         raise ValueError(f"anchors {[tuple(a) for a in A[out].tolist()]} are out of range for "
                          f"a cost matrix of {f_s} source x {f_t} target frames")
-    A = np.unique(A, axis=0)  # sorted by source frame, then target frame
+    A = _unique_rows(A)  # sorted by source frame, then target frame
     backwards = np.flatnonzero(np.diff(A[:, 1]) < 0)
     if backwards.size:
         k = backwards[0]
@@ -652,7 +662,7 @@ def constrained_dtw(cost, anchors=None, max_run: int | None = 3,
     f_s, f_t = C.shape
     A = _check_anchors(anchors, C.shape)
     if span == "full":
-        nodes = np.unique(np.vstack([[[0, 0]], A, [[f_s - 1, f_t - 1]]]), axis=0)
+        nodes = _unique_rows(np.vstack([[[0, 0]], A, [[f_s - 1, f_t - 1]]]))
     else:
         if len(A) == 0:
             raise ValueError("span='anchors' needs at least one anchor")

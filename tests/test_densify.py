@@ -155,6 +155,60 @@ def test_value_and_flag_storage_agree_on_larger_problems(quantum, monkeypatch):
         assert total_v == pytest.approx(total_f, rel=1e-12)
 
 
+def reference_plain_dtw_path(cost):
+    """Per-cell plain DTW with the tie rules of ``constrained_dtw``: from the left only when
+    strictly cheaper than entering from the previous row, else diagonally when not worse
+    than from above."""
+    f_s, f_t = cost.shape
+    M = np.full((f_s, f_t), np.inf)
+    step = {}
+    for i in range(f_s):
+        for j in range(f_t):
+            if i == j == 0:
+                M[0, 0] = cost[0, 0]
+                continue
+            diag = M[i - 1, j - 1] if i and j else np.inf
+            up = M[i - 1, j] if i else np.inf
+            left = M[i, j - 1] if j else np.inf
+            if left < min(diag, up):
+                step[i, j], M[i, j] = (0, 1), cost[i, j] + left
+            elif diag <= up:
+                step[i, j], M[i, j] = (1, 1), cost[i, j] + diag
+            else:
+                step[i, j], M[i, j] = (1, 0), cost[i, j] + up
+    path = [(f_s - 1, f_t - 1)]
+    while path[-1] != (0, 0):
+        (i, j), (di, dj) = path[-1], step[path[-1]]
+        path.append((i - di, j - dj))
+    return path[::-1], M[-1, -1]
+
+
+def test_plain_dtw_breaks_ties_like_a_per_cell_dp():
+    # integer costs: the prefix-sum row recurrence is exact, so even among the many tied
+    # optimal paths the returned one must be the per-cell DP's
+    rng = np.random.default_rng(7)
+    for _ in range(60):
+        f_s, f_t = (int(v) for v in rng.integers(1, 14, size=2))
+        cost = rng.integers(0, 3, size=(f_s, f_t)).astype(float)
+        if f_s > f_t:  # the DP runs over the transposed matrix then (fewer rows)
+            expected_path, expected_cost = reference_plain_dtw_path(cost.T)
+            expected_path = [(i, j) for j, i in expected_path]
+        else:
+            expected_path, expected_cost = reference_plain_dtw_path(cost)
+        path, total = constrained_dtw(cost, max_run=None)
+        assert [tuple(p) for p in path.tolist()] == expected_path
+        assert total == expected_cost
+
+
+def test_unique_rows_matches_numpy_unique():
+    from sklmotion.densify import _unique_rows
+
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        A = rng.integers(-3, 5, size=(int(rng.integers(1, 12)), 2))
+        np.testing.assert_array_equal(_unique_rows(A), np.unique(A, axis=0))
+
+
 def test_run_limit_changes_the_answer():
     # a cheap corridor along row 0 then column 6 needs runs of 6 steps
     cost = np.ones((7, 7))
