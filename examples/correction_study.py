@@ -18,6 +18,26 @@ Tables:
 3. The lever arm: per-vertex error along the left leg (duck) with the leg aligned to the
    truth on all its vertices vs on its hip band only (what stitching does).
 
+Measured (random_state=0; duck, push, upstairs, downstairs, run_to_walk; RMSE m / edge):
+
+=====================================  ======= ======= ======= ======= =======  =============
+variant                                duck    push    upst.   downst. r->w     mean
+=====================================  ======= ======= ======= ======= =======  =============
+raw                                    .0235   .0386   .0182   .0165   .0154    .0225/.0062
+old order (align on corrected bands)   .0262   .0396   .0187   .0167   .0141    .0231/.0059
+default (align on predicted bands)     .0240   .0392   .0179   .0163   .0151    .0225/.0060
+keep_bands                             .0237   .0388   .0178   .0162   .0151    .0223/.0061
+prediction_weight=0.5                  .0236   .0388   .0181   .0164   .0153    .0224/.0053
+keep_bands, prediction_weight=0.5      .0235   .0386   .0180   .0163   .0152    .0223/.0055
+=====================================  ======= ======= ======= ======= =======  =============
+
+Neighbour weighting (inverse / gaussian / uniform), n_neighbors (1 to 12), the Poisson
+reference geometry and centroid vs rigid placement change these by at most 0.0003 m.
+The oracle correction beats the prediction on every part (no Poisson drift); the nearest
+training mesh has a larger edge error than the prediction in most cells (the neighbours'
+local shape is the limit on novel poses); hung from its hip band, the corrected leg's
+error near the band doubles (lever arm to the foot).
+
 Run: ``python examples/correction_study.py`` (about 2 minutes on one core).
 """
 
