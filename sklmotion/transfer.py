@@ -101,6 +101,10 @@ class MotionTransfer(BaseEstimator):
         Shape reconstruction stages (paper 6.1 and 6.2); off gives the paper's raw output.
     n_neighbors : int, default=3
         Training meshes blended by the part correction.
+    keep_bands, prediction_weight : bool, float, default=False, 0.0
+        Correction variants of :class:`MeshReconstructor`: keep the predicted overlap
+        bands fixed while correcting, and blend the prediction's own shape into the
+        correction with this weight (``examples/correction_study.py`` measures them).
     n_jobs : int or None, default=None
         Parallel GP block fits and reconstruction chunks.
     random_state : int or None, default=None
@@ -160,6 +164,8 @@ class MotionTransfer(BaseEstimator):
         correction: bool = True,
         stitching: bool = True,
         n_neighbors: int = 3,
+        keep_bands: bool = False,
+        prediction_weight: float = 0.0,
         n_jobs: int | None = None,
         random_state=None,
     ):
@@ -173,6 +179,8 @@ class MotionTransfer(BaseEstimator):
         self.correction = correction
         self.stitching = stitching
         self.n_neighbors = n_neighbors
+        self.keep_bands = keep_bands
+        self.prediction_weight = prediction_weight
         self.n_jobs = n_jobs
         self.random_state = random_state
 
@@ -265,7 +273,8 @@ class MotionTransfer(BaseEstimator):
         self.reconstructor_ = MeshReconstructor(
             correction=self.correction, stitching=self.stitching and len(seg_t.names) > 1,
             align_children=self.part_alignment == "rigid" and not self.child_placement,
-            n_neighbors=self.n_neighbors, n_jobs=self.n_jobs, progress=False,
+            n_neighbors=self.n_neighbors, keep_bands=self.keep_bands,
+            prediction_weight=self.prediction_weight, n_jobs=self.n_jobs, progress=False,
         ).fit(Zt[:, N_RIGID:], tgt[0].faces, seg_t)
         self.target_faces_ = tgt[0].faces
         self.target_fps_ = tgt[0].fps
