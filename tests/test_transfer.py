@@ -117,3 +117,16 @@ def test_bad_inputs_are_named(data, model):
         MotionTransfer().fit(src[0], tgt, keys)
     with pytest.raises(ValueError, match="vertices"):
         model.transfer(data.test[0].target)
+
+
+def test_correction_variants_reach_the_reconstructor(data, model):
+    variant = _fit(data, keep_bands=True, prediction_weight=0.5)
+    assert variant.reconstructor_.keep_bands
+    assert variant.reconstructor_.prediction_weight == 0.5
+    seq = data.test[0].source
+    out = variant.transfer(seq).vertices
+    assert np.all(np.isfinite(out))
+    # same regression, other correction: the meshes differ, but not the raw output
+    np.testing.assert_allclose(variant.transfer(seq, raw=True).vertices,
+                               model.transfer(seq, raw=True).vertices, atol=1e-9)
+    assert np.abs(out - model.transfer(seq).vertices).max() > 1e-6
