@@ -630,10 +630,11 @@ def constrained_dtw(cost, anchors=None, max_run: int | None = 3,
     band of cells a feasible path can visit (bounding boxes of consecutive anchors, narrowed
     by the slopes ``1 / (max_run + 1)`` and ``max_run + 1`` with a run limit).
     Time ``O(B * max_run)`` with a run limit and ``O(B)`` without, for ``B <= n_source *
-    n_target`` band cells, in ``O(min(n_source, n_target))`` numpy calls (about 12 per row with
-    ``max_run=3``); the backtrack is ``O(n_source + n_target)``. Memory: with a run limit,
-    up to 4 million cells of band windows (rows x widest band row) the three state values
-    and the windowed costs (32 bytes per window cell), beyond that ``2 * max_run + 1``
+    n_target`` band cells, in ``O(min(n_source, n_target))`` numpy calls (12 per row with
+    ``max_run=3``, 7 without a limit); the backtrack is ``O(n_source + n_target)``.
+    Memory: with a run limit, up to 4 million cells of band windows (rows x widest band
+    row) the three state values and the windowed costs (32 bytes per window cell), beyond
+    that ``2 * max_run + 1``
     bytes of decision flags per band cell; without a limit 2 bytes of flags per band cell;
     plus ``O(max_run * n_target)`` floats of row buffers.
 
@@ -641,8 +642,9 @@ def constrained_dtw(cost, anchors=None, max_run: int | None = 3,
     end of a horizontal / vertical run of 1..``max_run`` steps (a run is entered only from a
     diagonal or the other direction), so the horizontal runs of a row are explicit shifted
     sums and need no in-row recurrence. Without a limit the in-row recurrence
-    ``M_j = min(e_j, c_j + M_{j-1})`` is evaluated as ``S_j + cummin(e_k - S_k)`` with ``S``
-    the row's prefix sums, which perturbs the accumulated costs by rounding only.
+    ``M_j = min(c_j + m_j, c_j + M_{j-1})`` (``m_j`` the best of the diagonal and upper
+    predecessors) is evaluated as ``S_j + cummin(m_k - S_{k-1})`` with ``S`` the row's prefix
+    sums, which perturbs the accumulated costs by rounding only (exact on integer costs).
 
     Examples
     --------
