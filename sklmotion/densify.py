@@ -634,9 +634,8 @@ def constrained_dtw(cost, anchors=None, max_run: int | None = 3,
     ``max_run=3``, 7 without a limit); the backtrack is ``O(n_source + n_target)``.
     Memory: with a run limit, up to 4 million cells of band windows (rows x widest band
     row) the three state values and the windowed costs (32 bytes per window cell), beyond
-    that ``2 * max_run + 1``
-    bytes of decision flags per band cell; without a limit 2 bytes of flags per band cell;
-    plus ``O(max_run * n_target)`` floats of row buffers.
+    that ``2 * max_run + 1`` bytes of decision flags per band cell; without a limit 2 bytes
+    of flags per band cell; plus ``O(max_run * n_target)`` floats of row buffers.
 
     With a run limit the DP has three state kinds per cell: entered diagonally, or at the
     end of a horizontal / vertical run of 1..``max_run`` steps (a run is entered only from a
