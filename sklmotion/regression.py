@@ -435,11 +435,7 @@ def _block_encoder(encoder):
     return encoder
 
 
-def _decode_vertices(encoder, Y: np.ndarray) -> np.ndarray:
-    """Target features -> flattened (aligned) target vertices (n, 3V)."""
-    if encoder is None:
-        return Y
-    decoder = _block_encoder(encoder)
+def _check_decoder_fitted(decoder) -> None:
     if isinstance(decoder, BaseEstimator):
         try:
             check_is_fitted(decoder)
@@ -447,6 +443,14 @@ def _decode_vertices(encoder, Y: np.ndarray) -> np.ndarray:
             raise ValueError(
                 f"target_encoder is an unfitted {type(decoder).__name__}: {_CLONE_HINT}"
             ) from None
+
+
+def _decode_vertices(encoder, Y: np.ndarray) -> np.ndarray:
+    """Target features -> flattened (aligned) target vertices (n, 3V)."""
+    if encoder is None:
+        return Y
+    decoder = _block_encoder(encoder)
+    _check_decoder_fitted(decoder)
     out = np.asarray(decoder.inverse_transform(Y), dtype=float)
     if out.ndim == 3:
         return out.reshape(out.shape[0], -1)
@@ -481,13 +485,7 @@ class _BlockwiseRegressor(RegressorMixin, BaseEstimator):
         decoder = _block_encoder(self.target_encoder)
         if hasattr(decoder, "blocks_"):
             return decoder.blocks_
-        if isinstance(decoder, BaseEstimator):
-            try:
-                check_is_fitted(decoder)
-            except NotFittedError:
-                raise ValueError(
-                    f"target_encoder is an unfitted {type(decoder).__name__}: {_CLONE_HINT}"
-                ) from None
+        _check_decoder_fitted(decoder)
         return None
 
     def _normalised_blocks(self, X, Y):
