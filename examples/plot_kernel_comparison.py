@@ -22,41 +22,35 @@ arcsine kernel holds at the paper's setting, not over every noise level.
 """
 
 import time
+import warnings
 
 import matplotlib.pyplot as plt
 import numpy as np
+from sklearn.exceptions import ConvergenceWarning
 from sklearn.frozen import FrozenEstimator
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel, DotProduct
 from sklearn.model_selection import GridSearchCV, GroupKFold, cross_val_score
 
 from sklmotion.datasets.transfer import make_transfer_dataset
+from sklmotion.evaluation import encode_subject, ground_truth_pairs
 from sklmotion.kernels import ArcSine
 from sklmotion.metrics import vertex_rmse_scorer
-from sklmotion.parts import BodyPartPCA
 from sklmotion.regression import AffineMappingRegressor, MotionTransferRegressor
-from sklmotion.rigid import RigidDisplacementEncoder
-
-
-def encode_subject(sequences, subject):
-    """Rigid displacements + per-part PCA (20 coefficients) of a subject's training takes."""
-    X = np.vstack([seq.to_X() for seq in sequences])
-    lengths = [seq.n_frames for seq in sequences]
-    Z = RigidDisplacementEncoder().fit_transform(X, sequence_lengths=lengths)
-    pca = BodyPartPCA(segmentation=subject.segmentation, n_components=20, random_state=0)
-    return pca.fit_transform(Z), pca, np.cumsum([0, *lengths])
-
 
 start = time.perf_counter()
+# The linear kernel's bias sigma_0 runs to its lower bound on centred blocks (no bias is
+# needed), and a few folds push a signal variance to a bound: the regressor warns about
+# each, per block and fold. Expected here, so silenced for a readable output.
+warnings.filterwarnings("ignore", category=ConvergenceWarning)
+
 dataset = make_transfer_dataset(random_state=0, test_kinds=())
-S, source_pca, s_start = encode_subject([p.source for p in dataset.train], dataset.source)
-T, target_pca, t_start = encode_subject([p.target for p in dataset.train], dataset.target)
+source = encode_subject([p.source for p in dataset.train], dataset.source.segmentation)
+target = encode_subject([p.target for p in dataset.train], dataset.target.segmentation)
 
 # Ground-truth dense pairs: every source frame with its annotated target frame.
-rows_s = np.concatenate([s_start[k] + np.arange(p.source.n_frames)
-                         for k, p in enumerate(dataset.train)])
-rows_t = np.concatenate([t_start[k] + p.correspondence for k, p in enumerate(dataset.train)])
-X, Y = S[rows_s], T[rows_t]
-motion = np.concatenate([[k] * p.source.n_frames for k, p in enumerate(dataset.train)])
+pairs = ground_truth_pairs(dataset.train, source, target)
+X, Y, motion = pairs.X, pairs.Y, pairs.groups
+source_pca, target_pca = pairs.input_encoder, pairs.output_encoder
 print(f"{len(X)} pairs, {X.shape[1]} source / {Y.shape[1]} target features, blocks "
       f"{list(target_pca.blocks_)} ({time.perf_counter() - start:.0f} s to build)")
 

@@ -314,29 +314,18 @@ def test_fitted_encoders_survive_clone_only_when_frozen():
 
 
 # ------------------------------------------------------------ the synthetic benchmark
-def _encode_subject(sequences, subject):
-    """Fit RigidDisplacementEncoder + BodyPartPCA on a subject's stacked training takes."""
-    from sklmotion.parts import BodyPartPCA
-    from sklmotion.rigid import RigidDisplacementEncoder
-
-    X = np.vstack([seq.to_X() for seq in sequences])
-    lengths = [seq.n_frames for seq in sequences]
-    Z = RigidDisplacementEncoder().fit_transform(X, sequence_lengths=lengths)
-    pca = BodyPartPCA(segmentation=subject.segmentation, n_components=20, random_state=0)
-    return pca.fit_transform(Z), pca, np.cumsum([0, *lengths])
-
-
 @pytest.fixture(scope="module")
 def ground_truth_pairs():
     """Dense ground-truth frame pairs of the default dataset, encoded (about 350 pairs)."""
-    transfer = pytest.importorskip("sklmotion.datasets.transfer")
-    dataset = transfer.make_transfer_dataset(random_state=0, test_kinds=())
-    S, source_pca, s_start = _encode_subject([p.source for p in dataset.train], dataset.source)
-    T, target_pca, t_start = _encode_subject([p.target for p in dataset.train], dataset.target)
-    rows_s = np.concatenate([s_start[k] + np.arange(p.source.n_frames)
-                             for k, p in enumerate(dataset.train)])
-    rows_t = np.concatenate([t_start[k] + p.correspondence for k, p in enumerate(dataset.train)])
-    return S[rows_s], T[rows_t], source_pca, target_pca
+    from sklmotion.datasets.transfer import make_transfer_dataset
+    from sklmotion.evaluation import encode_subject
+    from sklmotion.evaluation import ground_truth_pairs as true_pairs
+
+    dataset = make_transfer_dataset(random_state=0, test_kinds=())
+    source = encode_subject([p.source for p in dataset.train], dataset.source.segmentation)
+    target = encode_subject([p.target for p in dataset.train], dataset.target.segmentation)
+    rows = true_pairs(dataset.train, source, target)
+    return rows.X, rows.Y, rows.input_encoder, rows.output_encoder
 
 
 def test_ordering_on_synthetic_dataset(ground_truth_pairs):
