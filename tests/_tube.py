@@ -76,3 +76,23 @@ def bend_sequence(vertices: np.ndarray, n_frames: int, random_state: int = 0,
         basis = np.stack([np.sin(z), np.cos(2 * z), z, np.sin(3 * z)], axis=1)
         out[i] = v + basis @ modes
     return out
+
+
+def bend_ends(vertices: np.ndarray, angle_low: float, angle_high: float,
+              axis=(1.0, 0.0, 0.0)) -> np.ndarray:
+    """Bend both ends of a z-aligned tube smoothly about ``axis`` (limb-like, non-rigid).
+
+    Beyond ``|z| = 0.2`` the rotation angle ramps up linearly to ``angle_*`` at
+    ``|z| = 0.8``, about a pivot on the axis at ``z = ±0.2``.
+    """
+    from scipy.spatial.transform import Rotation
+
+    out = vertices.copy()
+    for sign, angle in ((1, angle_high), (-1, angle_low)):
+        z = sign * vertices[:, 2]
+        w = np.clip((z - 0.2) / 0.6, 0, 1) * angle
+        pivot = np.array([0, 0, sign * 0.2])
+        R = Rotation.from_rotvec(np.outer(w, axis)).as_matrix()
+        sel = z > 0.2
+        out[sel] = np.einsum("nab,nb->na", R[sel], vertices[sel] - pivot) + pivot
+    return out

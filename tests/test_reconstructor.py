@@ -6,6 +6,7 @@ import pickle
 import joblib
 import numpy as np
 import pytest
+from _tube import bend_ends
 from scipy.spatial.transform import Rotation
 from sklearn.base import clone
 
@@ -19,15 +20,7 @@ PARENTS = {"torso": None, "low": "torso", "high": "torso"}
 
 
 def bent(V, angle_low, angle_high):
-    out = V.copy()
-    for sign, angle in ((1, angle_high), (-1, angle_low)):
-        z = sign * V[:, 2]
-        w = np.clip((z - 0.2) / 0.6, 0, 1) * angle
-        pivot = np.array([0, 0, sign * 0.2])
-        R = Rotation.from_rotvec(np.outer(w, [1, 0, 0.3])).as_matrix()
-        sel = z > 0.2
-        out[sel] = np.einsum("nab,nb->na", R[sel], V[sel] - pivot) + pivot
-    return out
+    return bend_ends(V, angle_low, angle_high, axis=(1, 0, 0.3))
 
 
 @pytest.fixture(scope="module")

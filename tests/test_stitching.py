@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 import trimesh
+from _tube import bend_ends
 from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import spsolve
 from scipy.spatial.transform import Rotation
@@ -26,14 +27,7 @@ PARENTS = {"torso": None, "low": "torso", "high": "torso"}
 def bent_tube(bend_low=0.0, bend_high=0.0, n_around=12):
     """Tube whose two ends are bent smoothly (a non-rigid, limb-like deformation)."""
     V, F, rings = tube_mesh(n_around=n_around, heights=np.linspace(-1, 1, 17))
-    out = V.copy()
-    for sign, angle in ((1, bend_high), (-1, bend_low)):
-        z = sign * V[:, 2]
-        w = np.clip((z - 0.2) / 0.6, 0, 1) * angle
-        pivot = np.array([0, 0, sign * 0.2])
-        R = Rotation.from_rotvec(np.outer(w, [1, 0, 0])).as_matrix()
-        sel = z > 0.2
-        out[sel] = np.einsum("nab,nb->na", R[sel], V[sel] - pivot) + pivot
+    out = bend_ends(V, bend_low, bend_high)
     return out, F, rings
 
 
