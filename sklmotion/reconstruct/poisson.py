@@ -317,6 +317,19 @@ class PoissonSolver:
         return self
 
     # -- right-hand sides -----------------------------------------------------------------
+    def _per_face_batch(self, values, rows: int, name: str) -> np.ndarray:
+        """Validated ``(n_batch, n_faces, rows, 3)`` view of one mesh's or a batch's values."""
+        A = np.asarray(values, dtype=float)
+        A4 = A[None] if A.ndim == 3 else A
+        if A4.ndim != 4 or A4.shape[1:] != (self.n_faces, rows, 3):
+            raise ValueError(
+                f"{name} must have shape ({self.n_faces}, {rows}, 3) or "
+                f"(n_batch, {self.n_faces}, {rows}, 3); got {A.shape}"
+            )
+        if not np.all(np.isfinite(A4)):
+            raise ValueError(f"{name} contain NaN or infinite values")
+        return A4
+
     def rhs(self, gradients: np.ndarray) -> np.ndarray:
         """Right-hand sides ``G^T A J`` for target gradients.
 
@@ -329,16 +342,7 @@ class PoissonSolver:
         ndarray of shape (n_vertices, 3) or (n_vertices, 3 * n_batch)
             Column ``3 b + c`` is coordinate ``c`` of batch item ``b``.
         """
-        J = np.asarray(gradients, dtype=float)
-        single = J.ndim == 3
-        J4 = J[None] if single else J
-        if J4.ndim != 4 or J4.shape[1:] != (self.n_faces, 3, 3):
-            raise ValueError(
-                f"gradients must have shape ({self.n_faces}, 3, 3) or "
-                f"(n_batch, {self.n_faces}, 3, 3); got {J.shape}"
-            )
-        if not np.all(np.isfinite(J4)):
-            raise ValueError("gradients contain NaN or infinite values")
+        J4 = self._per_face_batch(gradients, 3, "gradients")
         # row 3 f + d, column 3 b + c  <-  J[b, f, c, d]
         T = J4.transpose(1, 3, 0, 2).reshape(3 * self.n_faces, 3 * len(J4))
         return self.divergence @ T
@@ -357,15 +361,7 @@ class PoissonSolver:
         -------
         ndarray of shape (n_vertices, 3) or (n_vertices, 3 * n_batch)
         """
-        E = np.asarray(edges, dtype=float)
-        E4 = E[None] if E.ndim == 3 else E
-        if E4.ndim != 4 or E4.shape[1:] != (self.n_faces, 2, 3):
-            raise ValueError(
-                f"edges must have shape ({self.n_faces}, 2, 3) or "
-                f"(n_batch, {self.n_faces}, 2, 3); got {E.shape}"
-            )
-        if not np.all(np.isfinite(E4)):
-            raise ValueError("edges contain NaN or infinite values")
+        E4 = self._per_face_batch(edges, 2, "edges")
         # row 2 f + e, column 3 b + c  <-  E[b, f, e, c]
         T = E4.transpose(1, 2, 0, 3).reshape(2 * self.n_faces, 3 * len(E4))
         return self.edge_divergence @ T
