@@ -22,8 +22,7 @@ import time
 import numpy as np
 
 from sklmotion.datasets import make_transfer_dataset
-from sklmotion.metrics import vertex_rmse
-from sklmotion.procrustes import apply_rigid, rigid_align
+from sklmotion.metrics import shape_rmse
 from sklmotion.transfer import MotionTransfer
 
 OPTIONS = {
@@ -31,11 +30,6 @@ OPTIONS = {
     "placement block": {"child_placement": True},
     "body frame": {"part_alignment": "none"},
 }
-
-
-def shape_rmse(pred, truth):
-    R, t = rigid_align(pred, truth)
-    return vertex_rmse(truth, apply_rigid(pred, R, t))
 
 
 def main(random_state: int = 0) -> dict:
@@ -54,7 +48,7 @@ def main(random_state: int = 0) -> dict:
             truth = pair.target.vertices[pair.correspondence]
             raw = model.transfer(pair.source, raw=True).vertices
             full = model.transfer(pair.source).vertices
-            rows[pair.kind] = (shape_rmse(raw, truth), shape_rmse(full, truth))
+            rows[pair.kind] = (shape_rmse(truth, raw), shape_rmse(truth, full))
         results[label] = rows
         print(f"{label}: fitted in {fit_time:.1f} s", flush=True)
     kinds = [p.kind for p in data.test]

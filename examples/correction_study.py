@@ -46,6 +46,7 @@ import copy
 import numpy as np
 
 from sklmotion.datasets import make_transfer_dataset
+from sklmotion.metrics import shape_rmse
 from sklmotion.procrustes import apply_rigid, rigid_align
 from sklmotion.reconstruct.correction import PartCorrector
 from sklmotion.reconstruct.reconstructor import MeshReconstructor, _band_vertices
@@ -60,11 +61,6 @@ class _CorrectThenAlign(MeshReconstructor):
     def _reconstruct_chunk(self, parts):
         parts = {n: self.correctors_[n].correct(p) for n, p in parts.items()}
         return self.stitcher_.stitch(parts)
-
-
-def shape_rmse(pred, truth):
-    return float(np.sqrt(np.mean(np.sum((apply_rigid(pred, *rigid_align(pred, truth))
-                                         - truth) ** 2, axis=-1))))
 
 
 def edge_distortion(pred, truth, edges):
@@ -85,7 +81,7 @@ def end_to_end(model, data, frames, variants):
         for pair in data.test:
             truth = pair.target.vertices[pair.correspondence]
             out = m.transfer(pair.source, raw=label == "raw").vertices
-            cells.append((shape_rmse(out, truth), edge_distortion(out, truth, edges)))
+            cells.append((shape_rmse(truth, out), edge_distortion(out, truth, edges)))
         rows[label] = cells
         print(f"{label:<40}" + "".join(f"{r:.4f}/{d:.4f} " for r, d in cells)
               + f"| mean {np.mean([c[0] for c in cells]):.4f}/"
@@ -113,7 +109,7 @@ def part_table(model, data):
             oracle = np.stack([PartCorrector(n_neighbors=1).fit(T[i:i + 1], faces)
                                .correct(P[i:i + 1])[0] for i in range(0, len(P), 4)])
             cells = [(P, T), (c.correct(P), T), (nn1, T), (oracle, T[::4]), (P[::4], T[::4])]
-            txt = "  ".join(f"{lab} {shape_rmse(a, b):.4f}/{edge_distortion(a, b, e):.4f}"
+            txt = "  ".join(f"{lab} {shape_rmse(b, a):.4f}/{edge_distortion(a, b, e):.4f}"
                             for lab, (a, b) in zip(("pred", "corr", "nn1", "oracle",
                                                     "pred@oracle"), cells, strict=True))
             print(f"{pair.kind:<12}{name:<10} {txt}", flush=True)

@@ -10,7 +10,7 @@ mapping), :mod:`~sklmotion.reconstruct` (correction, stitching, placement);
 from sklmotion.densify import DTWDensifier, association_cost, constrained_dtw
 from sklmotion.io import SequenceFormatError, load_sequence, save_sequence
 from sklmotion.kernels import ArcSine
-from sklmotion.metrics import vertex_rmse, vertex_rmse_scorer
+from sklmotion.metrics import shape_rmse, vertex_rmse, vertex_rmse_scorer
 from sklmotion.parts import BodyPartPCA
 from sklmotion.reconstruct import MeshReconstructor
 from sklmotion.regression import (
@@ -32,7 +32,7 @@ __all__ = [
     "RigidDisplacementEncoder", "BodyPartPCA",
     "DTWDensifier", "association_cost", "constrained_dtw",
     "ArcSine", "MotionTransferRegressor", "AffineMappingRegressor", "conjugate_gradient",
-    "vertex_rmse", "vertex_rmse_scorer",
+    "vertex_rmse", "shape_rmse", "vertex_rmse_scorer",
     "MeshReconstructor", "MotionTransfer",
     "__version__",
 ]

@@ -169,17 +169,9 @@ def _step_fit(ctx: DemoContext) -> None:
             f"({', '.join(ctx.model.regressor_.block_names_)})")
 
 
-def _shape_rmse(pred, truth) -> float:
-    from sklmotion.metrics import vertex_rmse
-    from sklmotion.procrustes import apply_rigid, rigid_align
-
-    R, t = rigid_align(pred, truth)
-    return vertex_rmse(truth, apply_rigid(pred, R, t))
-
-
 def _step_transfer(ctx: DemoContext) -> None:
     from sklmotion.io import save_sequence
-    from sklmotion.metrics import vertex_rmse
+    from sklmotion.metrics import shape_rmse, vertex_rmse
 
     folder = ctx.out / "transfer"
     folder.mkdir(exist_ok=True)
@@ -192,8 +184,8 @@ def _step_transfer(ctx: DemoContext) -> None:
         raw = ctx.model.transfer(pair.source, raw=True)
         truth = pair.target.vertices[pair.correspondence]
         ctx.transferred[pair.kind] = out
-        ctx.log(f"  {pair.kind:<13} {_shape_rmse(raw.vertices, truth):.4f} -> "
-                f"{_shape_rmse(out.vertices, truth):.4f}            "
+        ctx.log(f"  {pair.kind:<13} {shape_rmse(truth, raw.vertices):.4f} -> "
+                f"{shape_rmse(truth, out.vertices):.4f}            "
                 f"{vertex_rmse(truth, out.vertices):.3f}             "
                 f"{out.metadata['posterior_std'].mean():.3f}   ({rate:.0f} frames/s)")
         out.metadata.clear()

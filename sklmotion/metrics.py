@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["vertex_rmse", "vertex_errors", "vertex_rmse_scorer"]
+__all__ = ["vertex_rmse", "vertex_errors", "shape_rmse", "vertex_rmse_scorer"]
 
 
 def _as_vertices(A, name: str) -> np.ndarray:
@@ -81,6 +81,35 @@ def vertex_rmse(y_true, y_pred) -> float:
     """
     errors = vertex_errors(y_true, y_pred)
     return float(np.sqrt(np.mean(errors**2)))
+
+
+def shape_rmse(y_true, y_pred) -> float:
+    """:func:`vertex_rmse` after rigidly aligning each predicted frame to its true frame.
+
+    Measures the shape (pose) error alone, leaving out where the body is placed in space:
+    each frame of ``y_pred`` is moved by the rotation and translation (Procrustes, no
+    scale) that best fit it onto the same frame of ``y_true``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from scipy.spatial.transform import Rotation
+    >>> true = np.random.default_rng(0).normal(size=(2, 10, 3))
+    >>> moved = true @ Rotation.from_rotvec([0.3, 0.0, 0.1]).as_matrix().T + 5.0
+    >>> vertex_rmse(true, moved) > 1, shape_rmse(true, moved) < 1e-12
+    (True, True)
+    """
+    from sklmotion.procrustes import apply_rigid, rigid_align
+
+    true = _as_vertices(y_true, "y_true")
+    pred = _as_vertices(y_pred, "y_pred")
+    if true.shape != pred.shape:
+        raise ValueError(
+            f"y_true and y_pred have different shapes (frames, vertices, 3): "
+            f"{true.shape} vs {pred.shape}"
+        )
+    R, t = rigid_align(pred, true)
+    return vertex_rmse(true, apply_rigid(pred, R, t))
 
 
 def vertex_rmse_scorer(estimator, X, y) -> float:

@@ -45,3 +45,26 @@ def test_scorer_in_model_selection():
     assert search.best_params_ == {"alpha": 0.01}
     model = MotionTransferRegressor().fit(X, Y)
     assert vertex_rmse_scorer(model, X, Y) == pytest.approx(-vertex_rmse(Y, model.predict(X)))
+
+
+def test_shape_rmse_ignores_per_frame_placement_only():
+    from scipy.spatial.transform import Rotation
+
+    from sklmotion.metrics import shape_rmse
+
+    rng = np.random.default_rng(5)
+    true = rng.normal(size=(3, 20, 3))
+    pred = true + rng.normal(scale=0.05, size=true.shape)  # a real shape error
+    rots = Rotation.random(3, random_state=6).as_matrix()
+    placed = np.einsum("fab,fvb->fva", rots, pred) + rng.normal(size=(3, 1, 3))
+    # per frame, computed another way: scipy's optimal rotation on centred sets
+    expected = []
+    for f in range(3):
+        c_t, c_p = true[f].mean(0), placed[f].mean(0)
+        R, _ = Rotation.align_vectors(true[f] - c_t, placed[f] - c_p)
+        expected.append(np.sum((R.apply(placed[f] - c_p) - (true[f] - c_t)) ** 2, axis=1))
+    assert shape_rmse(true, placed) == pytest.approx(np.sqrt(np.mean(expected)), rel=1e-9)
+    assert shape_rmse(true, placed) == pytest.approx(shape_rmse(true, pred), rel=1e-9)
+    assert shape_rmse(true, placed) < vertex_rmse(true, placed)
+    with pytest.raises(ValueError, match="different shapes"):
+        shape_rmse(true, placed[:, :10])

@@ -8,8 +8,7 @@ import pytest
 
 from sklmotion.datasets.body import make_subject
 from sklmotion.datasets.transfer import make_transfer_dataset
-from sklmotion.metrics import vertex_rmse
-from sklmotion.procrustes import apply_rigid, rigid_align
+from sklmotion.metrics import shape_rmse
 from sklmotion.sequence import MeshSequence
 from sklmotion.transfer import MotionTransfer
 
@@ -37,11 +36,6 @@ def model(data):
     return _fit(data)
 
 
-def _aligned_rmse(pred, truth):
-    R, t = rigid_align(pred, truth)
-    return vertex_rmse(truth, apply_rigid(pred, R, t))
-
-
 def test_transfer_gives_target_mesh_at_source_rate(data, model):
     pair = data.test[0]
     out = model.transfer(pair.source)
@@ -64,8 +58,8 @@ def test_transferred_shapes_beat_the_mean_pose(data, model):
     truth = pair.target.vertices[pair.correspondence]
     mean_pose = model.target_parts_.inverse_transform(
         model.dense_.Y.mean(axis=0, keepdims=True))[:, 6:].reshape(1, -1, 3)
-    err = _aligned_rmse(out, truth)
-    baseline = _aligned_rmse(np.repeat(mean_pose, len(truth), axis=0), truth)
+    err = shape_rmse(truth, out)
+    baseline = shape_rmse(truth, np.repeat(mean_pose, len(truth), axis=0))
     assert err < 0.5 * baseline, (err, baseline)
     assert err < 0.05  # metres, on 1.85 m tall subject
 
