@@ -86,7 +86,7 @@ def random_path(rng, max_run, n_steps):
 @pytest.fixture(params=["values", "flags"])
 def dp_storage(request, monkeypatch):
     """Run a test with both DP storage modes (state values for small bands, flags beyond)."""
-    import sklmotion.densify as densify
+    import sklmotion._dtw as densify  # the DP engine behind sklmotion.densify
 
     monkeypatch.setattr(densify, "_VALUES_MAX_CELLS", 10**12 if request.param == "values" else 0)
     monkeypatch.setattr(densify, "_WIDTH_QUANTUM", 2)  # exercise the trimmed row windows
@@ -135,7 +135,7 @@ def test_exhaustive_on_full_7x7_with_anchor_and_run_limit(dp_storage):
 
 @pytest.mark.parametrize("quantum", [1, 3, 64])
 def test_value_and_flag_storage_agree_on_larger_problems(quantum, monkeypatch):
-    import sklmotion.densify as densify
+    import sklmotion._dtw as densify  # the DP engine behind sklmotion.densify
 
     rng = np.random.default_rng(quantum)
     for _ in range(12):
@@ -201,7 +201,7 @@ def test_plain_dtw_breaks_ties_like_a_per_cell_dp():
 
 
 def test_unique_rows_matches_numpy_unique():
-    from sklmotion.densify import _unique_rows
+    from sklmotion._dtw import _unique_rows
 
     rng = np.random.default_rng(3)
     for _ in range(200):
@@ -284,7 +284,7 @@ def feasible_problems(draw):
 @settings(max_examples=60, deadline=None)
 @given(feasible_problems())
 def test_returned_path_satisfies_the_constraints(problem):
-    import sklmotion.densify as densify
+    import sklmotion._dtw as densify  # the DP engine behind sklmotion.densify
 
     cost, anchors, max_run = problem
     path, total = constrained_dtw(cost, anchors=anchors, max_run=max_run)
