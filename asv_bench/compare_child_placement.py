@@ -1,4 +1,4 @@
-"""Quick comparison of the ways to place the child parts (METHOD.md step 2).
+"""Quick comparison of the ways to place the child parts (body parts and PCA stage).
 
 Run: ``python asv_bench/compare_child_placement.py`` (about a minute on one core).
 
@@ -18,7 +18,7 @@ per-vertex RMSE is measured. To mimic a regressor's errors, the same is repeated
 Gaussian noise added to every non-rigid output column, of ``noise`` times either that
 column's standard deviation over the training frames ("column" model) or its block's
 common scale, the root of the block's mean variance ("block" model, like a GP fitted per
-block on one common scale, METHOD.md step 4).
+block on one common scale, as the regressor does).
 """
 
 from __future__ import annotations

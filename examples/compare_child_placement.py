@@ -1,6 +1,6 @@
 """Compare three ways of placing the limbs relative to the torso, end to end.
 
-METHOD.md step 2: the paper aligns every body part independently and re-attaches each limb
+The paper aligns every body part independently and re-attaches each limb
 to the torso on its overlap band at stitching time; a small error in the predicted band
 then tilts the whole limb. Two alternatives are offered by ``BodyPartPCA`` /
 ``MotionTransfer``:

@@ -1,4 +1,4 @@
-"""Dense temporal correspondence between paired motions (METHOD.md step 3, paper sec. 5.1).
+"""Dense temporal correspondence between paired motions (paper sec. 5.1).
 
 For one training pair (a source and a target motion with a few user keyposes) the
 densification has two stages:
@@ -183,9 +183,9 @@ class DTWDensifier(BaseEstimator):
         are then produced only for the source frames in that span).
     representative : {"middle", "least_cost", "first"}, default="middle"
         Which target frame of a horizontal run a source frame maps to (keyposes always map
-        to their own target frame); see :func:`path_to_mapping`. On the synthetic
-        benchmark (25 vs 50 fps) ``"middle"`` was slightly closer to the ground truth than
-        ``"least_cost"`` (mean error 1.5 vs 1.7 target frames).
+        to their own target frame); see :func:`path_to_mapping`. ``"middle"`` is the
+        default because it came closest to the ground truth in our measurements
+        (``asv_bench/RESULTS.md``).
     store_costs : bool, default=True
         Keep each pair's cost matrix in ``cost_matrices_`` (for plotting).
 

@@ -1,4 +1,4 @@
-"""The paper's evaluation protocol (sec. 7; METHOD.md step 6) on annotated motion pairs.
+"""The paper's evaluation protocol (sec. 7) on annotated motion pairs.
 
 The paper evaluates the pose mapping on *fully annotated* frame correspondences: every
 frame of every training pair is paired with its true counterpart, the frame pairs are

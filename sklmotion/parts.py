@@ -1,4 +1,4 @@
-"""Per-body-part PCA of aligned meshes (METHOD.md step 2).
+"""Per-body-part PCA of aligned meshes (paper sec. 4).
 
 :class:`BodyPartPCA` cuts every (already globally aligned) frame into the parts of a
 :class:`~sklmotion.segmentation.Segmentation`, overlap bands included, optionally aligns
@@ -60,7 +60,7 @@ class BodyPartPCA(TransformerMixin, BaseEstimator):
         change when the whole input moves rigidly). :meth:`inverse_transform_parts` then
         puts each child back relative to the root instead of leaving it in its reference
         placement. This is the alternative to recovering the placement from the overlap
-        bands at stitching time (METHOD.md step 2).
+        bands at stitching time (the paper's choice).
     rigid_columns : int, default=6
         Number of leading columns of ``X`` passed through unchanged as the ``"rigid"``
         block: 6 for the output of ``RigidDisplacementEncoder``, 0 when ``X`` holds only

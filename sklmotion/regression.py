@@ -1,4 +1,4 @@
-"""Pose mapping: one Gaussian process per feature block (METHOD.md step 4).
+"""Pose mapping: one Gaussian process per feature block (paper sec. 5.2).
 
 :class:`MotionTransferRegressor` maps source pose features (the encoders' named column
 blocks: ``"rigid"`` then one block of PCA coefficients per body part) to target pose
@@ -551,7 +551,7 @@ class _BlockwiseRegressor(RegressorMixin, BaseEstimator):
 class MotionTransferRegressor(_BlockwiseRegressor):
     """One Gaussian process per feature block, source block k -> target block k.
 
-    The pose mapping of the paper (sec. 5.2; METHOD.md step 4). Source and target
+    The pose mapping of the paper (sec. 5.2). Source and target
     columns are split into named blocks (``"rigid"`` = the 6 displacement numbers, then
     one block of PCA coefficients per body part), matched by name. Each block is an
     independent zero-mean GP regression whose target columns share one kernel and one
@@ -591,11 +591,9 @@ class MotionTransferRegressor(_BlockwiseRegressor):
         :meth:`decode_vertices`).
     optimizer : {"fmin_l_bfgs_b", "cg"}, callable or None, default="fmin_l_bfgs_b"
         Maximiser of the log marginal likelihood. ``"cg"`` is
-        :func:`conjugate_gradient`, the paper's choice. L-BFGS-B is the default: on the
-        benchmark features of ``asv_bench/compare_gpy.py`` (6 blocks, 350 and 1000
-        pairs) both reach the same log marginal likelihood (within 0.01) but CG needs
-        about 4x more likelihood evaluations (329 vs 76 at 350 pairs, 295 vs 76 at
-        1000), so it is 4x slower. None keeps the kernel's hyperparameters.
+        :func:`conjugate_gradient`, the paper's choice. L-BFGS-B is the default: both
+        reach the same log marginal likelihood, L-BFGS-B with fewer likelihood
+        evaluations (``asv_bench/RESULTS.md``). None keeps the kernel's hyperparameters.
     n_restarts_optimizer : int, default=0
         Extra optimiser runs per block from log-uniform random starts in the bounds.
     n_jobs : int or None, default=None

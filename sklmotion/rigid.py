@@ -1,6 +1,6 @@
 """The rigid part of a pose: frame-to-frame rigid displacements and aligned shapes.
 
-METHOD.md step 1 (paper sec. 4). Every frame ``x_i`` (``n_vertices x 3``) of a subject is
+Paper sec. 4. Every frame ``x_i`` (``n_vertices x 3``) of a subject is
 aligned by Procrustes (rotation + translation, no scale) to the subject's reference shape
 ``ref``, giving its *placement* ``(R_i, T_i)`` with ``x_i ~= ref @ R_i.T + T_i`` and its
 *aligned shape* ``(x_i - T_i) @ R_i`` (that is, ``R_i^T (x_i - T_i)`` per vertex). The
@@ -195,7 +195,7 @@ class RigidDisplacementEncoder(TransformerMixin, BaseEstimator):
     first frame of each sequence), then the frame's vertices aligned to the reference
     (``x0, y0, z0, ...``), see :meth:`get_feature_names_out`.
 
-    Read more in ``docs/architecture.md`` and ``METHOD.md`` step 1.
+    Read more in the user guide (data and features) and ``docs/architecture.md``.
 
     Parameters
     ----------

@@ -1,6 +1,6 @@
 """The façade: train a source -> target motion transfer and apply it to new motions.
 
-:class:`MotionTransfer` chains the stages of the method (METHOD.md steps 1-5) for users
+:class:`MotionTransfer` chains the stages of the method (paper secs. 4-6) for users
 who have mesh sequences rather than feature arrays:
 
 1. per subject, :class:`~sklmotion.rigid.RigidDisplacementEncoder` then
@@ -83,7 +83,7 @@ class MotionTransfer(BaseEstimator):
     part_alignment : {"rigid", "none"}, default="rigid"
         ``"rigid"``: each part aligned to its reference before PCA and re-attached to the
         torso on its overlap band at stitching time (the paper); ``"none"``: parts kept
-        in the body frame (METHOD.md step 2's alternative, more robust on motions unlike
+        in the body frame (an alternative to the paper, more robust on motions unlike
         the training ones).
     child_placement : bool, default=False
         With ``part_alignment="rigid"``: regress each limb's placement relative to the

@@ -50,7 +50,7 @@ def placements(n, rng):
 
 
 def displacements(R, T):
-    """Rigid displacements computed directly from METHOD.md step 1 (first frame zero)."""
+    """Rigid displacements computed directly from their definition (first frame zero)."""
     D = np.zeros((len(R), 6))
     dR = np.einsum("fba,fbc->fac", R[:-1], R[1:])
     D[1:, 3:] = Rotation.from_matrix(dR).as_rotvec()

@@ -1,4 +1,4 @@
-"""Shape reconstruction: part correction, stitching and rigid placement (METHOD.md step 5).
+"""Shape reconstruction: part correction, stitching and rigid placement (paper sec. 6).
 
 - :mod:`~sklmotion.reconstruct.poisson`: deformation gradients and a factorise-once
   Poisson solver; :mod:`~sklmotion.reconstruct.polar`: batched polar decomposition.

@@ -1,4 +1,4 @@
-"""Example-based part correction (paper sec. 6.1; METHOD.md step 5.2).
+"""Example-based part correction (paper sec. 6.1).
 
 A part mesh decoded from a regressed PCA code is usually a little shrunk and locally
 magnified: PCA and regression average shapes. The correction replaces the prediction's

@@ -1,6 +1,6 @@
 """Per-triangle deformation gradients and a factorise-once Poisson solver.
 
-Two pieces of the shape reconstruction (METHOD.md step 5) rebuild vertex positions from
+Two pieces of the shape reconstruction (paper sec. 6) rebuild vertex positions from
 per-triangle linear maps: the part correction (rotations applied to a neighbour's
 triangles) and the stitching merge (gradients from two parts, a Dirichlet curve between
 them). Both reduce to

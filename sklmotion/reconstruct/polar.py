@@ -3,8 +3,8 @@
 Rotation factors of tens of thousands of 3 x 3 matrices per frame (per-triangle
 deformation gradients; Kabsch cross-covariances of a prediction against every training
 mesh). ``np.linalg.svd`` on an ``(n, 3, 3)`` stack makes one LAPACK call per matrix and
-dominates such a frame (notes/performance.md), so the common case is done by Higham's
-scaled Newton iteration
+dominates such a frame when profiled, so the common case is done by Higham's scaled Newton
+iteration
 
 .. math::
 

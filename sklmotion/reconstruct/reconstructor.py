@@ -1,4 +1,4 @@
-"""MeshReconstructor: predicted part meshes -> one placed mesh per frame (METHOD.md step 5).
+"""MeshReconstructor: predicted part meshes -> one placed mesh per frame (paper sec. 6).
 
 Stages, each switchable so the paper's "raw output" and every improvement can be compared:
 
@@ -79,10 +79,8 @@ class MeshReconstructor(BaseEstimator):
         Training meshes blended by the part correction.
     keep_bands : bool, default=False
         Keep the overlap-band vertices of every part at their predicted positions in the
-        correction (only the rest of each part is rebuilt). Measured on the default
-        synthetic dataset's novel motions (``examples/correction_study.py``): lower
-        whole-body RMSE than correcting the bands, which takes the training neighbours'
-        band shapes.
+        correction (only the rest of each part is rebuilt) instead of taking the
+        training neighbours' band shapes; compared in ``examples/correction_study.py``.
     prediction_weight : float, default=0.0
         Share in [0, 1) of the prediction's own triangle edges in the correction's blend
         (:class:`~sklmotion.reconstruct.correction.PartCorrector`); 0 is the paper's

@@ -1,4 +1,4 @@
-"""Seamless stitching of predicted body parts into one mesh (METHOD.md step 5.3, paper 6.2).
+"""Seamless stitching of predicted body parts into one mesh (paper sec. 6.2).
 
 Every part is predicted on its own, so a child part and its parent disagree on the band
 they share. Stitching, per frame:
