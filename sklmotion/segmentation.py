@@ -315,6 +315,11 @@ def segment_from_labels(
         joins the band, so ``band_width=1`` adds one ring of triangles on each side.
         With ``vertices`` it is a distance in mesh units along edges (Dijkstra); the
         triangles touching the boundary always join, so each side has at least one ring.
+        Where the boundaries of two joints come closer than twice ``band_width`` (the
+        two hips at the crotch of a body whose thighs nearly touch) each band is
+        narrowed locally: a vertex joins only the band of the joint whose boundary is
+        strictly nearest, so the two bands stop short of each other there and keep
+        their full width elsewhere. Every band stays a cylinder between its two loops.
     vertices : array-like of shape (n_vertices, 3), optional
         Vertex positions; switches ``band_width`` to mesh units.
     labels_on : {"auto", "vertices", "faces"}, default="auto"
@@ -329,8 +334,9 @@ def segment_from_labels(
     ValueError
         Naming the part: a label region painted in several pieces, two touching
         regions that are not parent and child, a boundary with its parent that is
-        missing or not a single closed loop, a band that swallows a part or reaches
-        another part, or two bands that overlap.
+        missing or not a single closed loop, bands that swallow a part (every vertex of
+        the part is closer than ``band_width`` to one of its joints), or a band that
+        still reaches another part or overlaps another band.
 
     Examples
     --------
@@ -361,21 +367,41 @@ def segment_from_labels(
     vertex_faces = sp.csr_matrix(
         (np.ones(faces.size), (faces.ravel(), np.repeat(np.arange(len(faces)), 3))),
         shape=(n_vertices, len(faces)))
+    # Every joint's label boundary first: each band stops where another joint's boundary
+    # is nearer, so the bands of two joints that come close (the two hips at the crotch)
+    # are narrowed there instead of overlapping.
+    fl = face_label[edge_faces]
+    boundaries, dist = {}, {}
+    for c in children:
+        p = parents[c]
+        ci, pi = names.index(c), names.index(p)
+        on_boundary = ((fl[:, 0] == ci) & (fl[:, 1] == pi)) | (
+            (fl[:, 0] == pi) & (fl[:, 1] == ci))
+        if not on_boundary.any():
+            raise ValueError(f"part {c!r} does not touch its parent {p!r} in the labels")
+        for o, seen in boundaries.items():
+            shared = np.intersect1d(edges[seen], edges[on_boundary])
+            if len(shared):
+                raise ValueError(
+                    f"the label boundaries of parts {o!r} and {c!r} meet at vertex "
+                    f"{int(shared[0])}: paint at least one ring of faces between them"
+                )
+        boundaries[c] = on_boundary
+        dist[c] = dijkstra(graph, directed=False, min_only=True, indices=_order_cycle(
+            edges[on_boundary], f"the label boundary between {p!r} and {c!r}"))
+    _check_room(face_label, faces, names, parents, dist, band_width)
     curves = {}
     band_owner = np.full(n_vertices, -1)
     for c in children:
         p = parents[c]
         ci, pi = names.index(c), names.index(p)
-        fl = face_label[edge_faces]
-        on_boundary = ((fl[:, 0] == ci) & (fl[:, 1] == pi)) | (
-            (fl[:, 0] == pi) & (fl[:, 1] == ci))
-        if not on_boundary.any():
-            raise ValueError(f"part {c!r} does not touch its parent {p!r} in the labels")
-        boundary = _order_cycle(edges[on_boundary],
-                                f"the label boundary between {p!r} and {c!r}")
-        dist = dijkstra(graph, directed=False, indices=boundary, min_only=True)
-        near = dist[faces].min(axis=1) < band_width  # boundary corners are at 0
-        side = _sides_of_cut(on_boundary, face_edge, len(edges), len(faces))
+        others = [dist[o] for o in children if o != c]
+        nearest_other = np.min(others, axis=0) if others else np.full(n_vertices, np.inf)
+        # A vertex may join the band only if this joint's boundary is strictly the
+        # nearest; vertices as near to two boundaries stay in neither band.
+        own = dist[c] < nearest_other
+        near = (dist[c][faces].min(axis=1) < band_width) & own[faces].all(axis=1)
+        side = _sides_of_cut(boundaries[c], face_edge, len(edges), len(faces))
         child_side = side == side[np.flatnonzero(face_label == ci)[0]]
         loops = []
         for label_idx, side_faces, who in ((pi, ~child_side, p), (ci, child_side, c)):
@@ -391,14 +417,32 @@ def segment_from_labels(
             loops.append(loop)
             band_vertices = np.unique(faces[band])
             other = band_owner[band_vertices]
-            if np.any((other >= 0) & (other != ci)):
+            other = other[(other >= 0) & (other != ci)]
+            if len(other):
                 raise ValueError(
-                    f"the bands of parts {names[int(other[other >= 0][0])]!r} and {c!r} "
+                    f"the bands of parts {names[int(other[0])]!r} and {c!r} "
                     f"overlap or touch: lower band_width ({band_width})"
                 )
             band_owner[band_vertices] = ci
         curves[c] = tuple(loops)
     return segment_from_curves(n_vertices, faces, parents, curves)
+
+
+def _check_room(face_label, faces, names, parents, dist, band_width) -> None:
+    """Raise if the bands would swallow a part: all its vertices near one of its joints."""
+    for k, name in enumerate(names):
+        joints = [c for c in dist if c == name or parents[c] == name]
+        if not joints:
+            continue
+        verts = np.unique(faces[face_label == k])
+        reach = np.min([dist[j][verts] for j in joints], axis=0)
+        if reach.max() < band_width:
+            across = [parents[j] if j == name else j for j in joints]
+            raise ValueError(
+                f"bands of width {band_width} swallow part {name!r}: every vertex of it "
+                f"is closer than that to its joint(s) with {', '.join(map(repr, across))}; "
+                "lower band_width"
+            )
 
 
 def _face_labels(labels, names, faces, n_vertices, labels_on) -> np.ndarray:

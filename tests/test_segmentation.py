@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 from _tube import THREE_PARTS, ring, three_part_curves, three_part_tube, tube_mesh
+from scipy.spatial.transform import Rotation
 
 from sklmotion.segmentation import (
     Segmentation,
@@ -201,6 +202,53 @@ def test_labels_band_grows_rings_on_both_sides(long_tube, band_width):
                                   rings(*range(10 - band_width, 10 + band_width + 1)))
 
 
+def test_labels_bands_that_would_meet_are_narrowed_all_around(long_tube):
+    vertices, faces = long_tube
+    lab = tube_labels(faces, len(vertices))
+    # 3 rings from each boundary meet at ring 7: each band stops one ring short of it
+    seg = segment_from_labels(len(vertices), faces, lab, THREE_PARTS, band_width=3)
+    assert set(seg.loops["top"][0]) == set(ring(8))
+    assert set(seg.loops["top"][1]) == set(ring(13))
+    assert set(seg.loops["bottom"][0]) == set(ring(6))
+    assert set(seg.loops["bottom"][1]) == set(ring(1))
+    assert not np.intersect1d(seg.bands["top"], seg.bands["bottom"]).size
+
+
+def crotch_tube(n_around=16):
+    """A finer tube labelled like a crotch: "bottom" (below ring 4) sends a tongue up
+    three columns to ring 7, three rings below "top" (above ring 10)."""
+    vertices, faces = tube_mesh(L_RINGS, n_around, length=4.0)
+    low = (faces.min(axis=1) - 1) // n_around
+    high = np.where(faces.max(axis=1) == len(vertices) - 1, L_RINGS,
+                    (faces.max(axis=1) - 1) // n_around)
+    column = (faces.min(axis=1) - 1) % n_around
+    lab = np.zeros(len(faces), np.int64)
+    lab[low >= 10] = 1
+    lab[(high <= 4) | (faces.min(axis=1) == 0) | ((low < 7) & (column < 3))] = 2
+    return vertices, faces, lab
+
+
+def test_labels_bands_are_narrowed_only_where_joints_come_close():
+    n_around = 16
+    vertices, faces, lab = crotch_tube(n_around)
+    n = len(vertices)
+    seg = segment_from_labels(n, faces, lab, THREE_PARTS, band_width=2)
+    top, bottom = seg.bands["top"], seg.bands["bottom"]
+    assert not np.intersect1d(top, bottom).size
+    # on the far side of the tube the top band keeps its full two rings below ring 10 ...
+    far = np.arange(8, 13)
+    assert set(ring(8, n_around)[far]) <= set(seg.loops["top"][0])
+    # ... above the tongue it stops short: ring 8 is nearer to the tongue
+    assert not set(ring(8, n_around)[:3]) & set(top)
+    assert set(ring(8, n_around)[:3]) <= set(bottom)
+    assert set(ring(12, n_around)) == set(seg.loops["top"][1])  # child side untouched
+    for name in ("top", "bottom"):  # each band is still a cylinder between its loops
+        bf = faces[seg.band_faces[name]]
+        n_e = len(np.unique(np.sort(np.concatenate(
+            [bf[:, [0, 1]], bf[:, [1, 2]], bf[:, [2, 0]]]), axis=1), axis=0))
+        assert len(np.unique(bf)) - n_e + len(bf) == 0
+
+
 def test_labels_mesh_units_match_rings(long_tube):
     vertices, faces = long_tube
     lab = tube_labels(faces, len(vertices))
@@ -236,14 +284,17 @@ def test_labels_errors(long_tube):
     vertices, faces = long_tube
     n = len(vertices)
     lab = tube_labels(faces, n)
+    short_top = tube_labels(faces, n, 13, 4)  # "top" is rings 13-15 and the pole
     with pytest.raises(ValueError, match="covers the whole 'top' side"):
-        segment_from_labels(n, faces, tube_labels(faces, n, 13, 1), THREE_PARTS,
-                            band_width=4)
-    with pytest.raises(ValueError, match="band of part 'top' on the 'torso' side reaches "
-                                         "part 'bottom'"):
-        segment_from_labels(n, faces, lab, THREE_PARTS, band_width=7)
-    with pytest.raises(ValueError, match="bands of parts 'top' and 'bottom' overlap"):
-        segment_from_labels(n, faces, lab, THREE_PARTS, band_width=4)
+        segment_from_labels(n, faces, short_top, THREE_PARTS, band_width=3)
+    with pytest.raises(ValueError, match="width 4 swallow part 'top': .* joint.s. with "
+                                         "'torso'"):
+        segment_from_labels(n, faces, short_top, THREE_PARTS, band_width=4)
+    # the torso spans rings 4-10: no vertex is 4 rings from both of its joints
+    for width in (4, 7):
+        with pytest.raises(ValueError, match=f"width {width} swallow part 'torso': .* "
+                                             "with 'top', 'bottom'"):
+            segment_from_labels(n, faces, lab, THREE_PARTS, band_width=width)
     split = lab.copy()
     low = (faces.min(axis=1) - 1) // N_AROUND
     split[(lab == 0) & (low == 6) & ((faces.min(axis=1) - 1) % N_AROUND < 2)] = 1
@@ -326,3 +377,76 @@ def test_band_loop_pinch_is_absorbed_into_the_band(tube):
     around = np.flatnonzero((faces == pinch).any(axis=1) & side)
     assert grown[around].all() and pinch not in loop
     assert grown.sum() == band.sum() + 2  # the two far faces at the pinch joined
+
+
+@pytest.fixture(scope="module")
+def close_thighs():
+    """A synthetic body whose thighs nearly touch, painted like a user would: each leg
+    label reaches up to the crotch, one ring of torso faces between the two legs."""
+    from sklmotion.datasets.body import PART_PARENTS, make_subject
+
+    subject = make_subject(1200, {"hip_width": 0.165, "girth": 1.1}, random_state=0)
+    labels = np.zeros(subject.n_vertices, np.int64)
+    for k, name in enumerate(list(PART_PARENTS)[1:], 1):
+        labels[subject.segmentation.parts[name]] = k
+    return subject, labels
+
+
+def _edge_gap(faces, n_vertices, a, b):
+    """Fewest mesh edges between vertex sets a and b."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import dijkstra
+
+    e, _ = mesh_edges(faces)
+    graph = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n_vertices,) * 2)
+    return dijkstra(graph.tocsr(), directed=False, indices=a, min_only=True)[b].min()
+
+
+def test_labels_on_body_with_touching_thighs_give_wide_bands_that_stitch(close_thighs):
+    import trimesh
+
+    from sklmotion.reconstruct.stitching import PartStitcher
+
+    subject, labels = close_thighs
+    n, faces = subject.n_vertices, subject.faces
+    painted = [np.flatnonzero(labels == k) for k in (3, 4)]
+    # the two leg labels are a ring apart at the crotch: two-ring bands would overlap
+    assert _edge_gap(faces, n, painted[0], painted[1]) <= 2
+    one = segment_from_labels(n, faces, labels, subject.segmentation.parents, band_width=1)
+    seg = segment_from_labels(n, faces, labels, subject.segmentation.parents, band_width=2)
+    for name in seg.names[1:]:
+        assert len(seg.bands[name]) > 1.4 * len(one.bands[name])  # wider almost everywhere
+    assert not np.intersect1d(seg.bands["left_leg"], seg.bands["right_leg"]).size
+    # the hand-curve path accepts the two hip loops however close they come
+    assert _edge_gap(faces, n, seg.loops["left_leg"][0], seg.loops["right_leg"][0]) <= 2
+
+    V = subject.vertices
+    stitcher = PartStitcher().fit(V, seg)
+    rng = np.random.default_rng(0)
+    h = np.linalg.norm(V[faces[:, 0]] - V[faces[:, 1]], axis=1).mean()
+    R = Rotation.from_rotvec([0.2, -0.1, 0.3]).as_matrix()
+    noise = 0.02 * h
+    parts = {name: V[seg.parts[name]] + noise * rng.standard_normal((len(seg.parts[name]), 3))
+             for name in seg.names}
+    parts["left_leg"] = parts["left_leg"] @ R.T + 0.3  # misplaced: re-attached on its band
+    out = stitcher.stitch(parts)[0]
+    mesh = trimesh.Trimesh(out, faces, process=False)
+    assert mesh.is_watertight and mesh.body_count == 1
+    # back to the body within twice the noise (3 coordinates), the leg 0.3 off re-attached
+    assert np.sqrt(np.mean(np.sum((out - V) ** 2, axis=1))) < 2 * np.sqrt(3) * noise
+
+
+def test_labels_of_two_joints_meeting_at_a_vertex_are_refused():
+    n_around = 16
+    vertices, faces, lab = crotch_tube(n_around)
+    low = (faces.min(axis=1) - 1) // n_around
+    column = (faces.min(axis=1) - 1) % n_around
+    lab[(low < 9) & (column < 3) & (faces.min(axis=1) > 0)] = 2  # tongue up to ring 9
+    # one more triangle of the tongue reaches ring 10, the top label's boundary, at a vertex
+    tip = n_around + 2 * n_around * 9 + 1  # strip 9, first triangle kind, column 1
+    assert sorted(((faces[tip] - 1) // n_around).tolist()) == [9, 9, 10]
+    lab[tip] = 2
+    shared = int(faces[tip].max())
+    with pytest.raises(ValueError, match=f"label boundaries of parts 'top' and 'bottom' meet "
+                                         f"at vertex {shared}"):
+        segment_from_labels(len(vertices), faces, lab, THREE_PARTS, band_width=1)
