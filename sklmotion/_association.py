@@ -5,10 +5,10 @@ Private module; the public names are re-exported by :mod:`sklmotion.densify`.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-
 import numpy as np
 from scipy.linalg import cho_factor, cho_solve
+
+from sklmotion._blocks import parse_blocks
 
 __all__ = ["bayesian_linear_map", "predictive_distribution", "association_cost"]
 
@@ -125,23 +125,6 @@ def predictive_distribution(source_features, source_keys, target_keys,
     return mean, variance
 
 
-def _resolve_blocks(blocks, n_features: int, name: str) -> dict:
-    if blocks is None:
-        return {"body": np.arange(n_features)}
-    if not isinstance(blocks, Mapping) or not blocks:
-        raise ValueError(f"{name} must be a non-empty mapping of block name -> slice (or "
-                         f"column indices); got {blocks!r}")
-    out = {}
-    for part, cols in blocks.items():
-        idx = np.arange(n_features)[cols] if isinstance(cols, slice) else np.asarray(cols)
-        if idx.ndim != 1 or idx.size == 0 or not np.issubdtype(idx.dtype, np.integer) or \
-                idx.min() < -n_features or idx.max() >= n_features:
-            raise ValueError(f"{name}[{part!r}] = {cols!r} does not select columns of a "
-                             f"{n_features}-column feature array")
-        out[part] = idx
-    return out
-
-
 def _select_parts(src: dict, tgt: dict, parts) -> list:
     if parts is None:
         parts = [p for p in src if p != "rigid"]
@@ -206,8 +189,8 @@ def association_cost(source_features, target_features, keyposes, source_blocks=N
     K = _check_keyposes(keyposes, len(Xs), len(Xt))
     if (source_blocks is None) != (target_blocks is None):
         raise ValueError("pass both source_blocks and target_blocks, or neither")
-    src = _resolve_blocks(source_blocks, Xs.shape[1], "source_blocks")
-    tgt = _resolve_blocks(target_blocks, Xt.shape[1], "target_blocks")
+    src = parse_blocks(source_blocks, Xs.shape[1], "source_blocks")
+    tgt = parse_blocks(target_blocks, Xt.shape[1], "target_blocks")
     cost = np.zeros((len(Xs), len(Xt)))
     for part in _select_parts(src, tgt, parts):
         x, y = Xs[:, src[part]], Xt[:, tgt[part]]

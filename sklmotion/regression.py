@@ -26,6 +26,7 @@ from sklearn.gaussian_process.kernels import ConstantKernel, Kernel, Product
 from sklearn.utils import check_random_state
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from sklmotion._blocks import block_columns
 from sklmotion.kernels import ArcSine
 
 __all__ = [
@@ -346,32 +347,9 @@ def _blocks_from(spec, what: str) -> dict | None:
     if isinstance(spec, BaseEstimator):
         raise ValueError(f"{what} is an unfitted {type(spec).__name__}: {_CLONE_HINT}")
     raise TypeError(
-        f"{what} must be None, a dict name -> slice or (start, stop), or a fitted encoder "
+        f"{what} must be None, a dict name -> slice or column indices, or a fitted encoder "
         f"with a blocks_ attribute; got {type(spec).__name__}"
     )
-
-
-def _as_slice(name: str, block, n_columns: int, what: str) -> slice:
-    if isinstance(block, slice):
-        if block.step not in (None, 1):
-            raise ValueError(f"{what} block {name!r}: slices must have step 1")
-        start = 0 if block.start is None else int(block.start)
-        stop = n_columns if block.stop is None else int(block.stop)
-    else:
-        try:
-            start, stop = (int(v) for v in block)
-        except (TypeError, ValueError):
-            raise TypeError(
-                f"{what} block {name!r} must be a slice or a (start, stop) pair, got {block!r}"
-            ) from None
-    if not 0 <= start < stop:
-        raise ValueError(f"{what} block {name!r} is empty or negative: columns {start}:{stop}")
-    if stop > n_columns:
-        raise ValueError(
-            f"{what} block {name!r} spans columns {start}:{stop} but the data has only "
-            f"{n_columns} columns; do the features match the fitted encoder?"
-        )
-    return slice(start, stop)
 
 
 def _resolve_blocks(source_spec, target_spec, n_source: int, n_target: int):
@@ -402,8 +380,8 @@ def _resolve_blocks(source_spec, target_spec, n_source: int, n_target: int):
             f"only in source {missing_t}, only in target {missing_s}"
         )
     names = list(target)
-    src = [_as_slice(name, source[name], n_source, "source") for name in names]
-    tgt = [_as_slice(name, target[name], n_target, "target") for name in names]
+    src = [block_columns(name, source[name], n_source, "source_blocks") for name in names]
+    tgt = [block_columns(name, target[name], n_target, "target_blocks") for name in names]
     covered = np.zeros(n_target, dtype=int)
     for sl in tgt:
         covered[sl] += 1
@@ -576,7 +554,9 @@ class MotionTransferRegressor(_BlockwiseRegressor):
     alpha : float, default=0.1
         Noise variance added to the kernel diagonal, on normalised targets (above).
     source_blocks : dict, fitted encoder or None, default=None
-        Column blocks of X: a dict name -> ``slice`` or ``(start, stop)``, or a fitted
+        Column blocks of X: a dict name -> ``slice`` or column indices (read as
+        ``X[:, block]``: ``(0, 2)`` is columns 0 and 2, ``slice(0, 2)`` columns 0 and 1;
+        the same reading as every sklmotion estimator's ``*_blocks``), or a fitted
         encoder (or Pipeline) exposing ``blocks_`` (e.g. ``BodyPartPCA``). None with
         one target block (or none) is whole-body mode: all columns form one block.
         ``clone`` (hence ``cross_validate``, ``GridSearchCV``) replaces estimator
@@ -606,8 +586,8 @@ class MotionTransferRegressor(_BlockwiseRegressor):
     ----------
     block_names_ : list of str
         Block names, in target column order.
-    source_slices_, target_slices_ : list of slice
-        Columns of each block in X and in y.
+    source_slices_, target_slices_ : list of slice or ndarray
+        Columns of each block in X and in y (a slice when contiguous, else indices).
     kernels_ : list of Kernel
         Fitted kernel of each block.
     log_marginal_likelihood_ : ndarray of shape (n_blocks,)
@@ -624,7 +604,7 @@ class MotionTransferRegressor(_BlockwiseRegressor):
     >>> rng = np.random.RandomState(0)
     >>> X = rng.normal(size=(60, 4))
     >>> Y = np.column_stack([np.tanh(X[:, :2]), np.sin(X[:, 2:])])
-    >>> blocks = {"left": (0, 2), "right": (2, 4)}
+    >>> blocks = {"left": slice(0, 2), "right": slice(2, 4)}
     >>> model = MotionTransferRegressor(source_blocks=blocks, target_blocks=blocks)
     >>> mean, std = model.fit(X, Y).predict(X[:3], return_std=True)
     >>> mean.shape, std.shape, model.block_names_

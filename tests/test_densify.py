@@ -454,7 +454,7 @@ def test_association_cost_whole_body_block_and_errors():
         association_cost(Xs, np.empty((0, 3)), K)
     with pytest.raises(ValueError, match="source_features has NaN.*frame 2"):
         association_cost(np.where(np.arange(7)[:, None] == 2, np.nan, Xs), Xt, K)
-    with pytest.raises(ValueError, match="does not select columns"):
+    with pytest.raises(ValueError, match=r"source_blocks\[.body.\] spans columns 5:9"):
         association_cost(Xs, Xt, K, {"body": slice(5, 9)}, {"body": slice(0, 3)})
     with pytest.raises(ValueError, match="predictive variance of source frame 3"):
         Z = Xs.copy()

@@ -20,7 +20,7 @@ from sklmotion.regression import (
     conjugate_gradient,
 )
 
-SOURCE_BLOCKS = {"rigid": (0, 6), "torso": (6, 11), "left_arm": (11, 15)}
+SOURCE_BLOCKS = {"rigid": slice(0, 6), "torso": slice(6, 11), "left_arm": slice(11, 15)}
 TARGET_BLOCKS = {"rigid": slice(0, 6), "torso": slice(6, 10), "left_arm": slice(10, 13)}
 
 
@@ -35,9 +35,9 @@ def make_pairs(n=80, seed=0, noise=0.01):
     rng = np.random.RandomState(seed)
     X = rng.normal(size=(n, 15)) * (0.8 ** np.arange(15))
     parts = []
-    for name, (start, stop) in SOURCE_BLOCKS.items():
+    for name, columns in SOURCE_BLOCKS.items():
         t = TARGET_BLOCKS[name]
-        parts.append(smooth_map(rng, X[:, start:stop], t.stop - t.start))
+        parts.append(smooth_map(rng, X[:, columns], t.stop - t.start))
     Y = np.hstack(parts) + noise * rng.normal(size=(n, 13))
     return X, Y
 
@@ -200,8 +200,10 @@ def test_bad_inputs_raise_clear_errors():
     X, Y = make_pairs(40)
     with pytest.raises(ValueError, match="only in source \\['left_arm'\\]"):
         MotionTransferRegressor(source_blocks=SOURCE_BLOCKS,
-                                target_blocks={"rigid": (0, 6), "torso": (6, 13)}).fit(X, Y)
-    with pytest.raises(ValueError, match="'left_arm' spans columns 11:15 but the data has only 12"):
+                                target_blocks={"rigid": slice(0, 6), "torso": slice(6, 13)}
+                                ).fit(X, Y)
+    with pytest.raises(ValueError,
+                       match="\\['left_arm'\\] spans columns 11:15 but the data has only 12"):
         blocked().fit(X[:, :12], Y)
     with pytest.raises(ValueError, match="cover each of the 14 target columns"):
         blocked().fit(X, np.hstack([Y, Y[:, :1]]))
@@ -309,7 +311,7 @@ def test_fitted_encoders_survive_clone_only_when_frozen():
     source_encoder = FrozenEstimator(encoder)
     with pytest.raises(ValueError, match="only in source"):
         # the encoder's blocks describe 13 target columns, not the source layout
-        MotionTransferRegressor(source_blocks=source_encoder, target_blocks={"x": (0, 13)}
+        MotionTransferRegressor(source_blocks=source_encoder, target_blocks={"x": slice(0, 13)}
                                 ).fit(X, Y)
 
 
@@ -366,10 +368,10 @@ def test_ordering_on_synthetic_dataset(ground_truth_pairs):
     vertices = models["arcsine"].predict_vertices(X_cv[:2])
     assert vertices.shape == (2, 3 * target_pca.n_vertices_)
     # features that do not match the fitted encoders' blocks
-    with pytest.raises(ValueError, match="'right_leg' spans columns 86:106 but the data has "
-                                         "only 100 columns; do the features match"):
+    with pytest.raises(ValueError, match="source_blocks\\['right_leg'\\] spans columns 86:106 "
+                                         "but the data has only 100 columns; do the features"):
         clone(models["affine"]).fit(X_tr[:, :100], Y_tr)
-    with pytest.raises(ValueError, match="target block 'right_leg' spans columns 86:106"):
+    with pytest.raises(ValueError, match="target_blocks\\['right_leg'\\] spans columns 86:106"):
         clone(models["affine"]).fit(X_tr, Y_tr[:, :100])
 
 
@@ -380,7 +382,7 @@ def test_hyperparameter_at_bound_warns_with_block_name():
     X = rng.normal(size=(40, 3))
     Y = X @ rng.normal(size=(3, 2))  # linear: an RBF length scale runs to its upper bound
     kernel = ConstantKernel(1.0, (1e-3, 1e3)) * RBF(1.0, (1e-2, 1e1))
-    blocks = {"arm": (0, 3)}
+    blocks = {"arm": slice(0, 3)}
     with pytest.warns(ConvergenceWarning, match="block 'arm'.*length_scale.*upper bound"):
         MotionTransferRegressor(kernel, source_blocks=blocks,
-                                target_blocks={"arm": (0, 2)}).fit(X, Y)
+                                target_blocks={"arm": [0, 1]}).fit(X, Y)
