@@ -18,6 +18,7 @@ dense paired training set (one row per source frame) consumed by the regressors,
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -32,7 +33,8 @@ from sklmotion._association import (
     bayesian_linear_map,
     predictive_distribution,
 )
-from sklmotion._dtw import _check_max_run, constrained_dtw
+from sklmotion._dtw import constrained_dtw
+from sklmotion._validation import Bool, Interval, Options, check_params
 
 __all__ = [
     "constrained_dtw",
@@ -228,16 +230,17 @@ class DTWDensifier(BaseEstimator):
         self.representative = representative
         self.store_costs = store_costs
 
+    _param_rules = {
+        "max_run": [None, Interval(numbers.Integral, 1)],
+        "noise_variance": [Interval(numbers.Real, 0, None, closed="neither")],
+        "include_noise": [Bool()],
+        "span": [Options("full", "anchors")],
+        "representative": [Options(*_REPRESENTATIVES)],
+        "store_costs": [Bool()],
+    }
+
     def _check_params(self) -> None:
-        _check_max_run(self.max_run)
-        if not (isinstance(self.noise_variance, (int, float, np.floating))
-                and self.noise_variance > 0):
-            raise ValueError(f"noise_variance must be a float > 0; got {self.noise_variance!r}")
-        if self.span not in ("full", "anchors"):
-            raise ValueError(f"span must be 'full' or 'anchors'; got {self.span!r}")
-        if self.representative not in _REPRESENTATIVES:
-            raise ValueError(f"representative must be one of {_REPRESENTATIVES}; got "
-                             f"{self.representative!r}")
+        check_params(self)
 
     def fit(self, pairs: Sequence, y=None) -> DTWDensifier:
         """Densify every training pair.

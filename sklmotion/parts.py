@@ -27,6 +27,7 @@ from sklearn.utils.validation import (
     validate_data,
 )
 
+from sklmotion._validation import Bool, InstanceOf, Interval, Options, check_params
 from sklmotion.procrustes import apply_rigid, generalized_procrustes, rigid_align
 from sklmotion.segmentation import Segmentation
 
@@ -181,25 +182,19 @@ class BodyPartPCA(TransformerMixin, BaseEstimator):
         self._n_features_out = next(reversed(self.blocks_.values())).stop
         return self
 
+    _param_rules = {
+        "part_alignment": [Options("rigid", "none")],
+        "child_placement": [Bool()],
+        "rigid_columns": [Interval(numbers.Integral, 0)],
+        "segmentation": [None, InstanceOf(Segmentation, "a sklmotion Segmentation")],
+    }
+
     def _check_params(self) -> None:
-        if self.part_alignment not in ("rigid", "none"):
-            raise ValueError(
-                f"part_alignment must be 'rigid' or 'none'; got {self.part_alignment!r}"
-            )
-        if self.child_placement not in (True, False):
-            raise ValueError(f"child_placement must be a bool; got {self.child_placement!r}")
+        check_params(self)
         if self.child_placement and self.part_alignment != "rigid":
             raise ValueError(
                 "child_placement=True needs part_alignment='rigid' (with 'none' the parts "
                 "already keep their placement in the body frame)"
-            )
-        rc = self.rigid_columns
-        if not isinstance(rc, numbers.Integral) or isinstance(rc, bool) or rc < 0:
-            raise ValueError(f"rigid_columns must be a non-negative int; got {rc!r}")
-        if self.segmentation is not None and not isinstance(self.segmentation, Segmentation):
-            raise TypeError(
-                "segmentation must be a sklmotion.segmentation.Segmentation or None; got "
-                f"{type(self.segmentation).__name__}"
             )
 
     def _vertex_count(self, n_features: int) -> int:

@@ -27,6 +27,7 @@ from sklearn.utils import check_random_state
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from sklmotion._blocks import block_columns
+from sklmotion._validation import InstanceOf, Interval, Options, check_params
 from sklmotion.kernels import ArcSine
 
 __all__ = [
@@ -650,16 +651,16 @@ class MotionTransferRegressor(_BlockwiseRegressor):
             raise TypeError(f"kernel for block {name!r} must be a sklearn Kernel, got {kernel!r}")
         return clone(kernel)
 
+    _param_rules = {
+        "kernel": [None, InstanceOf((Kernel, Mapping), "a Kernel or a dict of Kernels")],
+        "alpha": [Interval(numbers.Real, 0, None, closed="neither")],
+        "optimizer": [Options(*_OPTIMIZERS), callable, None],
+        "n_restarts_optimizer": [Interval(numbers.Integral, 0)],
+        "n_jobs": [None, Interval(numbers.Integral)],
+    }
+
     def _check_params(self):
-        if not isinstance(self.alpha, numbers.Real) or not self.alpha > 0:
-            raise ValueError(f"alpha must be a positive float, got {self.alpha!r}")
-        if not isinstance(self.n_restarts_optimizer, numbers.Integral) or \
-                self.n_restarts_optimizer < 0:
-            raise ValueError(
-                f"n_restarts_optimizer must be an int >= 0, got {self.n_restarts_optimizer!r}"
-            )
-        if self.optimizer is not None:
-            _get_optimizer(self.optimizer)
+        check_params(self)
 
     def fit(self, X, y):
         """Fit one GP per block.
@@ -776,6 +777,8 @@ class AffineMappingRegressor(_BlockwiseRegressor):
     array([1., 1.])
     """
 
+    _param_rules = {"regularization": [Interval(numbers.Real, 0, None, closed="neither")]}
+
     def __init__(
         self,
         regularization: float = 1e-3,
@@ -801,10 +804,7 @@ class AffineMappingRegressor(_BlockwiseRegressor):
         -------
         self : AffineMappingRegressor
         """
-        if not isinstance(self.regularization, numbers.Real) or not self.regularization > 0:
-            raise ValueError(
-                f"regularization must be a positive float, got {self.regularization!r}"
-            )
+        check_params(self)
         X, Y = self._validate_fit(X, y)
         self.block_models_ = []
         for Xb, Yb in self._normalised_blocks(X, Y):

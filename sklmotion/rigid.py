@@ -21,6 +21,7 @@ from scipy.spatial.transform import Rotation
 from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from sklmotion._validation import Options, check_params
 from sklmotion.procrustes import generalized_procrustes, rigid_align
 
 __all__ = ["RigidDisplacementEncoder", "rigid_displacements", "integrate_displacements",
@@ -271,10 +272,10 @@ class RigidDisplacementEncoder(TransformerMixin, BaseEstimator):
         self.reference = reference
 
     # ------------------------------------------------------------------ validation
+    _param_rules = {"reference": [Options("first", "procrustes_mean")]}
+
     def _check_params(self) -> None:
-        if self.reference not in ("first", "procrustes_mean"):
-            raise ValueError(
-                f"reference must be 'first' or 'procrustes_mean'; got {self.reference!r}")
+        check_params(self)
 
     def _vertex_count(self, n_features: int) -> int:
         if n_features % 3 or n_features // 3 < MIN_VERTICES:

@@ -19,13 +19,15 @@ Every piece stays reachable as a fitted attribute, so the sklearn-level tools
 from __future__ import annotations
 
 import copy
-from collections.abc import Sequence
+import numbers
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 from sklearn.base import BaseEstimator
 from sklearn.frozen import FrozenEstimator
 from sklearn.utils.validation import check_is_fitted
 
+from sklmotion._validation import Bool, InstanceOf, Interval, Options, check_params
 from sklmotion.densify import DTWDensifier
 from sklmotion.parts import BodyPartPCA
 from sklmotion.reconstruct.reconstructor import MeshReconstructor
@@ -152,6 +154,18 @@ class MotionTransfer(BaseEstimator):
     MeshSequence(name='duck -> target', n_frames=77, n_vertices=5000, ...)
     """
 
+    _param_rules = {
+        "n_components": [Interval(numbers.Integral, 1), InstanceOf(Mapping, "a dict")],
+        "part_alignment": [Options("rigid", "none")],
+        "child_placement": [Bool()],
+        "alpha": [Interval(numbers.Real, 0, None, closed="neither")],
+        "max_run": [None, Interval(numbers.Integral, 1)],
+        **{p: [Bool()] for p in ("correction", "stitching", "keep_bands")},
+        "n_neighbors": [Interval(numbers.Integral, 1)],
+        "prediction_weight": [Interval(numbers.Real, 0, 1, closed="left")],
+        "n_jobs": [None, Interval(numbers.Integral)],
+    }
+
     def __init__(
         self,
         n_components=20,
@@ -220,6 +234,7 @@ class MotionTransfer(BaseEstimator):
         -------
         self
         """
+        check_params(self)
         src = _check_subject_sequences(source_sequences, "source")
         tgt = _check_subject_sequences(target_sequences, "target")
         if len(src) != len(tgt):

@@ -264,7 +264,7 @@ def test_bad_input_errors(tube):
         BodyPartPCA(seg, n_components={"torso": 2, "top": 2}).fit(X)
     with pytest.raises(ValueError, match="n_components for part 'torso' must be a positive"):
         BodyPartPCA(seg, n_components=0).fit(X)
-    with pytest.raises(ValueError, match="rigid_columns must be a non-negative int"):
+    with pytest.raises(ValueError, match="rigid_columns must be an int >= 0"):
         BodyPartPCA(seg, rigid_columns=-1).fit(X)
     with pytest.raises(TypeError, match="segmentation must be"):
         BodyPartPCA(segmentation={"torso": [0, 1]}).fit(X)

@@ -215,7 +215,7 @@ def test_bad_inputs_raise_clear_errors():
         blocked().fit(X_nan, Y)
     with pytest.raises(ValueError, match="1 sample"):
         blocked().fit(X[:1], Y[:1])
-    with pytest.raises(ValueError, match="alpha must be a positive float"):
+    with pytest.raises(ValueError, match="alpha must be a float > 0"):
         blocked(alpha=0.0).fit(X, Y)
     with pytest.raises(ValueError, match="optimizer must be one of"):
         blocked(optimizer="newton").fit(X, Y)
@@ -250,7 +250,7 @@ def test_affine_mapping_blocks_and_errors():
     model = AffineMappingRegressor(source_blocks=SOURCE_BLOCKS,
                                    target_blocks=TARGET_BLOCKS).fit(X, Y)
     assert model.predict(X).shape == Y.shape
-    with pytest.raises(ValueError, match="regularization must be a positive float"):
+    with pytest.raises(ValueError, match="regularization must be a float > 0"):
         AffineMappingRegressor(regularization=-1).fit(X, Y)
 
 

@@ -59,6 +59,7 @@ prediction can never make the solve singular; the output is always finite.
 
 from __future__ import annotations
 
+import numbers
 import warnings
 
 import numpy as np
@@ -66,6 +67,7 @@ import scipy.sparse as sp
 from sklearn.base import BaseEstimator
 from sklearn.utils.validation import check_is_fitted
 
+from sklmotion._validation import Bool, Interval, Options, check_params
 from sklmotion.procrustes import apply_rigid, rigid_align
 from sklmotion.reconstruct.poisson import PoissonSolver, triangle_frames
 from sklmotion.reconstruct.polar import polar_rotation
@@ -226,26 +228,24 @@ class PartCorrector(BaseEstimator):
     def _label(self) -> str:
         return f"part {self.name!r}" if self.name else "part"
 
+    _param_rules = {
+        "n_neighbors": [Interval(numbers.Integral, 1)],
+        "weighting": [Options(*_WEIGHTINGS)],
+        "align": [Bool()],
+        "placement": [Options(*_PLACEMENTS)],
+        "degenerate_tol": [Interval(numbers.Real, 0, 1, closed="left")],
+        "warn_degenerate": [Bool()],
+        "prediction_weight": [Interval(numbers.Real, 0, 1, closed="left")],
+        "batch_size": [Interval(numbers.Integral, 1)],
+    }
+
     def _check_params(self, n_train: int) -> None:
-        if not (isinstance(self.n_neighbors, (int, np.integer)) and self.n_neighbors >= 1):
-            raise ValueError(f"n_neighbors must be a positive int; got {self.n_neighbors!r}")
+        check_params(self)
         if self.n_neighbors > n_train:
             raise ValueError(
                 f"n_neighbors={self.n_neighbors} exceeds the {n_train} training meshes of "
                 f"{self._label}"
             )
-        if self.weighting not in _WEIGHTINGS:
-            raise ValueError(f"weighting must be one of {_WEIGHTINGS}; got {self.weighting!r}")
-        if self.placement not in _PLACEMENTS:
-            raise ValueError(f"placement must be one of {_PLACEMENTS}; got {self.placement!r}")
-        if not (0 <= self.degenerate_tol < 1):
-            raise ValueError(f"degenerate_tol must lie in [0, 1); got {self.degenerate_tol!r}")
-        if not (isinstance(self.prediction_weight, (int, float, np.floating, np.integer))
-                and 0 <= self.prediction_weight < 1):
-            raise ValueError(
-                f"prediction_weight must lie in [0, 1); got {self.prediction_weight!r}")
-        if not (isinstance(self.batch_size, (int, np.integer)) and self.batch_size >= 1):
-            raise ValueError(f"batch_size must be a positive int; got {self.batch_size!r}")
 
     def fit(self, X, faces, reference=None, fixed=None) -> PartCorrector:
         """Store the training meshes and factorise the part's Poisson system.

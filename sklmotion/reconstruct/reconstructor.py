@@ -26,11 +26,14 @@ frames, in parallel with ``n_jobs`` (joblib).
 
 from __future__ import annotations
 
+import numbers
+
 import numpy as np
 from joblib import Parallel, delayed
 from sklearn.base import BaseEstimator
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from sklmotion._validation import Bool, Interval, check_params
 from sklmotion.procrustes import apply_rigid
 from sklmotion.reconstruct.correction import PartCorrector
 from sklmotion.reconstruct.stitching import PartStitcher, raw_merge
@@ -212,20 +215,19 @@ class MeshReconstructor(BaseEstimator):
                     name=name).fit(frames[:, idx], local_faces, fixed=fixed)
         return self
 
+    _param_rules = {
+        **{p: [Bool()] for p in ("correction", "stitching", "placement", "align_children",
+                                 "keep_bands")},
+        "n_neighbors": [Interval(numbers.Integral, 1)],
+        "prediction_weight": [Interval(numbers.Real, 0, 1, closed="left")],
+        "epsilon": [Interval(numbers.Real, 0, None, closed="neither")],
+        "chunk_size": [Interval(numbers.Integral, 1)],
+        "n_jobs": [None, Interval(numbers.Integral)],
+        "progress": [None, Bool()],
+    }
+
     def _check_params(self) -> None:
-        for p in ("correction", "stitching", "placement", "align_children", "keep_bands"):
-            if getattr(self, p) not in (True, False):
-                raise ValueError(f"{p} must be a bool; got {getattr(self, p)!r}")
-        if not (isinstance(self.n_neighbors, int | np.integer) and self.n_neighbors >= 1):
-            raise ValueError(f"n_neighbors must be an int >= 1; got {self.n_neighbors!r}")
-        if not (isinstance(self.prediction_weight, int | float | np.integer | np.floating)
-                and 0 <= self.prediction_weight < 1):
-            raise ValueError(
-                f"prediction_weight must lie in [0, 1); got {self.prediction_weight!r}")
-        if not (isinstance(self.chunk_size, int | np.integer) and self.chunk_size >= 1):
-            raise ValueError(f"chunk_size must be an int >= 1; got {self.chunk_size!r}")
-        if self.progress not in (None, True, False):
-            raise ValueError(f"progress must be None, True or False; got {self.progress!r}")
+        check_params(self)
 
     # ------------------------------------------------------------------ reconstruct
     def reconstruct(
