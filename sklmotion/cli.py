@@ -11,14 +11,22 @@ ground truth (raw output vs corrected and stitched) and draw ``DIR/transfer.png`
 
 For your own captures:
 
-- ``sklmotion fit PAIRS.json --model MODEL.joblib``: fit a transfer model from a JSON file
-  listing the training pairs (see :func:`load_pairs_file`).
-- ``sklmotion transfer MODEL.joblib INPUT --out OUTPUT [--preview PNG]``: transfer a
+- ``sklmotion fit PAIRS.json --model MODEL.skops``: fit a transfer model from a JSON file
+  listing the training pairs (see :func:`load_pairs_file`) and save it in the skops
+  format (:mod:`sklmotion.persistence`; a ``.joblib`` name writes a pickle).
+- ``sklmotion transfer MODEL.skops INPUT --out OUTPUT [--preview PNG]``: transfer a
   source motion (a folder of OBJ/PLY/OFF frames, ``.npz`` or ``.pc2``) and write the
-  target's sequence (folder of frames, ``.npz`` or ``.pc2`` + ``.obj``, by suffix).
+  target's sequence (folder of frames, ``.npz`` or ``.pc2`` + ``.obj``, by suffix). A
+  model holding types not known to be safe, or a pickle, is refused unless
+  ``--trust-model`` is given: loading a pickle runs whatever code its author put in it.
 
-Exit codes: 0 success, 1 a failure while running, 2 a usage error (bad arguments, an
-output folder that is not empty without ``--overwrite``).
+Every command checks all its outputs (folders exist and are writable, nothing replaced
+without ``--overwrite``, no output on an input) before it computes anything.
+
+Exit codes: 0 success; 2 a user error, reported on one line (bad arguments, a missing
+or malformed input, an untrusted model, an output that exists or cannot be written: see
+:data:`USER_ERRORS`); 1 an internal error, also on one line (``SKLMOTION_DEBUG=1`` shows
+the traceback); 130 interrupted.
 """
 
 from __future__ import annotations
@@ -34,11 +42,18 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["main", "build_parser", "DemoContext", "DEMO_STEPS", "UsageError"]
+__all__ = ["main", "build_parser", "DemoContext", "DEMO_STEPS", "UsageError", "USER_ERRORS"]
 
 
 class UsageError(Exception):
     """A mistake in how the command was called (exit code 2)."""
+
+
+#: Errors that are the user's to fix (exit code 2, one line): bad arguments, missing or
+#: malformed inputs (``SequenceFormatError``, ``ModelFileError`` and the estimators'
+#: validation are ``ValueError``\ s), outputs that exist or cannot be written.
+USER_ERRORS = (UsageError, ValueError, FileNotFoundError, FileExistsError,
+               IsADirectoryError, NotADirectoryError, PermissionError)
 
 
 @dataclass
@@ -223,19 +238,22 @@ DEMO_STEPS: list[tuple[str, Callable[[DemoContext], None]]] = [
 ]
 
 
-def _check_output(out: Path, overwrite: bool) -> None:
+def _check_demo_folder(out: Path, overwrite: bool) -> None:
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out} is a file; give a folder")
     if out.is_dir() and any(out.iterdir()) and not overwrite:
         raise UsageError(f"--out {out} exists and is not empty; pass --overwrite to write "
                          "into it (files of the same names are replaced, others kept)")
-    if not out.exists() and not out.parent.exists():
+    if not out.exists() and not out.parent.is_dir():
         raise UsageError(f"--out {out}: its parent folder {out.parent} does not exist")
+    writable = out if out.exists() else out.parent
+    if not os.access(writable, os.W_OK | os.X_OK):
+        raise UsageError(f"--out {out}: folder {writable} is not writable")
 
 
 def run_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
-    _check_output(out, args.overwrite)
+    _check_demo_folder(out, args.overwrite)
     out.mkdir(exist_ok=True)
     ctx = DemoContext(out=out, overwrite=args.overwrite, seed=args.seed, quick=args.quick)
     start = time.perf_counter()
@@ -334,15 +352,44 @@ def load_pairs_file(path: str | os.PathLike) -> dict:
     return out
 
 
-def run_fit(args: argparse.Namespace) -> int:
-    import joblib
+def _check_outputs(outputs: list[tuple[str, Path, str]], inputs: list[Path],
+                   overwrite: bool) -> None:
+    """Refuse, before any work, every output that could not be written.
 
-    from sklmotion.io import atomic_write
+    ``outputs`` are ``(option, path, kind)`` with kind ``"sequence"`` (a folder, .npz or
+    .pc2 + .obj, as :func:`~sklmotion.io.save_sequence` writes) or ``"file"``. An output
+    may not be one of the ``inputs`` nor another output, even with ``--overwrite``.
+    """
+    from sklmotion.io import check_file_target, check_sequence_target
+
+    claimed: dict[Path, str] = {p.resolve(): "an input" for p in inputs}
+    for option, path, kind in outputs:
+        try:
+            if kind == "sequence":
+                written = check_sequence_target(path, overwrite)
+                files = [written] + ([written.with_suffix(".obj")]
+                                     if written.suffix.lower() == ".pc2" else [])
+            else:
+                files = [check_file_target(path, overwrite)]
+        except (OSError, ValueError) as exc:
+            hint = ("; pass --overwrite to replace it" if isinstance(exc, FileExistsError)
+                    and "overwrite=True" in str(exc) else "")
+            message = str(exc).replace("; pass overwrite=True to replace it", "")
+            raise UsageError(f"{option} {path}: {message}{hint}") from None
+        for file in files:
+            other = claimed.get(file.resolve())
+            if other is not None:
+                raise UsageError(f"{option} {path} would write {file}, which is {other}; "
+                                 "give another path")
+            claimed[file.resolve()] = f"the output of {option}"
+
+
+def run_fit(args: argparse.Namespace) -> int:
+    from sklmotion.persistence import PICKLE_SUFFIXES, save_model
     from sklmotion.transfer import MotionTransfer
 
     model_path = Path(args.model)
-    if model_path.exists() and not args.overwrite:
-        raise UsageError(f"--model {model_path} exists; pass --overwrite to replace it")
+    _check_outputs([("--model", model_path, "file")], [Path(args.pairs)], args.overwrite)
     data = load_pairs_file(args.pairs)
     print(f"fitting on {len(data['source'])} training pairs ...", flush=True)
     t0 = time.perf_counter()
@@ -353,21 +400,24 @@ def run_fit(args: argparse.Namespace) -> int:
         target_segmentation=data["target_segmentation"])
     print(f"  {len(model.dense_)} dense frame pairs, fitted in "
           f"{time.perf_counter() - t0:.1f} s", flush=True)
-    atomic_write(model_path, lambda fh: joblib.dump(model, fh), overwrite=args.overwrite)
-    print(f"wrote {model_path}")
+    save_model(model, model_path, overwrite=args.overwrite)
+    pickled = model_path.suffix.lower() in PICKLE_SUFFIXES
+    print(f"wrote {model_path}" + (" (a joblib pickle: `sklmotion transfer` loads it only "
+                                   "with --trust-model; .skops is the safe format)"
+                                   if pickled else ""))
     return 0
 
 
 def run_transfer(args: argparse.Namespace) -> int:
-    import joblib
-
     from sklmotion.io import load_sequence, save_sequence
+    from sklmotion.persistence import load_model
     from sklmotion.transfer import MotionTransfer
 
-    try:
-        model = joblib.load(args.model)
-    except FileNotFoundError:
-        raise UsageError(f"model {args.model} not found") from None
+    outputs = [("--out", Path(args.out), "sequence")]
+    if args.preview:
+        outputs.append(("--preview", Path(args.preview), "file"))
+    _check_outputs(outputs, [Path(args.model), Path(args.input)], args.overwrite)
+    model = load_model(args.model, trust=args.trust_model)
     if not isinstance(model, MotionTransfer):
         raise UsageError(f"{args.model} holds a {type(model).__name__}, not a MotionTransfer")
     source = load_sequence(args.input)
@@ -416,9 +466,12 @@ def build_parser() -> argparse.ArgumentParser:
     fit = sub.add_parser(
         "fit", help="fit a transfer model on your own paired captures",
         description="Fit a MotionTransfer model from a JSON file of training pairs "
-                    "(see sklmotion.cli.load_pairs_file) and save it with joblib.")
+                    "(see sklmotion.cli.load_pairs_file) and save it in the skops format.")
     fit.add_argument("pairs", help="JSON file listing the training pairs and keyposes")
-    fit.add_argument("--model", required=True, help="where to write the model (.joblib)")
+    fit.add_argument("--model", required=True,
+                     help="where to write the model: a .skops file (safe to share); a "
+                          ".joblib/.pkl name writes a pickle instead, which loads only with "
+                          "--trust-model")
     fit.add_argument("--n-components", type=int, default=20,
                      help="PCA coefficients per body part (default 20)")
     fit.add_argument("--seed", type=int, default=0, help="random_state")
@@ -431,13 +484,17 @@ def build_parser() -> argparse.ArgumentParser:
         description="Apply a fitted model to a motion of the source subject and write the "
                     "target's sequence (format from the --out suffix: folder of .obj "
                     "frames, .npz, or .pc2 with an .obj beside it).")
-    tr.add_argument("model", help="model written by 'sklmotion fit'")
+    tr.add_argument("model", help="model written by 'sklmotion fit' (.skops)")
     tr.add_argument("input", help="source motion: folder of OBJ/PLY/OFF frames, .npz or .pc2")
     tr.add_argument("--out", required=True, help="output sequence path")
     tr.add_argument("--preview", help="also draw input and output frames into this PNG")
     tr.add_argument("--raw", action="store_true",
                     help="skip part correction and stitching (the paper's raw output)")
     tr.add_argument("--overwrite", action="store_true", help="replace existing outputs")
+    tr.add_argument("--trust-model", action="store_true",
+                    help="load a model holding types not known to be safe, or a joblib/"
+                         "pickle file. Loading such a file runs any code its author put in "
+                         "it: only for files from a source you trust")
     tr.set_defaults(func=run_transfer)
     return parser
 
@@ -454,12 +511,23 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return args.func(args)
-    except UsageError as exc:
-        print(f"sklmotion {args.command}: error: {exc}", file=sys.stderr)
+    except USER_ERRORS as exc:
+        print(f"sklmotion {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
-    except (OSError, ValueError) as exc:
-        print(f"sklmotion {args.command}: error: {exc}", file=sys.stderr)
+    except KeyboardInterrupt:
+        print(f"sklmotion {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:
+        if os.environ.get("SKLMOTION_DEBUG"):
+            raise
+        print(f"sklmotion {args.command}: internal error: {type(exc).__name__}: "
+              f"{_one_line(exc)} (set SKLMOTION_DEBUG=1 for the traceback; please report "
+              "it)", file=sys.stderr)
         return 1
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
 
 
 if __name__ == "__main__":  # pragma: no cover

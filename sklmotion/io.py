@@ -3,22 +3,28 @@
 Three storage layouts are supported by :func:`load_sequence` and :func:`save_sequence`:
 
 * **A folder of per-frame meshes** (``.obj``, ``.ply`` or ``.off``, one format per folder).
-  Frames are ordered by a *natural* sort of the file names (``frame2`` before ``frame10``).
-  Vertex order is kept exactly as stored: OBJ files are parsed here (``v`` and ``f`` lines;
-  texture/normal indices in ``f 1/2/3`` are ignored and never split a vertex; polygons are
+  Frames are ordered by a *natural* sort of the file names (``frame2`` before ``frame10``);
+  hidden files (``.name``, e.g. macOS ``._frame_00000.obj``) are skipped.
+  Vertex order is kept exactly as stored: OBJ files are parsed here (``v`` and ``f`` lines,
+  tokens separated by any whitespace, a UTF-8 byte order mark ignored; texture/normal
+  indices in ``f 1/2/3`` are ignored and never split a vertex; polygons are
   fan-triangulated), PLY and OFF files are read with trimesh with processing off.
   :func:`save_sequence` writes ``frame_00000.<ext>``, ``frame_00001.<ext>``, ... and a small
-  sidecar ``sequence.json`` holding ``fps`` and ``name`` (the only place a folder can keep
-  them). When loading, an explicit ``fps`` argument wins over the sidecar, and without
-  either the frame rate is 25.
+  sidecar ``sequence.json`` holding ``fps``, ``name`` and ``n_frames`` (the only place a
+  folder can keep them). When loading, an explicit ``fps`` argument wins over the sidecar,
+  and without either the frame rate is 25; a folder holding another number of frames than
+  the sidecar's ``n_frames`` is refused, naming the missing frame numbers.
 * **One ``.npz`` archive** with arrays ``vertices`` (n_frames, n_vertices, 3), ``faces``
   (n_faces, 3), ``fps`` (scalar) and ``name`` (string).
 * **Blender's point cache ``.pc2``** (32-byte header ``'<12siiffi'``: ``b"POINTCACHE2\\0"``,
   version 1, vertex count, start frame, sampling, frame count; then float32 little-endian
   ``x, y, z`` per vertex per frame) **with the mesh as an OBJ beside it** (same stem,
   ``.obj``: the first frame and the faces), so Blender can play the motion on the mesh with
-  a Mesh Cache modifier. The OBJ's first comment line records the frame rate and the name
-  (``# sklmotion fps=50 name=walk``). The vertices are stored as float32.
+  a Mesh Cache modifier. The OBJ's first comment line records the frame rate, a hash of
+  the ``.pc2`` it was saved with and the name (``# sklmotion fps=50 pc2=<hash> name=walk``):
+  the two files are replaced one after the other, and a cache beside a mesh of another
+  save (a save killed between the two renames) is refused on load instead of being read
+  with the wrong frame rate. The vertices are stored as float32.
 
 Number formats: OBJ and OFF coordinates are printed with ``%.17g`` and PLY is written as
 binary little-endian float64, so these round trips are exact in float64; ``.npz`` is exact;
@@ -29,10 +35,14 @@ naming the file and, where it applies, the frame index; a missing path raises
 ``FileNotFoundError``. Saving writes into a temporary file or folder next to the target and
 moves it into place with :func:`os.replace`, so a failure never leaves a partial file; an
 existing target is only replaced with ``overwrite=True`` (``FileExistsError`` otherwise).
+A killed process cannot remove its temporary files (``.<name>.<8 characters>.tmp``): the
+next save to the same place removes those older than the current run.
+:func:`check_sequence_target` raises, before any work, what a save would raise.
 """
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import os
@@ -40,6 +50,7 @@ import re
 import shutil
 import struct
 import tempfile
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -48,6 +59,7 @@ import numpy as np
 from sklmotion.sequence import MeshSequence
 
 __all__ = ["load_sequence", "save_sequence", "read_mesh", "natural_sort_key",
+           "check_sequence_target", "check_file_target", "atomic_write",
            "SequenceFormatError", "MESH_SUFFIXES", "SIDECAR_NAME"]
 
 #: Per-frame mesh file suffixes a sequence folder may hold.
@@ -55,11 +67,16 @@ MESH_SUFFIXES = (".obj", ".ply", ".off")
 #: Name of the sidecar file holding ``fps`` and ``name`` in a sequence folder.
 SIDECAR_NAME = "sequence.json"
 DEFAULT_FPS = 25.0
+# Temporary files of saves older than this are leftovers of killed runs (see
+# _clean_stale_temps); newer ones may belong to a save in progress.
+_RUN_STARTED = time.time()
 
 _PC2_HEADER = struct.Struct("<12siiffi")
 _PC2_MAGIC = b"POINTCACHE2\0"
+_PC2_DIGEST_CHARS = 16  # 64 bits of sha256: tells two saves apart, not a security check
 _FORMATS = ("obj", "ply", "off", "npz", "pc2")
 _FRAME_FILE = re.compile(r"frame_\d+\.(obj|ply|off)")
+_FRAME_NUMBER = re.compile(r"frame_(\d+)\.(?:obj|ply|off)", re.IGNORECASE)
 
 
 class SequenceFormatError(ValueError):
@@ -104,22 +121,28 @@ def _check_faces(faces: np.ndarray, n_vertices: int, where: str) -> None:
 
 
 def _read_obj(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices and triangles of an OBJ file, in file order (``v``/``f`` lines only)."""
+    """Vertices and triangles of an OBJ file, in file order (``v``/``f`` lines only).
+
+    Tokens are separated by any whitespace (spaces, tabs); a UTF-8 byte order mark is
+    ignored.
+    """
     try:
-        text = path.read_text(encoding="utf-8", errors="strict")
+        text = path.read_text(encoding="utf-8-sig", errors="strict")
     except (OSError, UnicodeDecodeError) as exc:
         raise SequenceFormatError(f"{path}: cannot read OBJ file ({exc})") from None
     coords: list[list[str]] = []
     faces: list[tuple[int, int, int]] = []
     for lineno, line in enumerate(text.splitlines(), start=1):
-        if line.startswith("v "):
-            parts = line.split()
+        parts = line.split()
+        if not parts:
+            continue
+        if parts[0] == "v":
             if len(parts) < 4:
                 raise SequenceFormatError(f"{path}, line {lineno}: vertex needs x y z: {line!r}")
             coords.append(parts[1:4])
-        elif line.startswith("f "):
+        elif parts[0] == "f":
             try:
-                idx = [int(tok.split("/", 1)[0]) for tok in line.split()[1:]]
+                idx = [int(tok.split("/", 1)[0]) for tok in parts[1:]]
             except ValueError:
                 raise SequenceFormatError(
                     f"{path}, line {lineno}: malformed face {line!r}") from None
@@ -231,7 +254,9 @@ def _read_sidecar(folder: Path) -> dict:
 
 
 def _frame_files(folder: Path) -> list[Path]:
-    files = [p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in MESH_SUFFIXES]
+    # Hidden files (".name", e.g. macOS "._frame_00000.obj" resource forks) are not frames.
+    files = [p for p in folder.iterdir() if p.is_file() and not p.name.startswith(".")
+             and p.suffix.lower() in MESH_SUFFIXES]
     if not files:
         raise SequenceFormatError(
             f"{folder}: no mesh files ({', '.join(MESH_SUFFIXES)}) in the folder")
@@ -242,9 +267,36 @@ def _frame_files(folder: Path) -> list[Path]:
     return sorted(files, key=lambda p: natural_sort_key(p.name))
 
 
+def _check_frame_count(folder: Path, files: list[Path], meta: dict) -> None:
+    """Compare the frame files with the sidecar's ``n_frames`` and name the missing ones."""
+    if "n_frames" not in meta:
+        return
+    where = folder / SIDECAR_NAME
+    expected = meta["n_frames"]
+    if isinstance(expected, bool) or not isinstance(expected, int) or expected < 1:
+        raise SequenceFormatError(f"{where}: n_frames must be a positive integer; got "
+                                  f"{expected!r}")
+    if len(files) == expected:
+        return
+    matches = [_FRAME_NUMBER.fullmatch(p.name) for p in files]
+    detail = ""
+    if all(matches):  # our frame_<number> names: say which numbers are missing or extra
+        numbers = {int(m.group(1)) for m in matches}
+        for label, found in (("missing", set(range(expected)) - numbers),
+                             ("unexpected", numbers - set(range(expected)))):
+            if found:
+                found = sorted(found)
+                shown = ", ".join(map(str, found[:10])) + (", ..." if len(found) > 10 else "")
+                detail += f"; {label} frame number{'s' if len(found) > 1 else ''} {shown}"
+    raise SequenceFormatError(
+        f"{folder}: {SIDECAR_NAME} says {expected} frames but the folder holds "
+        f"{len(files)} frame files{detail}")
+
+
 def _load_folder(folder: Path, fps: float | None, name: str | None) -> MeshSequence:
     files = _frame_files(folder)
     meta = _read_sidecar(folder)
+    _check_frame_count(folder, files, meta)
     vertices0, faces0 = read_mesh(files[0])
     _check_finite(vertices0, f"{files[0]} (frame 0)")
     frames = np.empty((len(files), *vertices0.shape))
@@ -293,7 +345,27 @@ def _check_frames(vertices: np.ndarray, where: str) -> None:
         raise SequenceFormatError(f"{where} (frame {frame}): vertex {vertex} is not finite")
 
 
+def _check_npz_magic(path: Path) -> None:
+    """A clear message for a file named .npz that is not a zip archive at all."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(8)
+    except OSError as exc:
+        raise SequenceFormatError(f"{path}: cannot read .npz archive ({exc})") from None
+    if head.startswith((b"PK\x03\x04", b"PK\x05\x06")):
+        return
+    if not head:
+        what = "it is empty (0 bytes)"
+    elif head.startswith(b"\x93NUMPY"):
+        what = "it is a single .npy array (np.save), not an .npz archive (np.savez)"
+    else:
+        what = f"it starts with {head!r}"
+    raise SequenceFormatError(f"{path}: not an .npz archive (a zip of arrays as written by "
+                              f"numpy.savez); {what}")
+
+
 def _load_npz(path: Path, fps: float | None, name: str | None) -> MeshSequence:
+    _check_npz_magic(path)
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {key: data[key] for key in data.files}
@@ -320,7 +392,8 @@ def _load_npz(path: Path, fps: float | None, name: str | None) -> MeshSequence:
     )
 
 
-def _read_pc2(path: Path) -> tuple[np.ndarray, float, float]:
+def _read_pc2(path: Path) -> tuple[np.ndarray, float, float, str]:
+    """Vertices, start frame, sampling and the content hash (:func:`_pc2_digest`)."""
     try:
         raw = path.read_bytes()
     except OSError as exc:
@@ -342,12 +415,17 @@ def _read_pc2(path: Path) -> tuple[np.ndarray, float, float]:
             f"{path}: size mismatch: the header says {n_frames} frames x {n_vertices} vertices "
             f"= {expected} bytes, the file has {len(raw)} bytes")
     body = np.frombuffer(raw, dtype="<f4", offset=_PC2_HEADER.size)
-    return body.reshape(n_frames, n_vertices, 3), float(start), float(sampling)
+    return body.reshape(n_frames, n_vertices, 3), float(start), float(sampling), _pc2_digest(raw)
+
+
+def _pc2_digest(data: bytes) -> str:
+    """The hash of a ``.pc2`` file's bytes that its OBJ records (``pc2=`` in the header)."""
+    return hashlib.sha256(data).hexdigest()[:_PC2_DIGEST_CHARS]
 
 
 def _parse_obj_comment(path: Path) -> dict:
-    """``fps``/``name`` from a ``# sklmotion fps=.. name=..`` first line, if any."""
-    with open(path, encoding="utf-8", errors="replace") as fh:
+    """``fps``/``pc2``/``name`` from a ``# sklmotion fps=.. pc2=.. name=..`` first line."""
+    with open(path, encoding="utf-8-sig", errors="replace") as fh:
         first = fh.readline().strip()
     if not first.startswith("# sklmotion "):
         return {}
@@ -355,6 +433,9 @@ def _parse_obj_comment(path: Path) -> dict:
     match = re.search(r"\bfps=(\S+)", first)
     if match:
         meta["fps"] = match.group(1)
+    match = re.search(r"\bpc2=([0-9a-f]+)", first)
+    if match:
+        meta["pc2"] = match.group(1)
     match = re.search(r"\bname=(.*)$", first)
     if match:
         meta["name"] = match.group(1)
@@ -367,7 +448,7 @@ def _load_pc2(path: Path, fps: float | None, name: str | None) -> MeshSequence:
         raise SequenceFormatError(
             f"{path}: the mesh OBJ beside it ({obj.name}) is missing; a .pc2 file holds "
             "vertex positions only, its faces come from that OBJ")
-    vertices, start, sampling = _read_pc2(path)
+    vertices, start, sampling, digest = _read_pc2(path)
     obj_vertices, faces = read_mesh(obj)
     if len(obj_vertices) != vertices.shape[1]:
         raise SequenceFormatError(
@@ -375,6 +456,13 @@ def _load_pc2(path: Path, fps: float | None, name: str | None) -> MeshSequence:
             f"{obj.name} has {len(obj_vertices)}")
     _check_frames(vertices, str(path))
     meta = _parse_obj_comment(obj)
+    if "pc2" in meta and meta["pc2"] != digest:
+        raise SequenceFormatError(
+            f"{path} and {obj.name} are not from the same save: {obj.name} was written with "
+            f"a cache of hash {meta['pc2']}, this cache hashes to {digest} (a save was "
+            "interrupted between replacing the two files, or one was replaced by hand). "
+            f"Save the sequence again; if you replaced the .pc2 on purpose (e.g. re-baked "
+            f"in Blender), delete 'pc2={meta['pc2']}' from the first line of {obj.name}")
     return MeshSequence(
         vertices.astype(np.float64), faces,
         fps=_resolve_fps(fps, meta.get("fps"), obj),
@@ -514,7 +602,9 @@ def _write_atomic_many(items: list, overwrite: bool) -> None:
     a refusal or a failed write leaves no target touched and no temporary file behind.
     """
     for target, _ in items:
-        _check_target_file(target, overwrite)
+        check_file_target(target, overwrite)
+    for target, _ in items:
+        _clean_stale_temps(target)
     temps: list[str] = []
     try:
         for target, data in items:
@@ -538,13 +628,74 @@ def _write_atomic_many(items: list, overwrite: bool) -> None:
         raise
 
 
-def _check_target_file(target: Path, overwrite: bool) -> None:
-    if not target.parent.is_dir():
-        raise FileNotFoundError(f"folder {target.parent} does not exist (writing {target})")
+def check_file_target(path: str | os.PathLike, overwrite: bool = False) -> Path:
+    """Raise the error that writing the file ``path`` would raise, before any work.
+
+    Raises
+    ------
+    FileNotFoundError
+        The folder of ``path`` does not exist.
+    NotADirectoryError
+        The "folder" of ``path`` is a file.
+    PermissionError
+        The folder of ``path`` is not writable.
+    IsADirectoryError
+        ``path`` is a folder.
+    FileExistsError
+        ``path`` exists and ``overwrite`` is False.
+    """
+    target = Path(path)
+    parent = target.parent
+    if not parent.exists():
+        raise FileNotFoundError(f"folder {parent} does not exist (writing {target})")
+    if not parent.is_dir():
+        raise NotADirectoryError(f"{parent} is a file, not a folder (writing {target})")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise PermissionError(f"folder {parent} is not writable (writing {target})")
     if target.is_dir():
         raise IsADirectoryError(f"{target} is a folder; refusing to replace it with a file")
     if target.exists() and not overwrite:
         raise FileExistsError(f"{target} exists; pass overwrite=True to replace it")
+    return target
+
+
+def _temp_name_pattern(target: Path) -> re.Pattern:
+    # tempfile.mkstemp/mkdtemp names: prefix + 8 characters of [a-z0-9_] + suffix.
+    return re.compile(rf"\.{re.escape(target.name)}\.[a-z0-9_]{{8}}\.(tmp|old)")
+
+
+def _clean_stale_temps(target: Path) -> None:
+    """Remove what saves to ``target`` killed in earlier runs left beside it.
+
+    Saves write ``.<name>.<8 characters>.tmp`` (the file or folder being written) and,
+    while a folder is swapped, ``.<name>.<8 characters>.old`` (the previous folder).
+    Only entries last modified before this process started are touched, so a save
+    running concurrently in another process keeps its files, and a temporary folder is
+    only deleted while it holds nothing but files this module writes. A stale ``.old``
+    folder is the only copy of the previous sequence if the kill came between the two
+    renames of a swap (``target`` missing): it is moved back instead of deleted.
+    """
+    pattern = _temp_name_pattern(target)
+    try:
+        stale = [entry for entry in target.parent.iterdir() if pattern.fullmatch(entry.name)
+                 and not entry.is_symlink() and entry.stat().st_mtime < _RUN_STARTED]
+    except OSError:
+        return
+    stale.sort(key=lambda entry: entry.stat().st_mtime, reverse=True)
+    for entry in stale:
+        try:
+            if entry.name.endswith(".old") and entry.is_dir() and not target.exists():
+                os.replace(entry, target)  # the interrupted swap's previous sequence
+            elif entry.is_dir():
+                ours, foreign = _owned_entries(entry)
+                if not foreign:
+                    for item in ours:
+                        item.unlink()
+                    entry.rmdir()
+            else:
+                entry.unlink()
+        except OSError:  # removed meanwhile by another process, or not ours to remove
+            continue
 
 
 def _npz_bytes(sequence: MeshSequence) -> bytes:
@@ -560,15 +711,20 @@ def _pc2_bytes(sequence: MeshSequence, start: float = 0.0, sampling: float = 1.0
     return header + np.ascontiguousarray(sequence.vertices, dtype="<f4").tobytes()
 
 
-def _obj_comment(sequence: MeshSequence) -> str:
+def _obj_comment(sequence: MeshSequence, pc2_digest: str) -> str:
     name = " ".join(str(sequence.name).split())  # one line, no newlines
-    return f"sklmotion fps={sequence.fps:.17g} name={name}"
+    return f"sklmotion fps={sequence.fps:.17g} pc2={pc2_digest} name={name}"
 
 
 def _save_pc2(sequence: MeshSequence, path: Path, overwrite: bool) -> None:
+    # The two files are renamed one after the other; the OBJ records the hash of the
+    # cache it belongs to, so a kill between the renames (a new cache beside the old
+    # mesh, or the reverse) is caught by load_sequence instead of pairing them silently.
     obj = path.with_suffix(".obj")
-    obj_data = _obj_bytes(sequence.vertices[0], sequence.faces, _obj_comment(sequence))
-    _write_atomic_many([(path, _pc2_bytes(sequence)), (obj, obj_data)], overwrite)
+    pc2_data = _pc2_bytes(sequence)
+    obj_data = _obj_bytes(sequence.vertices[0], sequence.faces,
+                          _obj_comment(sequence, _pc2_digest(pc2_data)))
+    _write_atomic_many([(path, pc2_data), (obj, obj_data)], overwrite)
 
 
 def _owned_entries(folder: Path) -> tuple[list[Path], list[Path]]:
@@ -582,9 +738,16 @@ def _owned_entries(folder: Path) -> tuple[list[Path], list[Path]]:
     return ours, foreign
 
 
-def _save_folder(sequence: MeshSequence, folder: Path, fmt: str, overwrite: bool) -> None:
-    if not folder.parent.is_dir():
-        raise FileNotFoundError(f"folder {folder.parent} does not exist (writing {folder})")
+def _check_folder_target(folder: Path, overwrite: bool) -> bool:
+    """Raise what saving a sequence folder at ``folder`` would raise; True if it holds
+    a previous sequence to replace."""
+    parent = folder.parent
+    if not parent.exists():
+        raise FileNotFoundError(f"folder {parent} does not exist (writing {folder})")
+    if not parent.is_dir():
+        raise NotADirectoryError(f"{parent} is a file, not a folder (writing {folder})")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise PermissionError(f"folder {parent} is not writable (writing {folder})")
     if folder.exists() and not folder.is_dir():
         raise FileExistsError(f"{folder} exists and is not a folder")
     existing = folder.is_dir() and any(folder.iterdir())
@@ -597,6 +760,12 @@ def _save_folder(sequence: MeshSequence, folder: Path, fmt: str, overwrite: bool
             raise FileExistsError(
                 f"{folder} holds files save_sequence did not write ({foreign[0].name}, ...); "
                 "refusing to delete them: choose another folder")
+    return existing
+
+
+def _save_folder(sequence: MeshSequence, folder: Path, fmt: str, overwrite: bool) -> None:
+    _clean_stale_temps(folder)
+    existing = _check_folder_target(folder, overwrite)
     tmp = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}.", suffix=".tmp"))
     os.chmod(tmp, _default_mode(directory=True))
     try:
@@ -632,6 +801,46 @@ def _swap_folder(new: Path, folder: Path) -> None:
         entry.unlink()
     if not foreign:
         old.rmdir()
+
+
+def check_sequence_target(
+    path: str | os.PathLike, overwrite: bool = False, format: str | None = None
+) -> Path:
+    """Raise the error :func:`save_sequence` would raise for ``path``, before any work.
+
+    Checks the format, that the folder to write in exists and is writable, and that no
+    existing file or folder would be replaced without ``overwrite`` (for a ``.pc2``, the
+    ``.obj`` beside it too; for a sequence folder, that it holds no files of the user's).
+    A command calls it for every output before computing anything.
+
+    Returns
+    -------
+    Path
+        The path :func:`save_sequence` will write (``.npz``/``.pc2`` appended when the
+        format is given and the path has no suffix).
+
+    Examples
+    --------
+    >>> import tempfile, os
+    >>> check_sequence_target(os.path.join(tempfile.mkdtemp(), "walk"), format="pc2").name
+    'walk.pc2'
+    >>> check_sequence_target("/no/such/folder/walk.npz")
+    Traceback (most recent call last):
+    ...
+    FileNotFoundError: folder /no/such/folder does not exist (writing /no/such/folder/walk.npz)
+    """
+    path = Path(path)
+    fmt = _infer_format(path, format)
+    if fmt in ("npz", "pc2") and not path.suffix:
+        path = path.with_suffix(f".{fmt}")
+    if fmt == "npz":
+        check_file_target(path, overwrite)
+    elif fmt == "pc2":
+        check_file_target(path, overwrite)
+        check_file_target(path.with_suffix(".obj"), overwrite)
+    else:
+        _check_folder_target(path, overwrite)
+    return path
 
 
 def save_sequence(
@@ -693,6 +902,7 @@ def save_sequence(
                          f"finite (NaN or inf); refusing to write {path}")
     if fmt in ("npz", "pc2") and not path.suffix:
         path = path.with_suffix(f".{fmt}")  # so that load_sequence recognises the file
+    check_sequence_target(path, overwrite, fmt)
     if fmt == "npz":
         _write_atomic(path, _npz_bytes(sequence), overwrite)
     elif fmt == "pc2":

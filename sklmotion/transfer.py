@@ -29,6 +29,7 @@ from sklearn.utils.validation import check_is_fitted
 
 from sklmotion._validation import Bool, InstanceOf, Interval, Options, check_params
 from sklmotion.densify import DTWDensifier
+from sklmotion.fingerprint import mesh_fingerprint
 from sklmotion.parts import BodyPartPCA
 from sklmotion.reconstruct.reconstructor import MeshReconstructor
 from sklmotion.regression import MotionTransferRegressor
@@ -39,6 +40,14 @@ from sklmotion.sequence import MeshSequence, stack_sequences
 __all__ = ["MotionTransfer"]
 
 N_RIGID = 6
+
+
+def _check_finite_sequence(seq: MeshSequence, where: str) -> None:
+    bad = ~np.isfinite(seq.vertices)
+    if bad.any():
+        frame, vertex = (int(k) for k in np.argwhere(bad.any(axis=-1))[0])
+        raise ValueError(f"{where} ({seq.name!r}), frame {frame}: vertex {vertex} is not "
+                         "finite (NaN or inf)")
 
 
 def _check_subject_sequences(sequences, role: str) -> list[MeshSequence]:
@@ -53,6 +62,7 @@ def _check_subject_sequences(sequences, role: str) -> list[MeshSequence]:
         if s.n_frames < 2:
             raise ValueError(f"{role}_sequences[{k}] ({s.name!r}) has {s.n_frames} frame; "
                              "a training motion needs at least 2")
+        _check_finite_sequence(s, f"{role}_sequences[{k}]")
     first = seqs[0]
     for k, s in enumerate(seqs[1:], start=1):
         if s.n_vertices != first.n_vertices or not np.array_equal(s.faces, first.faces):
@@ -127,6 +137,10 @@ class MotionTransfer(BaseEstimator):
         source's body frame (the default start of :meth:`transfer`).
     target_faces_ : ndarray
     target_fps_ : float
+    source_fingerprint_ : MeshFingerprint
+        Topology of the source mesh (:func:`~sklmotion.fingerprint.mesh_fingerprint`):
+        :meth:`transfer` refuses a sequence on another mesh, or on this mesh with its
+        vertices re-indexed, naming what differs.
 
     Notes
     -----
@@ -294,6 +308,7 @@ class MotionTransfer(BaseEstimator):
         self.target_faces_ = tgt[0].faces
         self.target_fps_ = tgt[0].fps
         self.n_source_vertices_ = src[0].n_vertices
+        self.source_fingerprint_ = mesh_fingerprint(src[0].faces, src[0].n_vertices)
         return self
 
     # ------------------------------------------------------------------ transfer
@@ -306,6 +321,15 @@ class MotionTransfer(BaseEstimator):
             raise ValueError(
                 f"sequence {sequence.name!r} has {sequence.n_vertices} vertices; the source "
                 f"subject this model was trained on has {self.n_source_vertices_}")
+        fingerprint = getattr(self, "source_fingerprint_", None)  # None: older model file
+        if fingerprint is not None:
+            diffs = fingerprint.differences(
+                mesh_fingerprint(sequence.faces, sequence.n_vertices),
+                this="the source mesh the model was trained on", that="this sequence")
+            if diffs:
+                raise ValueError(f"sequence {sequence.name!r} is not on the source mesh this "
+                                 f"model was trained on: {'; '.join(diffs)}")
+        _check_finite_sequence(sequence, "sequence")
         Z = self.source_rigid_.transform(sequence.to_X())
         return self.regressor_.predict(self.source_parts_.transform(Z), return_std=return_std)
 

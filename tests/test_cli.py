@@ -79,7 +79,7 @@ def test_demo_transfers_the_novel_motion(demo_dir, capsys):
 
 def test_fit_and_transfer_own_captures(tmp_path, demo_dir, capsys):
     pairs = demo_dir / "dataset" / "train_pairs.json"  # written by the demo for `fit`
-    model = tmp_path / "model.joblib"
+    model = tmp_path / "model.skops"
     assert main(["fit", str(pairs), "--model", str(model), "--n-components", "6"]) == 0
     assert model.is_file()
     assert main(["fit", str(pairs), "--model", str(model)]) == 2  # refuses to overwrite
@@ -93,8 +93,8 @@ def test_fit_and_transfer_own_captures(tmp_path, demo_dir, capsys):
     assert (tmp_path / "p.png").is_file()
     printed = capsys.readouterr().out
     assert "posterior std" in printed and "left_arm" in printed
-    # an existing output is refused, and left as it was
-    assert main(["transfer", str(model), str(duck), "--out", str(out)]) == 1
+    # an existing output is refused (a user error), and left as it was
+    assert main(["transfer", str(model), str(duck), "--out", str(out)]) == 2
     assert load_sequence(out).n_frames == seq.n_frames
 
 
@@ -109,6 +109,6 @@ def test_fit_reports_bad_pairs_files(tmp_path, demo_dir, capsys):
     missing = tmp_path / "missing.json"
     missing.write_text(json.dumps({"pairs": [{"source": "nope.npz", "target": "nope.npz",
                                               "keyposes": [[0, 0]]}]}))
-    assert main(["fit", str(missing), "--model", str(tmp_path / "m.joblib")]) == 1
+    assert main(["fit", str(missing), "--model", str(tmp_path / "m.joblib")]) == 2
     assert "nope.npz" in capsys.readouterr().err
     assert not (tmp_path / "m.joblib").exists()

@@ -225,7 +225,7 @@ def test_unreadable_files_name_the_file(obj_folder, tmp_path):
     with pytest.raises(SequenceFormatError, match=r"a\.ply"):
         load_sequence(tmp_path / "plys")
     (tmp_path / "bad.npz").write_bytes(b"not a zip")
-    with pytest.raises(SequenceFormatError, match=r"bad\.npz: cannot read"):
+    with pytest.raises(SequenceFormatError, match=r"bad\.npz: not an \.npz archive"):
         load_sequence(tmp_path / "bad.npz")
 
 
