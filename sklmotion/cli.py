@@ -372,10 +372,8 @@ def _check_outputs(outputs: list[tuple[str, Path, str]], inputs: list[Path],
             else:
                 files = [check_file_target(path, overwrite)]
         except (OSError, ValueError) as exc:
-            hint = ("; pass --overwrite to replace it" if isinstance(exc, FileExistsError)
-                    and "overwrite=True" in str(exc) else "")
-            message = str(exc).replace("; pass overwrite=True to replace it", "")
-            raise UsageError(f"{option} {path}: {message}{hint}") from None
+            message = str(exc).replace("pass overwrite=True", "pass --overwrite")
+            raise UsageError(f"{option} {path}: {message}") from None
         for file in files:
             other = claimed.get(file.resolve())
             if other is not None:

@@ -170,6 +170,34 @@ def test_1_trusted_types_come_from_the_packages_not_a_list():
         assert not is_trusted_type(name), name
 
 
+def test_1_every_class_of_the_package_is_trusted():
+    import importlib
+    import inspect
+    import pkgutil
+
+    import sklmotion
+
+    names = []
+    for info in pkgutil.walk_packages(sklmotion.__path__, "sklmotion."):
+        module = importlib.import_module(info.name)
+        names += [f"{cls.__module__}.{cls.__qualname__}"
+                  for _, cls in inspect.getmembers(module, inspect.isclass)
+                  if cls.__module__ == info.name]
+    assert "sklmotion.transfer.MotionTransfer" in names and len(names) > 30
+    assert [name for name in names if not is_trusted_type(name)] == []
+
+
+def test_1_model_variants_round_trip_through_skops(captures, tmp_path):
+    seg_s, seg_t = captures["seg"]
+    model = MotionTransfer(n_components=2, child_placement=True, random_state=0).fit(
+        captures["source"], captures["target"], [np.array(KEYPOSES)] * 2,
+        source_segmentation=seg_s, target_segmentation=seg_t)
+    back = load_model(save_model(model, tmp_path / "placement.skops"))
+    novel = captures["novel"]
+    np.testing.assert_allclose(back.transfer(novel, raw=True).vertices,
+                               model.transfer(novel, raw=True).vertices, rtol=0, atol=1e-9)
+
+
 def test_1_fit_writes_skops_and_joblib_needs_trust(captures, tmp_path, capsys):
     root = captures["root"]
     code, out, _ = _run(["fit", root / "pairs.json", "--model", tmp_path / "m.skops",
