@@ -16,6 +16,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra
 
+from sklmotion._mesh import edge_face_pairs, edge_ids, mesh_edges, order_loop
+
 __all__ = ["Segmentation", "segment_from_curves", "segment_from_labels", "mesh_edges"]
 
 
@@ -87,31 +89,6 @@ class Segmentation:
         return f"Segmentation(n_vertices={self.n_vertices}, parts: {sizes})"
 
 
-def mesh_edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unique undirected edges and, per face corner edge, its edge id.
-
-    Returns
-    -------
-    edges : ndarray of shape (n_edges, 2), sorted vertex pairs
-    face_edge : ndarray of shape (n_faces, 3), edge id of (v0,v1), (v1,v2), (v2,v0)
-    """
-    f = np.asarray(faces, dtype=np.int64)
-    half = np.stack([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]], axis=1).reshape(-1, 2)
-    half = np.sort(half, axis=1)
-    edges, inverse = np.unique(half, axis=0, return_inverse=True)
-    return edges, inverse.reshape(-1, 3)
-
-
-def _edge_lookup(edges: np.ndarray, n_vertices: int, pairs: np.ndarray) -> np.ndarray:
-    """Edge ids of vertex pairs; -1 where the pair is not an edge."""
-    key = edges[:, 0] * n_vertices + edges[:, 1]
-    p = np.sort(pairs, axis=1)
-    q = p[:, 0] * n_vertices + p[:, 1]
-    pos = np.searchsorted(key, q)
-    pos = np.clip(pos, 0, len(key) - 1)
-    return np.where(key[pos] == q, pos, -1)
-
-
 def _check_loop(loop, label: str, edges: np.ndarray, n_vertices: int) -> np.ndarray:
     loop = np.asarray(loop)
     if loop.ndim != 1 or len(loop) < 3:
@@ -126,7 +103,7 @@ def _check_loop(loop, label: str, edges: np.ndarray, n_vertices: int) -> np.ndar
     if loop[0] == loop[-1]:
         raise ValueError(f"loop {label}: do not repeat the first vertex at the end")
     pairs = np.stack([loop, np.roll(loop, -1)], axis=1)
-    ids = _edge_lookup(edges, n_vertices, pairs)
+    ids = edge_ids(edges, n_vertices, pairs)
     if np.any(ids < 0):
         k = int(np.flatnonzero(ids < 0)[0])
         raise ValueError(
@@ -262,8 +239,7 @@ def segment_from_curves(
         fi = faces_of[band_region[c]]
         bf = faces[fi]
         n_v = len(np.unique(bf))
-        n_e = len(np.unique(np.sort(np.concatenate(
-            [bf[:, [0, 1]], bf[:, [1, 2]], bf[:, [2, 0]]]), axis=1), axis=0))
+        n_e = len(mesh_edges(bf)[0])
         if n_v - n_e + len(bf) != 0:
             raise ValueError(
                 f"the band of part {c!r} between its two loops is not a cylinder "
@@ -357,7 +333,7 @@ def segment_from_labels(
     names = list(parents)
     face_label = _face_labels(labels, names, faces, n_vertices, labels_on)
     edges, face_edge = mesh_edges(faces)
-    edge_faces = _edge_face_pairs(face_edge, len(edges))
+    edge_faces = edge_face_pairs(face_edge, len(edges))
     for k, name in enumerate(names):
         _check_region_connected(face_label == k, name, face_edge, len(edges))
     _check_adjacency(face_label, edge_faces, edges, names, parents)
@@ -387,7 +363,7 @@ def segment_from_labels(
                     f"{int(shared[0])}: paint at least one ring of faces between them"
                 )
         boundaries[c] = on_boundary
-        dist[c] = dijkstra(graph, directed=False, min_only=True, indices=_order_cycle(
+        dist[c] = dijkstra(graph, directed=False, min_only=True, indices=order_loop(
             edges[on_boundary], f"the label boundary between {p!r} and {c!r}"))
     _check_room(face_label, faces, names, parents, dist, band_width)
     curves = {}
@@ -491,18 +467,6 @@ def _face_labels(labels, names, faces, n_vertices, labels_on) -> np.ndarray:
                     corner[:, 1], corner[:, 0])
 
 
-def _edge_face_pairs(face_edge: np.ndarray, n_edges: int) -> np.ndarray:
-    """The two faces of each edge, ``(n_edges, 2)``; needs a closed manifold mesh."""
-    counts = np.bincount(face_edge.ravel(), minlength=n_edges)
-    if np.any(counts != 2):
-        bad = int(np.flatnonzero(counts != 2)[0])
-        raise ValueError(
-            f"the mesh must be closed and manifold: edge {bad} has {counts[bad]} faces"
-        )
-    order = np.argsort(face_edge.ravel(), kind="stable")
-    return (order // 3).reshape(n_edges, 2)
-
-
 def _face_components(mask: np.ndarray, face_edge: np.ndarray, n_edges: int,
                      blocked_edges: np.ndarray | None = None) -> np.ndarray:
     """Connected components of the faces in ``mask`` (across unblocked edges); -1 outside."""
@@ -552,32 +516,6 @@ def _edge_lengths(edges, vertices, n_vertices) -> np.ndarray:
     return np.maximum(length, np.finfo(float).tiny)
 
 
-def _order_cycle(cycle_edges: np.ndarray, what: str) -> np.ndarray:
-    """Vertices of one simple closed loop given by its unordered edges."""
-    verts, deg = np.unique(cycle_edges, return_counts=True)
-    if np.any(deg != 2):
-        v = int(verts[np.flatnonzero(deg != 2)[0]])
-        raise ValueError(f"{what} is not a simple closed loop: vertex {v} has "
-                         f"{int(deg[verts == v][0])} boundary edges (expected 2)")
-    nbrs: dict[int, list[int]] = {}
-    for a, b in cycle_edges.tolist():
-        nbrs.setdefault(a, []).append(b)
-        nbrs.setdefault(b, []).append(a)
-    loop = [int(cycle_edges[0, 0])]
-    prev = None
-    while True:
-        cur = loop[-1]
-        nxt = nbrs[cur][0] if nbrs[cur][0] != prev else nbrs[cur][1]
-        if nxt == loop[0]:
-            break
-        prev = cur
-        loop.append(nxt)
-    if len(loop) != len(verts):
-        raise ValueError(f"{what} is not a single closed loop: it has several pieces "
-                         f"({len(loop)} of its {len(verts)} vertices form one loop)")
-    return np.asarray(loop, dtype=np.int64)
-
-
 def _sides_of_cut(cut_edges, face_edge, n_edges, n_faces) -> np.ndarray:
     comp = _face_components(np.ones(n_faces, dtype=bool), face_edge, n_edges, cut_edges)
     if len(np.unique(comp)) != 2:
@@ -611,7 +549,7 @@ def _band_outer_loop(band, side_faces, face_edge, n_edges, edges, vertex_faces,
         verts, deg = np.unique(edges[boundary], return_counts=True)
         pinched = verts[deg > 2]
         if len(pinched) == 0:
-            return _order_cycle(edges[boundary], f"the {who!r} side loop of part "
+            return order_loop(edges[boundary], f"the {who!r} side loop of part "
                                 f"{child!r}"), band
         touching = np.zeros(len(band), dtype=bool)
         touching[vertex_faces[pinched].indices] = True

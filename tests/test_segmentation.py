@@ -7,7 +7,6 @@ from scipy.spatial.transform import Rotation
 
 from sklmotion.segmentation import (
     Segmentation,
-    _order_cycle,
     mesh_edges,
     segment_from_curves,
     segment_from_labels,
@@ -315,17 +314,6 @@ def test_labels_errors(long_tube):
         segment_from_labels(n, faces, lab, THREE_PARTS, band_width=0)
     with pytest.raises(ValueError, match="mesh must be closed"):
         segment_from_labels(n, faces[1:], lab[1:], THREE_PARTS)
-
-
-def test_order_cycle_rejects_pinches_and_pieces():
-    square = np.array([[0, 1], [1, 2], [2, 3], [0, 3]])
-    assert sorted(_order_cycle(square, "x").tolist()) == [0, 1, 2, 3]
-    eight = np.vstack([square, [[0, 4], [4, 5], [0, 5]]])
-    with pytest.raises(ValueError, match="vertex 0 has 4 boundary edges"):
-        _order_cycle(eight, "the boundary")
-    two = np.vstack([square, [[5, 6], [6, 7], [5, 7]]])
-    with pytest.raises(ValueError, match="several pieces"):
-        _order_cycle(two, "the boundary")
 
 
 def test_labels_on_synthetic_subject():

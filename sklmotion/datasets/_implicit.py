@@ -16,6 +16,8 @@ import igl
 import numpy as np
 import scipy.sparse as sp
 
+from sklmotion._mesh import mesh_edges
+
 __all__ = ["RoundCone", "Ellipsoid", "BodyModel", "mesh_body", "smooth_min"]
 
 # Value of a group's field where none of its primitives was evaluated: "far outside".
@@ -203,11 +205,6 @@ def marching_cubes_mesh(model: BodyModel, h: float, offset: np.ndarray
     return v, f
 
 
-def _edges(faces: np.ndarray) -> np.ndarray:
-    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    return np.unique(np.sort(e, axis=1), axis=0)
-
-
 def _clean(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Drop degenerate faces and unreferenced vertices (marching cubes leaves a few)."""
     f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 2] != f[:, 0])]
@@ -230,7 +227,7 @@ def relax(v: np.ndarray, f: np.ndarray, model: BodyModel, iterations: int = 5,
           step: float = 0.5) -> np.ndarray:
     """Tangential Laplacian relaxation, each step projected back onto the surface."""
     n = len(v)
-    e = _edges(f)
+    e, _ = mesh_edges(f)
     adj = sp.coo_matrix((np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]],
                                                np.r_[e[:, 1], e[:, 0]])), shape=(n, n)).tocsr()
     deg = np.asarray(adj.sum(axis=1)).ravel()
@@ -276,7 +273,7 @@ def flip_slivers(v: np.ndarray, f: np.ndarray, min_angle_deg: float = 20.0,
             edge_faces[(a, b)] = fi
             edge_faces[(b, c)] = fi
             edge_faces[(c, a)] = fi
-        valence = np.bincount(_edges(f).ravel(), minlength=len(v))
+        valence = np.bincount(mesh_edges(f)[0].ravel(), minlength=len(v))
         touched = np.zeros(len(f), bool)
         flipped = False
         for fi in bad[np.argsort(ang[bad].min(axis=1))]:

@@ -10,9 +10,10 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import spsolve
 
+from sklmotion._mesh import boundary_half_edges, face_adjacency, order_loop
 from sklmotion.datasets._implicit import BodyModel, Ellipsoid, RoundCone, mesh_body
 from sklmotion.datasets.skeleton import DEFAULT_PROPORTIONS, Skeleton, make_skeleton
-from sklmotion.segmentation import Segmentation, mesh_edges, segment_from_curves
+from sklmotion.segmentation import Segmentation, segment_from_curves
 
 __all__ = ["Subject", "make_subject", "make_subject_pair", "PART_PARENTS",
            "SOURCE_PROPORTIONS", "TARGET_PROPORTIONS"]
@@ -265,16 +266,6 @@ def skinning_weights(vertices: np.ndarray, faces: np.ndarray, model: BodyModel,
     return w / w.sum(axis=1, keepdims=True)
 
 
-def _face_adjacency(faces: np.ndarray) -> sp.csr_matrix:
-    _, face_edge = mesh_edges(faces)
-    n_f = len(faces)
-    inc = sp.csr_matrix((np.ones(3 * n_f), (np.repeat(np.arange(n_f), 3), face_edge.ravel())))
-    adj = (inc @ inc.T).tocsr()
-    adj.setdiag(0)
-    adj.eliminate_zeros()
-    return adj
-
-
 def _component_of(mask: np.ndarray, seed: int, adj: sp.csr_matrix) -> np.ndarray:
     """Faces of ``mask`` edge-connected to face ``seed`` (which must be in ``mask``)."""
     idx = np.flatnonzero(mask)
@@ -283,15 +274,6 @@ def _component_of(mask: np.ndarray, seed: int, adj: sp.csr_matrix) -> np.ndarray
     out = np.zeros(len(mask), bool)
     out[idx[lab == lab[np.searchsorted(idx, seed)]]] = True
     return out
-
-
-def _boundary_half_edges(faces: np.ndarray, inside: np.ndarray) -> np.ndarray:
-    """Directed edges (a, b) of ``inside`` faces whose opposite face is outside."""
-    f = faces[inside]
-    half = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-    key = half[:, 0] * (faces.max() + 1) + half[:, 1]
-    rev = half[:, 1] * (faces.max() + 1) + half[:, 0]
-    return half[~np.isin(rev, key)]
 
 
 def _disc(faces: np.ndarray, adj: sp.csr_matrix, mask: np.ndarray, distal: int,
@@ -309,7 +291,7 @@ def _disc(faces: np.ndarray, adj: sp.csr_matrix, mask: np.ndarray, distal: int,
         if inside[proximal]:
             raise RuntimeError("a limb region reached the torso")
         inside = ~_component_of(~inside, proximal, adj)
-        half = _boundary_half_edges(faces, inside)
+        half = boundary_half_edges(faces, inside)
         counts = np.bincount(half[:, 0], minlength=vertex_faces.shape[0])
         pinched = np.flatnonzero(counts > 1)
         if len(pinched) == 0:
@@ -319,16 +301,10 @@ def _disc(faces: np.ndarray, adj: sp.csr_matrix, mask: np.ndarray, distal: int,
 
 
 def _order_loop(half: np.ndarray) -> np.ndarray:
-    nxt = dict(zip(half[:, 0].tolist(), half[:, 1].tolist(), strict=True))
-    start = int(half[0, 0])
-    loop = [start]
-    while (v := nxt[loop[-1]]) != start:
-        loop.append(v)
-        if len(loop) > len(half):
-            break
-    if len(loop) != len(half):
-        raise RuntimeError("the boundary of a limb region is not one simple loop")
-    return np.asarray(loop, dtype=np.int64)
+    try:
+        return order_loop(half, "the boundary of a limb region", directed=True)
+    except ValueError as exc:
+        raise RuntimeError(str(exc)) from None
 
 
 def limb_loops(vertices: np.ndarray, faces: np.ndarray, model: BodyModel,
@@ -350,7 +326,7 @@ def limb_loops(vertices: np.ndarray, faces: np.ndarray, model: BodyModel,
     groups = np.array(model.primitive_groups())
     d = np.stack([p.distance(vertices) for p in prims], axis=1)
     nearest_group = groups[np.argmin(d, axis=1)]
-    adj = _face_adjacency(faces)
+    adj = face_adjacency(faces)
     edge_len = float(np.mean(np.linalg.norm(
         vertices[faces[:, 0]] - vertices[faces[:, 1]], axis=1)))
     rest = skeleton.rest_positions
@@ -374,8 +350,8 @@ def limb_loops(vertices: np.ndarray, faces: np.ndarray, model: BodyModel,
             child_disc = _disc(faces, adj, face_ok & (face_s > d2), distal, proximal)
             parent_disc = _disc(faces, adj, (face_ok & (face_s > d1)) | child_disc,
                                 distal, proximal)
-            outer = _order_loop(_boundary_half_edges(faces, parent_disc))
-            inner = _order_loop(_boundary_half_edges(faces, child_disc))
+            outer = _order_loop(boundary_half_edges(faces, parent_disc))
+            inner = _order_loop(boundary_half_edges(faces, child_disc))
             if not np.intersect1d(outer, inner).size:
                 loops[part] = (outer, inner)
                 break

@@ -63,10 +63,10 @@ import numbers
 import warnings
 
 import numpy as np
-import scipy.sparse as sp
 from sklearn.base import BaseEstimator
 from sklearn.utils.validation import check_is_fitted
 
+from sklmotion._mesh import face_adjacency
 from sklmotion._validation import Bool, Interval, Options, check_params
 from sklmotion.procrustes import apply_rigid, rigid_align
 from sklmotion.reconstruct.poisson import PoissonSolver, triangle_frames
@@ -308,12 +308,7 @@ class PartCorrector(BaseEstimator):
             -1, len(sub))
         self._screen_sqnorm = np.einsum("tvi,tvi->t", sub_c, sub_c)
         # faces sharing a vertex (weighted by the count), self excluded: fold detection
-        inc = sp.csr_matrix((np.ones(F.size), (np.repeat(np.arange(len(F)), 3), F.ravel())),
-                            shape=(len(F), n_v))
-        adj = (inc @ inc.T).tocsr()
-        adj.setdiag(0)
-        adj.eliminate_zeros()
-        self._face_adjacency = adj
+        self._face_adjacency = face_adjacency(F, shared="vertex", n_vertices=n_v)
         return self
 
     def _check_fixed(self, fixed, n_v: int) -> np.ndarray:

@@ -64,6 +64,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.sparse.linalg import splu
 
+from sklmotion._mesh import corner_edge_keys, edge_keys, mesh_edges
 from sklmotion.procrustes import apply_rigid, rigid_align
 from sklmotion.segmentation import Segmentation
 
@@ -91,13 +92,6 @@ def _band_local_faces(seg: Segmentation, child: str) -> tuple[np.ndarray, np.nda
     return verts, np.searchsorted(verts, bf)
 
 
-def _undirected_edges(local_faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unique sorted edges and how many band faces use each."""
-    half = np.sort(local_faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    edges, counts = np.unique(half, axis=0, return_counts=True)
-    return edges, counts
-
-
 def check_cylinder_band(seg: Segmentation, child: str) -> None:
     """Raise ``ValueError`` unless the band of ``child`` is a cylinder bounded by its loops.
 
@@ -107,7 +101,8 @@ def check_cylinder_band(seg: Segmentation, child: str) -> None:
     if child not in seg.band_faces or len(seg.band_faces[child]) == 0:
         raise ValueError(f"segmentation: part {child!r} has no overlap band with its parent")
     verts, lf = _band_local_faces(seg, child)
-    edges, counts = _undirected_edges(lf)
+    edges, face_edge = mesh_edges(lf)
+    counts = np.bincount(face_edge.ravel(), minlength=len(edges))
     if np.any(counts > 2):
         raise ValueError(f"the band of part {child!r} is not a cylinder: non-manifold edges")
     adj = sp.coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])),
@@ -199,8 +194,7 @@ def _corner_wedges(local_faces: np.ndarray, n_verts: int, cut_keys: np.ndarray) 
     """
     m = len(local_faces)
     start = local_faces.ravel()                       # corner 3f+k is vertex F[f, k]
-    nxt = np.roll(local_faces, -1, axis=1).ravel()    # half-edge (F[f,k], F[f,k+1])
-    key = np.minimum(start, nxt) * n_verts + np.maximum(start, nxt)
+    key = corner_edge_keys(local_faces, n_verts)      # of half-edge (F[f,k], F[f,k+1])
     order = np.argsort(key, kind="stable")
     ks = key[order]
     same = np.flatnonzero(ks[1:] == ks[:-1])
@@ -221,7 +215,7 @@ def _search_graph(lf: np.ndarray, label: np.ndarray, wedge_vertex: np.ndarray,
                   allowed: np.ndarray, path: np.ndarray) -> dict:
     """Cut-open graph restricted to wedges of ``allowed`` vertices, and its sources."""
     corner = label.reshape(-1, 3)
-    we = np.unique(np.sort(corner[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0)
+    we, _ = mesh_edges(corner)
     inside = allowed[wedge_vertex]
     we = we[inside[we[:, 0]] & inside[we[:, 1]]]
     keep_w = np.flatnonzero(inside)
@@ -248,10 +242,8 @@ def _search_graph(lf: np.ndarray, label: np.ndarray, wedge_vertex: np.ndarray,
 
 def _loop_witnesses(lf: np.ndarray, n: int, loop: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Band faces along a boundary loop, with the key of their loop edge."""
-    start = lf.ravel()
-    nxt = np.roll(lf, -1, axis=1).ravel()
-    key = np.minimum(start, nxt) * n + np.maximum(start, nxt)
-    loop_keys = np.minimum(loop, np.roll(loop, -1)) * n + np.maximum(loop, np.roll(loop, -1))
+    key = corner_edge_keys(lf, n)
+    loop_keys = edge_keys(loop, np.roll(loop, -1), n)
     hit = np.flatnonzero(np.isin(key, loop_keys))
     return hit // 3, key[hit]
 
@@ -286,7 +278,7 @@ def cut_open_band(seg: Segmentation, child: str, reference_vertices: np.ndarray,
     check_cylinder_band(seg, child)
     verts, lf = _band_local_faces(seg, child)
     n = len(verts)
-    edges, _ = _undirected_edges(lf)
+    edges, _ = mesh_edges(lf)
     ref = np.asarray(reference_vertices, float)[verts]
     lengths = np.linalg.norm(ref[edges[:, 0]] - ref[edges[:, 1]], axis=1)
     lengths = np.maximum(lengths, 1e-12 * max(lengths.max(), 1.0))
@@ -297,14 +289,12 @@ def cut_open_band(seg: Segmentation, child: str, reference_vertices: np.ndarray,
     interior[loop_p] = False
     interior[loop_c] = False
     path = _shortest_cut(adj, loop_p, loop_c)
-    cut_keys = np.minimum(path[:-1], path[1:]) * n + np.maximum(path[:-1], path[1:])
+    cut_keys = edge_keys(path[:-1], path[1:], n)
     label = _corner_wedges(lf, n, cut_keys)
     wedge_vertex = np.empty(label.max() + 1, np.int64)
     wedge_vertex[label] = lf.ravel()
     # Face adjacency inside the band, for splitting it along a seam.
-    start = lf.ravel()
-    nxt = np.roll(lf, -1, axis=1).ravel()
-    key = np.minimum(start, nxt) * n + np.maximum(start, nxt)
+    key = corner_edge_keys(lf, n)
     order = np.argsort(key, kind="stable")
     ks = key[order]
     same = np.flatnonzero(ks[1:] == ks[:-1])
@@ -427,7 +417,7 @@ def band_sides_batch(band: BandGraph, loops: list) -> np.ndarray:
     cur = np.concatenate(loops)
     nxt = np.concatenate([np.roll(lp, -1) for lp in loops])
     on_seam = np.zeros((n_f, n * n), bool)
-    on_seam[frame, np.minimum(cur, nxt) * n + np.maximum(cur, nxt)] = True
+    on_seam[frame, edge_keys(cur, nxt, n)] = True
     keep = ~on_seam[:, band.face_pair_edge]
     free_p = ~on_seam[:, band.parent_edges]
     free_c = ~on_seam[:, band.child_edges]
@@ -821,7 +811,7 @@ def _solve_in_blocks(lu, rhs: np.ndarray, block: int = 12) -> np.ndarray:
 
 
 def _mean_edge(V: np.ndarray, bg: BandGraph) -> float:
-    edges, _ = _undirected_edges(bg.local_faces)
+    edges, _ = mesh_edges(bg.local_faces)
     p = V[bg.vertices]
     return float(np.linalg.norm(p[edges[:, 0]] - p[edges[:, 1]], axis=1).mean())
 
