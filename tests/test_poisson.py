@@ -139,7 +139,7 @@ def test_pickle_drops_factor_and_still_solves(sphere):
     W = _wobble(V)
     solver = PoissonSolver(V, F, fixed=[3]).factorize()
     clone = pickle.loads(pickle.dumps(solver))
-    assert clone._lu is None
+    assert clone._factorisation is None
     J = deformation_gradients(V, W, F)
     np.testing.assert_allclose(clone.solve(J, W[[3]]), solver.solve(J, W[[3]]))
 

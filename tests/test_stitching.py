@@ -240,6 +240,18 @@ def test_pickle_drops_factorisation_and_gives_same_result(tube, stitcher):
     assert np.array_equal(st2.stitch(parts), stitcher.stitch(parts))
 
 
+def test_without_alignment_shares_the_factorisation_and_skips_alignment(tube, stitcher):
+    V, _, seg, _ = tube
+    parts = perturbed_parts(V, seg, np.random.default_rng(4))
+    plain = stitcher.without_alignment()
+    assert plain.align_children is False and stitcher.align_children is True
+    assert plain.factorize().__dict__["_solver"] is stitcher.__dict__["_solver"]
+    reference = PartStitcher(align_children=False).fit(V, seg)
+    np.testing.assert_allclose(plain.stitch(parts), reference.stitch(parts), atol=1e-10)
+    np.testing.assert_allclose(stitcher.stitch(parts),
+                               plain.stitch(stitcher.place(parts)), atol=1e-10)
+
+
 def test_root_only_segmentation(tube):
     from sklmotion.segmentation import Segmentation
 

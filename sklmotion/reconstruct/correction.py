@@ -493,9 +493,9 @@ class PartCorrector(BaseEstimator):
             target[f_i, 1, b_i] += np.einsum("nij,nj->ni", wr, ne2[b_i, k_i, :, f_i])
         rhs = self.solver_.edge_divergence @ target.reshape(-1, 3 * n_b)
         if len(self.fixed_):
-            return (self.solver_._solve_from_rhs(rhs, False, P[:, self.fixed_], None),
+            return (self.solver_.solve_batch_rhs(rhs, P[:, self.fixed_]),
                     int(bad.any(axis=1).sum()))
-        X = self.solver_._solve_from_rhs(rhs, False, None, P.mean(axis=1))
+        X = self.solver_.solve_batch_rhs(rhs, centroid=P.mean(axis=1))
         if self.placement == "rigid":
             R, t = rigid_align(X, P)
             X = apply_rigid(X, R, t)

@@ -34,7 +34,6 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
-from scipy.sparse.linalg import splu
 
 __all__ = [
     "triangle_edges",
@@ -42,6 +41,15 @@ __all__ = [
     "deformation_gradients",
     "PoissonSolver",
 ]
+
+
+def _min_quad_solve(data, B: np.ndarray, known: np.ndarray) -> np.ndarray:
+    """``igl.min_quad_with_fixed_solve`` without equality constraints (C-ordered inputs)."""
+    import igl
+
+    return igl.min_quad_with_fixed_solve(data, np.ascontiguousarray(B, dtype=float),
+                                         np.ascontiguousarray(known, dtype=float),
+                                         np.zeros((0, B.shape[1])))
 
 
 def _as_faces(faces: np.ndarray) -> np.ndarray:
@@ -163,8 +171,10 @@ class PoissonSolver:
     and the result is then translated so that its vertex centroid equals ``centroid``
     (default: the reference geometry's centroid).
 
-    The sparse LU factor (``scipy.sparse.linalg.splu``, ``MMD_AT_PLUS_A`` ordering,
-    symmetric mode) is built lazily on first use and dropped when pickling.
+    The sparse Cholesky factor (libigl's ``min_quad_with_fixed_precompute``; faster to
+    build and to back-substitute than ``scipy.sparse.linalg.splu`` on these systems, see
+    ``asv_bench/benchmarks/bench_poisson.py``) is built lazily on first use and dropped
+    when pickling.
 
     Parameters
     ----------
@@ -246,9 +256,7 @@ class PoissonSolver:
         self.laplacian = M
         self.divergence = weighted_t
         self.edge_divergence = self._edge_operator(V, F, weighted_t)
-        self._M_ff = M[self.free][:, self.free].tocsc()
-        self._M_fk = M[self.free][:, self._pin].tocsr()
-        self._lu = None
+        self._factorisation = None
 
     @staticmethod
     def _edge_operator(V: np.ndarray, F: np.ndarray, divergence: sp.csr_matrix) -> sp.csr_matrix:
@@ -295,21 +303,22 @@ class PoissonSolver:
             )
         return idx.astype(np.int64)
 
-    # -- pickling: the LU factor is a C object, rebuilt lazily ---------------------------
+    # -- pickling: the factor is a C++ object, rebuilt lazily -----------------------------
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
-        state["_lu"] = None
+        state["_factorisation"] = None
         return state
 
     def _factor(self):
-        if self._lu is None:
-            self._lu = splu(
-                self._M_ff,
-                permc_spec="MMD_AT_PLUS_A",
-                diag_pivot_thresh=0.0,
-                options={"SymmetricMode": True},
-            )
-        return self._lu
+        if self._factorisation is None:
+            import igl
+
+            data = igl.min_quad_with_fixed_data()
+            no_constraints = sp.csc_matrix((0, self.n_vertices))
+            igl.min_quad_with_fixed_precompute(self.laplacian.tocsc(), self._pin,
+                                               no_constraints, True, data)
+            self._factorisation = data
+        return self._factorisation
 
     def factorize(self) -> PoissonSolver:
         """Build the factor now (otherwise done on the first solve)."""
@@ -380,7 +389,8 @@ class PoissonSolver:
         edges, or rotated copies of them.
         """
         E = np.asarray(edges, dtype=float)
-        return self._solve_from_rhs(self.edge_rhs(E), E.ndim == 3, fixed_positions, centroid)
+        X = self.solve_batch_rhs(self.edge_rhs(E), fixed_positions, centroid)
+        return X[0] if E.ndim == 3 else X
 
     def solve_rhs(self, rhs: np.ndarray, fixed_positions: np.ndarray | None = None) -> np.ndarray:
         """Back-substitute right-hand sides from :meth:`rhs` (any number of columns).
@@ -400,7 +410,6 @@ class PoissonSolver:
         b = np.asarray(rhs, dtype=float)
         if b.ndim != 2 or b.shape[0] != self.n_vertices:
             raise ValueError(f"rhs must have shape ({self.n_vertices}, n_columns); got {b.shape}")
-        X = np.empty_like(b)
         if self._translation_free:
             known = np.zeros((1, b.shape[1]))
         else:
@@ -414,9 +423,8 @@ class PoissonSolver:
                 )
             if not np.all(np.isfinite(known)):
                 raise ValueError("fixed_positions contain NaN or infinite values")
-        X[self._pin] = known
-        X[self.free] = self._factor().solve(b[self.free] - self._M_fk @ known)
-        return X
+        # min_quad_with_fixed minimises tr(X^T M X / 2 + X^T B): B = -rhs
+        return _min_quad_solve(self._factor(), -b, known)
 
     def solve(
         self,
@@ -442,9 +450,40 @@ class PoissonSolver:
         ndarray of shape (n_vertices, 3) or (n_batch, n_vertices, 3)
         """
         J = np.asarray(gradients, dtype=float)
-        return self._solve_from_rhs(self.rhs(J), J.ndim == 3, fixed_positions, centroid)
+        X = self.solve_batch_rhs(self.rhs(J), fixed_positions, centroid)
+        return X[0] if J.ndim == 3 else X
 
-    def _solve_from_rhs(self, B: np.ndarray, single: bool, fixed_positions, centroid):
+    def solve_batch_rhs(
+        self,
+        rhs: np.ndarray,
+        fixed_positions: np.ndarray | None = None,
+        centroid: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Vertex positions of a batch of meshes from right-hand sides.
+
+        The step after :meth:`rhs` / :meth:`edge_rhs` in :meth:`solve` /
+        :meth:`solve_edges`, for callers that assemble the right-hand sides themselves
+        (e.g. ``edge_divergence @ targets``): unlike :meth:`solve_rhs` it reads the
+        columns as batch items and applies the fixed positions and the centroid shift.
+
+        Parameters
+        ----------
+        rhs : ndarray of shape (n_vertices, 3 * n_batch)
+            Column ``3 b + c`` is coordinate ``c`` of batch item ``b``.
+        fixed_positions : ndarray of shape (n_fixed, 3) or (n_batch, n_fixed, 3)
+            Positions of the Dirichlet vertices (required iff the solver has some).
+        centroid : ndarray of shape (3,) or (n_batch, 3), optional
+            Without fixed vertices: wanted vertex centroid of each result (default the
+            reference centroid). Must be None with fixed vertices.
+
+        Returns
+        -------
+        ndarray of shape (n_batch, n_vertices, 3)
+        """
+        B = np.asarray(rhs, dtype=float)
+        if B.ndim != 2 or B.shape[0] != self.n_vertices or B.shape[1] % 3:
+            raise ValueError(f"rhs must have shape ({self.n_vertices}, 3 * n_batch); got "
+                             f"{B.shape}")
         n_b = B.shape[1] // 3
         known = None
         if not self._translation_free:
@@ -468,4 +507,4 @@ class PoissonSolver:
             c = self.reference_centroid if centroid is None else np.asarray(centroid, float)
             c = np.broadcast_to(c, (n_b, 3))
             X = X - X.mean(axis=1, keepdims=True) + c[:, None, :]
-        return X[0] if single else np.ascontiguousarray(X)
+        return np.ascontiguousarray(X)

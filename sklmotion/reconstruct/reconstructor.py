@@ -265,7 +265,7 @@ class MeshReconstructor(BaseEstimator):
         ndarray of shape (n_frames, n_vertices, 3), or MeshSequence
         """
         check_is_fitted(self, "stitcher_")
-        parts = self.stitcher_._check_parts(parts)
+        parts = self.stitcher_.check_parts(parts)
         n_frames = next(iter(parts.values())).shape[0]
         starts = list(range(0, n_frames, self.chunk_size))
         chunks = ({n: p[s:s + self.chunk_size] for n, p in parts.items()} for s in starts)
@@ -274,7 +274,7 @@ class MeshReconstructor(BaseEstimator):
         if self.n_jobs in (None, 1) or len(starts) == 1:
             pieces = [self._reconstruct_chunk(c) for c in chunks]
         else:
-            self.stitcher_._get_solver()  # build lazy state once, not in every thread
+            self.stitcher_.factorize()  # once, not in every thread
             pieces = Parallel(n_jobs=self.n_jobs, prefer="threads")(
                 delayed(self._reconstruct_chunk)(c) for c in chunks)
         out = np.concatenate(pieces, axis=0)
@@ -297,19 +297,8 @@ class MeshReconstructor(BaseEstimator):
         placed = self.stitcher_.place(parts)
         placed = {n: self.correctors_[n].correct(p) for n, p in placed.items()}
         if self.stitching:
-            return self._stitcher_without_alignment().stitch(placed)
+            return self.stitcher_.without_alignment().stitch(placed)
         return raw_merge(placed, self.segmentation_)
-
-    def _stitcher_without_alignment(self):
-        """The fitted stitcher sharing its factorised merge system, children not re-aligned.
-
-        (``copy.copy`` would go through ``__getstate__``, which drops the factorisation.)
-        """
-        self.stitcher_._get_solver()
-        stitcher = object.__new__(type(self.stitcher_))
-        stitcher.__dict__.update(self.stitcher_.__dict__)
-        stitcher.align_children = False
-        return stitcher
 
     def _place(self, out, rigid, initial_rotation, initial_translation, sequence_lengths):
         from sklmotion.rigid import RigidDisplacementEncoder

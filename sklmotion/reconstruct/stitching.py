@@ -54,6 +54,7 @@ dropped on pickling and rebuilt lazily.
 
 from __future__ import annotations
 
+import copy
 import warnings
 from dataclasses import dataclass
 
@@ -689,8 +690,50 @@ class PartStitcher:
         state["_solver"] = None  # SuperLU handle and the dense inverse columns: rebuilt lazily
         return state
 
+    def factorize(self) -> PartStitcher:
+        """Build the factorised merge system now (otherwise on the first :meth:`stitch`).
+
+        Worth calling once before stitching from several threads, which would otherwise
+        each build it. Pickling drops the factorisation; it is rebuilt on use.
+        """
+        if not hasattr(self, "segmentation_"):
+            raise RuntimeError("PartStitcher is not fitted; call fit first")
+        self._get_solver()
+        return self
+
+    def without_alignment(self) -> PartStitcher:
+        """This fitted stitcher with ``align_children=False``, sharing its factorisation.
+
+        For parts whose children are already placed (e.g. corrected after placement).
+        ``copy.copy`` or ``clone`` would go through pickling or refitting and drop or
+        rebuild the factorised merge system; this copy shares it.
+        """
+        self.factorize()
+        stitcher = copy.copy(self)
+        stitcher.__dict__["_solver"] = self._solver
+        stitcher.align_children = False
+        return stitcher
+
     # ---------------------------------------------------------------- per frame
-    def _check_parts(self, parts: dict) -> dict:
+    def check_parts(self, parts: dict) -> dict:
+        """Validate predicted parts: every part, the same frame count, finite coordinates.
+
+        Parameters
+        ----------
+        parts : dict
+            Part name -> ``(n_frames, n_part_vertices, 3)`` (or one frame, 2-D) in
+            ``segmentation_.parts[name]`` order.
+
+        Returns
+        -------
+        dict
+            Part name -> float array of shape ``(n_frames, n_part_vertices, 3)``.
+
+        Raises
+        ------
+        ValueError
+            Naming the missing part, the wrong shape or the non-finite part.
+        """
         if not hasattr(self, "segmentation_"):
             raise RuntimeError("PartStitcher is not fitted; call fit first")
         seg = self.segmentation_
@@ -718,7 +761,7 @@ class PartStitcher:
 
     def place(self, parts: dict) -> dict:
         """The parts with the children aligned to their parents (if ``align_children``)."""
-        parts = self._check_parts(parts)
+        parts = self.check_parts(parts)
         return align_children(parts, self.segmentation_) if self.align_children else parts
 
     def raw_merge(self, parts: dict) -> np.ndarray:
