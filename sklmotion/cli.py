@@ -42,7 +42,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["main", "build_parser", "DemoContext", "DEMO_STEPS", "UsageError", "USER_ERRORS"]
+__all__ = ["main", "build_parser", "DemoContext", "DEMO_STEPS", "UsageError", "USER_ERRORS",
+           "demo_outputs"]
 
 
 class UsageError(Exception):
@@ -251,9 +252,44 @@ def _check_demo_folder(out: Path, overwrite: bool) -> None:
         raise UsageError(f"--out {out}: folder {writable} is not writable")
 
 
+def demo_outputs(out: Path, quick: bool = False) -> list[Path]:
+    """Every file ``sklmotion demo --out OUT`` writes (checked before the demo starts)."""
+    from sklmotion.datasets.motions import NOVEL_KINDS, TRAINING_KINDS
+
+    train, test = (("walk",), ("duck",)) if quick else (TRAINING_KINDS, NOVEL_KINDS)
+    root = out / "dataset"
+    paths = [root / who / f"{kind}.npz" for kind in (*train, *test)
+             for who in ("source", "target")]
+    paths += [root / "blender" / f"{who}_walk{ext}" for who in ("source", "target")
+              for ext in (".pc2", ".obj")]
+    paths += [root / name for name in ("pairs.json", "source_segmentation.json",
+                                       "target_segmentation.json", "train_pairs.json")]
+    paths += [out / "transfer" / f"{kind}{ext}" for kind in test
+              for ext in (".pc2", ".obj", ".npz")]
+    return paths + [out / "preview.png", out / "transfer.png"]
+
+
+def _check_demo_outputs(out: Path, quick: bool, overwrite: bool) -> None:
+    from sklmotion.io import check_file_target
+
+    for path in demo_outputs(out, quick):
+        folder = path.parent
+        while not folder.exists():
+            folder = folder.parent
+        if not folder.is_dir():
+            raise UsageError(f"--out {out}: {folder} is a file where the demo writes a folder")
+        if path.parent.exists():
+            try:
+                check_file_target(path, overwrite)
+            except OSError as exc:
+                message = str(exc).replace("pass overwrite=True", "pass --overwrite")
+                raise UsageError(f"--out {out}: {message}") from None
+
+
 def run_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     _check_demo_folder(out, args.overwrite)
+    _check_demo_outputs(out, args.quick, args.overwrite)
     out.mkdir(exist_ok=True)
     ctx = DemoContext(out=out, overwrite=args.overwrite, seed=args.seed, quick=args.quick)
     start = time.perf_counter()

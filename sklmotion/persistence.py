@@ -5,11 +5,12 @@ author put in it. A model file received from someone else must therefore not be 
 pickle. :func:`save_model` writes the `skops <https://skops.readthedocs.io>`_ format
 (``skops.io``), a zip of arrays and a JSON description of the objects; :func:`load_model`
 rebuilds the objects from it and refuses any type that is not known to be safe, naming
-it. Known to be safe (:func:`is_trusted_type`) are the classes defined in sklmotion,
-scikit-learn, NumPy and SciPy (found by importing the named class and checking it is a
-class defined in one of those packages, so classes added to sklmotion later are trusted
-without a list to maintain), and a few standard containers. Functions and classes of any
-other package are refused: a skops file that holds, say, a custom kernel function loads
+it. Known to be safe (:func:`is_trusted_type`) are the classes defined in sklmotion
+(found by importing the named class and checking where it is defined, so classes added
+to sklmotion later are trusted without a list to maintain), scikit-learn's estimators
+and kernels, SciPy's sparse matrices, NumPy's scalar types, and a few standard
+containers; skops itself trusts NumPy arrays and the basic Python types. Functions and
+other classes are refused: a skops file that holds, say, a custom kernel function loads
 only with ``trust=True``.
 
 joblib/pickle files are still written for a path ending in ``.joblib``, ``.pkl`` or
@@ -29,7 +30,8 @@ from pathlib import Path
 __all__ = ["save_model", "load_model", "model_untrusted_types", "is_trusted_type",
            "ModelFileError", "UntrustedModelError", "TRUSTED_PACKAGES", "PICKLE_SUFFIXES"]
 
-#: Packages whose classes a model file may hold without ``trust=True``.
+#: Packages some of whose classes a model file may hold without ``trust=True`` (see
+#: :func:`is_trusted_type`).
 TRUSTED_PACKAGES = ("sklmotion", "sklearn", "numpy", "scipy")
 #: Suffixes :func:`save_model` writes as joblib pickles (anything else: skops).
 PICKLE_SUFFIXES = (".joblib", ".pkl", ".pickle")
@@ -53,13 +55,43 @@ class UntrustedModelError(ModelFileError):
     """A model file holds types that are not known to be safe to load."""
 
 
+def _resolve_class(name: str) -> type | None:
+    """The class ``name`` names, if it is one defined under that very name."""
+    parts = name.split(".")
+    for split in range(len(parts) - 1, 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:split]))
+        except ImportError:
+            continue
+        try:
+            for attr in parts[split:]:
+                obj = getattr(obj, attr)
+        except AttributeError:
+            return None
+        if isinstance(obj, type) and f"{obj.__module__}.{obj.__qualname__}" == name:
+            return obj
+        return None
+    return None
+
+
 def is_trusted_type(name: str) -> bool:
     """Whether the skops type name ``name`` (``"module.QualName"``) is safe to rebuild.
 
-    True for a class defined in one of :data:`TRUSTED_PACKAGES` (the name must resolve,
-    by importing its module, to a class whose own module and qualified name are
-    ``name``: a function, or a name re-exported from another package, is not trusted)
-    and for a few standard containers.
+    skops rebuilds an object either without calling its ``__init__`` (then sets its
+    state) or by calling its class with arguments from the file, so a class is safe
+    when neither runs code chosen by the file's author. Trusted are:
+
+    * every class defined in sklmotion (the name must resolve, by importing its module,
+      to a class whose own module and qualified name are ``name``; so classes added
+      later are trusted without a list to maintain). Their ``__init__`` only stores
+      parameters (the scikit-learn convention) or validates data;
+    * scikit-learn estimators and Gaussian process kernels (same convention);
+    * SciPy sparse matrices and arrays, NumPy scalar types and dtypes;
+    * a few standard containers (``slice``, ``OrderedDict``, ...).
+
+    Anything else is refused, including functions and the other classes of these
+    packages: ``numpy.memmap`` or ``scipy.io.FortranFile`` called with arguments from
+    a file would open (and truncate) a file named by it.
 
     Examples
     --------
@@ -67,28 +99,32 @@ def is_trusted_type(name: str) -> bool:
     True
     >>> is_trusted_type("builtins.eval"), is_trusted_type("os.system")
     (False, False)
-    >>> is_trusted_type("numpy.load")  # a function, not a class
-    False
+    >>> is_trusted_type("numpy.load"), is_trusted_type("numpy.memmap")
+    (False, False)
     """
     if name in _SAFE_BUILTIN_TYPES:
         return True
-    parts = name.split(".")
-    if parts[0] not in TRUSTED_PACKAGES or len(parts) < 2:
+    if name.split(".")[0] not in TRUSTED_PACKAGES:
         return False
-    for split in range(len(parts) - 1, 0, -1):
-        module_name = ".".join(parts[:split])
-        try:
-            obj = importlib.import_module(module_name)
-        except ImportError:
-            continue
-        try:
-            for attr in parts[split:]:
-                obj = getattr(obj, attr)
-        except AttributeError:
-            return False
-        return (isinstance(obj, type)
-                and f"{obj.__module__}.{obj.__qualname__}" == name
-                and obj.__module__.split(".")[0] in TRUSTED_PACKAGES)
+    cls = _resolve_class(name)
+    if cls is None:
+        return False
+    package = cls.__module__.split(".")[0]
+    if package == "sklmotion":
+        return True
+    if package == "sklearn":
+        from sklearn.base import BaseEstimator
+        from sklearn.gaussian_process.kernels import Hyperparameter, Kernel
+
+        return issubclass(cls, (BaseEstimator, Kernel, Hyperparameter))
+    if package == "scipy":
+        import scipy.sparse
+
+        return issubclass(cls, (scipy.sparse.spmatrix, scipy.sparse.sparray))
+    if package == "numpy":
+        import numpy as np
+
+        return issubclass(cls, (np.generic, np.dtype))
     return False
 
 

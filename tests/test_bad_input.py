@@ -166,7 +166,10 @@ def test_1_trusted_types_come_from_the_packages_not_a_list():
     assert is_trusted_type("scipy.sparse._csr.csr_matrix")
     for name in ("builtins.eval", "os.system", "numpy.load", "sklmotion.io.load_sequence",
                  "sklmotion.io.os", "sklmotion.no_such.Class", "fractions.Fraction",
-                 "sklmotion.cli.Path"):  # a pathlib class re-exported by our module
+                 "sklmotion.cli.Path",  # a pathlib class re-exported by our module
+                 # classes of trusted packages whose constructor opens a named file
+                 "numpy.memmap", "scipy.io._fortran.FortranFile",
+                 "scipy.io._netcdf.netcdf_file", "sklearn.utils._testing.TempMemmap"):
         assert not is_trusted_type(name), name
 
 

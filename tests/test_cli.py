@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from sklmotion.cli import DEMO_STEPS, main
+from sklmotion.cli import DEMO_STEPS, demo_outputs, main
 from sklmotion.io import load_sequence
 
 
@@ -47,6 +47,19 @@ def test_demo_refuses_non_empty_output_without_overwrite(demo_dir, capsys):
 
 def test_demo_with_overwrite_keeps_foreign_files(demo_dir):
     assert (demo_dir / "notes.txt").read_text() == "mine"
+
+
+def test_demo_outputs_lists_what_the_demo_writes(demo_dir):
+    written = {p for p in demo_dir.rglob("*") if p.is_file()} - {demo_dir / "notes.txt"}
+    assert written == set(demo_outputs(demo_dir, quick=True))
+
+
+def test_demo_refuses_a_folder_in_the_way_before_any_work(tmp_path, capsys):
+    (tmp_path / "transfer" / "duck.npz").mkdir(parents=True)
+    assert main(["demo", "--out", str(tmp_path), "--quick", "--overwrite"]) == 2
+    captured = capsys.readouterr()
+    assert "duck.npz is a folder" in captured.err and "[1/" not in captured.out
+    assert not (tmp_path / "dataset").exists()
 
 
 def test_usage_errors_exit_2(tmp_path, capsys):
