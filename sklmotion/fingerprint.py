@@ -20,6 +20,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from sklmotion._mesh import mesh_edges
+
 __all__ = ["MeshFingerprint", "mesh_fingerprint"]
 
 _INVARIANTS = (
@@ -115,9 +117,8 @@ def mesh_fingerprint(faces, n_vertices: int | None = None) -> MeshFingerprint:
     canon = np.sort(F, axis=1)
     canon = canon[np.lexsort(canon.T[::-1])]
     digest = hashlib.sha256(np.int64(n).tobytes() + canon.astype("<i8").tobytes()).hexdigest()
-    edges = np.sort(F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    unique, uses = np.unique(edges, axis=0, return_counts=True)
-    boundary = unique[uses == 1]
+    unique, face_edge = mesh_edges(F)
+    boundary = unique[np.bincount(face_edge.ravel(), minlength=len(unique)) == 1]
     n_loops = 0
     if len(boundary):
         on_boundary, local = np.unique(boundary, return_inverse=True)
