@@ -1,4 +1,8 @@
-"""Compare three ways of placing the limbs relative to the torso, end to end.
+"""
+Placing the limbs relative to the torso
+=======================================
+
+Compare three ways of placing the limbs relative to the torso, end to end.
 
 The paper aligns every body part independently and re-attaches each limb
 to the torso on its overlap band at stitching time; a small error in the predicted band

@@ -1,4 +1,8 @@
-"""Why the part correction (paper 6.1) raised the vertex RMSE on novel motions, measured.
+"""
+Part correction variants on novel motions
+=========================================
+
+Why the part correction (paper 6.1) raised the vertex RMSE on novel motions, measured.
 
 Fits the full transfer (``MotionTransfer``, paper options) once on the default synthetic
 dataset, then swaps in reconstructors with other correction settings and prints, per

@@ -1,4 +1,8 @@
-"""Two synthetic people doing the same motion, side by side.
+"""
+The synthetic subjects
+======================
+
+Two synthetic people doing the same motion, side by side.
 
 Builds the default subject pair (source: 2700 vertices, shorter and stockier, 25 fps;
 target: 5000 vertices, taller and slimmer, 50 fps), lets both perform one motion in their
@@ -25,7 +29,8 @@ from sklmotion.plotting import render_frames
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(
+        description="Two synthetic people doing the same motion, side by side.")
     parser.add_argument("out", help="PNG file to write")
     parser.add_argument("--kind", default="walk", choices=MOTION_KINDS)
     parser.add_argument("--moments", type=int, default=7, help="columns (default 7)")
@@ -53,4 +58,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    main()

@@ -1,6 +1,6 @@
 """
 Learning curves of the pose mapping: the paper's evaluation (sec. 7, figures 7, 8, 9)
-====================================================================================
+=====================================================================================
 
 The paper evaluates the pose mapping on fully annotated correspondences: every frame of
 every training motion pair is paired with its true counterpart, the frame pairs are split
@@ -234,7 +234,8 @@ def print_table(results):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    parser = argparse.ArgumentParser(
+        description="Learning curves of the pose mapping (the paper's evaluation).")
     parser.add_argument("--output", default="learning_curves.png", help="PNG file to write")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing file")
     parser.add_argument("--quick", action="store_true",
