@@ -114,6 +114,16 @@ class MeshReconstructor(BaseEstimator):
     stitcher_ : PartStitcher
         Fitted on the mean training frame.
 
+    Notes
+    -----
+    The signatures are not scikit-learn's ``fit(X, y)`` / ``predict(X)``, on purpose:
+    ``fit(X, faces, segmentation)`` needs the target's topology and parts besides its
+    training frames ``X``, and :meth:`reconstruct` takes a dict of part meshes (the output
+    of ``BodyPartPCA.inverse_transform_parts``) and optional rigid displacements, not one
+    feature array. Parameters follow the estimator conventions all the same:
+    ``get_params`` / ``set_params``, ``clone`` and pickling (factorisations are dropped and
+    rebuilt on use) work as usual.
+
     Examples
     --------
     >>> import numpy as np
