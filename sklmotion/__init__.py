@@ -12,6 +12,7 @@ from sklmotion.io import SequenceFormatError, load_sequence, save_sequence
 from sklmotion.kernels import ArcSine
 from sklmotion.metrics import shape_rmse, vertex_rmse, vertex_rmse_scorer
 from sklmotion.parts import BodyPartPCA
+from sklmotion.persistence import load_model, save_model
 from sklmotion.reconstruct import MeshReconstructor
 from sklmotion.regression import (
     AffineMappingRegressor,
@@ -27,7 +28,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "MeshSequence", "flatten_vertices", "unflatten_vertices", "stack_sequences",
-    "load_sequence", "save_sequence", "SequenceFormatError",
+    "load_sequence", "save_sequence", "SequenceFormatError", "save_model", "load_model",
     "Segmentation", "segment_from_curves", "segment_from_labels",
     "RigidDisplacementEncoder", "BodyPartPCA",
     "DTWDensifier", "association_cost", "constrained_dtw",

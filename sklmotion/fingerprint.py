@@ -20,7 +20,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from sklmotion._mesh import mesh_edges
+from sklmotion._mesh import corner_edge_keys
 
 __all__ = ["MeshFingerprint", "mesh_fingerprint"]
 
@@ -117,8 +117,9 @@ def mesh_fingerprint(faces, n_vertices: int | None = None) -> MeshFingerprint:
     canon = np.sort(F, axis=1)
     canon = canon[np.lexsort(canon.T[::-1])]
     digest = hashlib.sha256(np.int64(n).tobytes() + canon.astype("<i8").tobytes()).hexdigest()
-    unique, face_edge = mesh_edges(F)
-    boundary = unique[np.bincount(face_edge.ravel(), minlength=len(unique)) == 1]
+    keys, uses = np.unique(corner_edge_keys(F, max(n, 1)), return_counts=True)
+    unique = np.stack(np.divmod(keys, max(n, 1)), axis=1)  # sorted (a, b), a < b
+    boundary = unique[uses == 1]
     n_loops = 0
     if len(boundary):
         on_boundary, local = np.unique(boundary, return_inverse=True)
