@@ -176,12 +176,19 @@ def write_api_reference() -> None:
         "   :widths: 30 70",
         "",
     ]
+    top_only = []  # exported only by the package namespace: documented there
     for name in sklmotion.__all__:
         obj = getattr(sklmotion, name)
         if id(obj) in owner:
             summary = (inspect.getdoc(obj) or "").split("\n\n")[0].replace("\n", " ")
             lines += [f"   * - :obj:`~{owner[id(obj)]}`", f"     - {summary}"]
+        elif _is_documentable(obj):
+            top_only.append(name)
     lines.append("")
+    if top_only:
+        lines += [".. autosummary::", "   :toctree: generated", "   :nosignatures:", ""]
+        lines += [f"   {n}" for n in top_only]
+        lines.append("")
     for mod in modules[1:]:
         names = [n for n in mod.__all__
                  if _is_documentable(getattr(mod, n))
