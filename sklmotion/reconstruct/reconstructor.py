@@ -96,7 +96,8 @@ class MeshReconstructor(BaseEstimator):
     n_jobs : int or None, default=None
         Parallel workers over chunks of frames (joblib, threads by default: the heavy
         steps are NumPy/BLAS/SuperLU calls that release the GIL, and threads share the
-        factorisations; ``joblib.parallel_config(backend="loky")`` switches to
+        factorisations; the correction's libigl back substitutions, a few percent of its
+        time, hold it; ``joblib.parallel_config(backend="loky")`` switches to
         processes). ``None`` = 1.
     progress : bool or None, default=None
         Progress bar over chunks (tqdm, optional dependency): ``None`` shows it only when
