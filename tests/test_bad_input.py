@@ -87,22 +87,23 @@ def _one_line_error(err: str) -> str:
     return errors[0]
 
 
-def _killed_child(action, at_replace: int | None = None) -> None:
+def _killed_child(action, at_replace: int | None = None, patch=(os, "replace")) -> None:
     """Run ``action()`` in a forked child that SIGKILLs itself on its ``at_replace``-th
-    call to os.replace (1-based; None: never), as a user's kill -9 would."""
+    call to ``patch`` (default os.replace; 1-based; None: never), as a kill -9 would."""
     pid = os.fork()
     if pid == 0:  # child: no pytest machinery, no cleanup, no atexit
         try:
             if at_replace is not None:
-                real, calls = os.replace, [0]
+                owner, name = patch
+                real, calls = getattr(owner, name), [0]
 
-                def replace(src, dst):
+                def killing(*args, **kwargs):
                     calls[0] += 1
                     if calls[0] == at_replace:
                         os.kill(os.getpid(), signal.SIGKILL)
-                    return real(src, dst)
+                    return real(*args, **kwargs)
 
-                os.replace = replace
+                setattr(owner, name, killing)
             action()
         finally:
             os._exit(0)
@@ -380,6 +381,14 @@ def test_7_kill_while_swapping_a_folder_keeps_the_previous_sequence(captures, tm
     with pytest.raises(FileExistsError):  # the previous sequence is back: not overwritten
         save_sequence(new, tmp_path / "seq")
     assert load_sequence(tmp_path / "seq").name == "old"
+    save_sequence(new, tmp_path / "seq", overwrite=True)
+    assert load_sequence(tmp_path / "seq").name == "new" and _temps(tmp_path) == []
+    # killed after the swap, while deleting the previous sequence's files
+    _killed_child(lambda: save_sequence(old, tmp_path / "seq", overwrite=True), at_replace=2,
+                  patch=(Path, "unlink"))
+    assert [name[-4:] for name in _temps(tmp_path)] == [".old"]
+    assert load_sequence(tmp_path / "seq").name == "old"
+    monkeypatch.setattr(smio, "_RUN_STARTED", time.time() + 1)
     save_sequence(new, tmp_path / "seq", overwrite=True)
     assert load_sequence(tmp_path / "seq").name == "new" and _temps(tmp_path) == []
 
