@@ -59,6 +59,21 @@ def _cholesky_lower(K):
         return None
 
 
+def _whitened_products(L, U, Y, sigma):
+    """A A^T and A Y for the whitened A = L^-1 U / sigma, without forming A.
+
+    ``U U^T`` (one BLAS syrk over the long axis) then two small triangular solves: the
+    only O(n m^2) work. A itself is never needed (the gradient applies ``L^-1`` on the
+    small side too).
+    """
+    UUT = U @ U.T
+    half = solve_triangular(L, UUT, lower=True, check_finite=False)
+    AAT = solve_triangular(L, half.T, lower=True, check_finite=False) / sigma**2
+    AAT = 0.5 * (AAT + AAT.T)
+    AY = solve_triangular(L, U @ Y, lower=True, check_finite=False) / sigma
+    return AAT, AY
+
+
 def sparse_log_marginal_likelihood(
     kernel: Kernel,
     X: np.ndarray,
@@ -154,15 +169,13 @@ def sparse_log_marginal_likelihood(
     U = np.broadcast_to(cross.K, (m, n))
     kdiag_sum = float(np.sum(np.broadcast_to(diag.K, (n,))))
 
-    A = solve_triangular(Luu, U, lower=True, check_finite=False)
-    A /= sigma
-    AAT = A @ A.T
+    AAT, AY = _whitened_products(Luu, U, Y, sigma)
     B = AAT.copy()
     B[np.diag_indices(m)] += 1.0
     LB = _cholesky_lower(B)
     if LB is None:
         return failed()
-    c = solve_triangular(LB, A @ Y, lower=True, check_finite=False) / sigma
+    c = solve_triangular(LB, AY, lower=True, check_finite=False) / sigma
     yy, cc, tr_aat = float(np.sum(Y * Y)), float(np.sum(c * c)), float(np.trace(AAT))
     bound = (
         -0.5 * n * p * np.log(2 * np.pi) - 0.5 * n * p * np.log(s)
@@ -180,7 +193,9 @@ def sparse_log_marginal_likelihood(
     alpha = solve_triangular(Luu, beta, lower=True, trans="T", check_finite=False)  # Sigma^-1 Kuf Y
     D = solve_triangular(Luu, eye - B_inv, lower=True, trans="T", check_finite=False)
     E = (p / sigma) * D - (alpha @ beta.T) / s**2.5
-    dF_dU = E @ A
+    # dF/dKuf = E A + alpha Y^T / s^2, with E A = (E Luu^-1 / sigma) Kuf
+    E_Linv = solve_triangular(Luu, E.T, lower=True, trans="T", check_finite=False).T
+    dF_dU = (E_Linv / sigma) @ U
     dF_dU += (alpha / s**2) @ Y.T
     inner = 0.5 * p * (eye - AAT - B_inv)
     left = solve_triangular(Luu, inner, lower=True, trans="T", check_finite=False)
@@ -431,11 +446,10 @@ class SparseGaussianProcessRegressor(RegressorMixin, BaseEstimator):
                 f"k(Z, Z) is not positive definite at the fitted kernel {self.kernel_!r}; "
                 "increase jitter or lower n_inducing"
             )
-        A = solve_triangular(Luu, signal(Z, X), lower=True, check_finite=False) / np.sqrt(s)
-        B = A @ A.T
+        B, AY = _whitened_products(Luu, signal(Z, X), Y, np.sqrt(s))
         B[np.diag_indices(m)] += 1.0
         LB = cholesky(B, lower=True, check_finite=False)
-        c = solve_triangular(LB, A @ Y, lower=True, check_finite=False)
+        c = solve_triangular(LB, AY, lower=True, check_finite=False)
         # mean = k(x, Z) w;  var = k(x, x) - k(x, Z) V k(Z, x)
         w = solve_triangular(LB, c, lower=True, trans="T", check_finite=False)
         self._mean_weights = solve_triangular(Luu, w, lower=True, trans="T",
