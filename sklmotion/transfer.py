@@ -36,6 +36,7 @@ from sklmotion.regression import MotionTransferRegressor
 from sklmotion.rigid import RigidDisplacementEncoder, rigid_displacements
 from sklmotion.segmentation import Segmentation
 from sklmotion.sequence import MeshSequence, stack_sequences
+from sklmotion.subsampling import subsample_by_time
 
 __all__ = ["MotionTransfer"]
 
@@ -117,6 +118,11 @@ class MotionTransfer(BaseEstimator):
         Correction variants of :class:`MeshReconstructor`: keep the predicted overlap
         bands fixed while correcting, and blend the prediction's own shape into the
         correction with this weight (``examples/correction_study.py`` measures them).
+    max_pairs : int or None, default=None
+        Cap on the dense training pairs the regressor is fitted on. Long captures are
+        highly redundant in time: every keypose row is kept and the rest are spread
+        uniformly in time over each training motion
+        (:func:`~sklmotion.subsampling.subsample_by_time`). None fits on every pair.
     n_jobs : int or None, default=None
         Parallel GP block fits and reconstruction chunks.
     random_state : int or None, default=None
@@ -131,6 +137,8 @@ class MotionTransfer(BaseEstimator):
         The dense training pairs the regressor was fitted on (rigid block of ``Y``
         re-expressed per source frame, see Notes).
     regressor_ : MotionTransferRegressor
+    training_rows_ : ndarray of int
+        Rows of ``dense_`` the regressor was fitted on (all of them unless ``max_pairs``).
     reconstructor_ : MeshReconstructor
     start_offset_ : ndarray of shape (3,)
         Mean offset of the target's first training frame from the source's, in the
@@ -194,6 +202,7 @@ class MotionTransfer(BaseEstimator):
         n_neighbors: int = 3,
         keep_bands: bool = False,
         prediction_weight: float = 0.0,
+        max_pairs: int | None = None,
         n_jobs: int | None = None,
         random_state=None,
     ):
@@ -209,6 +218,7 @@ class MotionTransfer(BaseEstimator):
         self.n_neighbors = n_neighbors
         self.keep_bands = keep_bands
         self.prediction_weight = prediction_weight
+        self.max_pairs = max_pairs
         self.n_jobs = n_jobs
         self.random_state = random_state
 
@@ -292,13 +302,15 @@ class MotionTransfer(BaseEstimator):
             R_t[rows], T_t[rows], rows_per_pair[rows_per_pair > 0])
         dense.Y = Y
         self.dense_ = dense
+        self.training_rows_ = np.arange(len(dense)) if self.max_pairs is None else \
+            subsample_by_time(dense.pair, dense.is_keypose, self.max_pairs)
 
         self.regressor_ = MotionTransferRegressor(
             kernel=self.kernel, alpha=self.alpha,
             source_blocks=self.source_parts_.blocks_, target_blocks=self.target_parts_.blocks_,
             target_encoder=FrozenEstimator(self.target_parts_), optimizer=self.optimizer,
             n_jobs=self.n_jobs, random_state=self.random_state,
-        ).fit(dense.X, Y)
+        ).fit(dense.X[self.training_rows_], Y[self.training_rows_])
         self.reconstructor_ = MeshReconstructor(
             correction=self.correction, stitching=self.stitching and len(seg_t.names) > 1,
             align_children=self.part_alignment == "rigid" and not self.child_placement,

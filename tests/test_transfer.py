@@ -124,3 +124,16 @@ def test_correction_variants_reach_the_reconstructor(data, model):
     np.testing.assert_allclose(variant.transfer(seq, raw=True).vertices,
                                model.transfer(seq, raw=True).vertices, atol=1e-9)
     assert np.abs(out - model.transfer(seq).vertices).max() > 1e-6
+
+
+def test_max_pairs_subsamples_the_training_pairs(data, model):
+    small = _fit(data, max_pairs=60)
+    rows = small.training_rows_
+    assert len(rows) == 60 and len(small.dense_) == len(model.dense_) > 60
+    assert set(np.flatnonzero(small.dense_.is_keypose)) <= set(rows)
+    assert small.regressor_.log_marginal_likelihood_.shape == (len(small.regressor_.block_names_),)
+    np.testing.assert_array_equal(model.training_rows_, np.arange(len(model.dense_)))
+    pair = data.test[0]
+    truth = pair.target.vertices[pair.correspondence]
+    err = shape_rmse(truth, small.transfer(pair.source).vertices)
+    assert err < 2 * shape_rmse(truth, model.transfer(pair.source).vertices)

@@ -38,7 +38,7 @@ def make_features(n: int, n_coefs: int = 20, seed: int = 0):
         targets.append(smooth(n_coefs, decay))
     sizes = [6] + [n_coefs] * len(PARTS)
     stops = np.cumsum(sizes)
-    blocks = {name: (int(stop - size), int(stop))
+    blocks = {name: slice(int(stop - size), int(stop))
               for name, size, stop in zip(["rigid", *PARTS], sizes, stops, strict=True)}
     return np.hstack(sources), np.hstack(targets), blocks
 
