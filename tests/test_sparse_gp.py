@@ -171,9 +171,9 @@ def test_determinism_persistence_and_errors():
     buffer.seek(0)
     np.testing.assert_array_equal(joblib.load(buffer).predict(X_new), model.predict(X_new))
     for params, message in [({"n_inducing": 0}, "n_inducing must be an int >= 1"),
-                            ({"alpha": 0.0}, "alpha must be a positive float"),
+                            ({"alpha": 0.0}, "alpha must be a float > 0"),
                             ({"optimizer": "adam"}, "optimizer must be"),
-                            ({"kernel": "rbf"}, "kernel must be a sklearn Kernel")]:
+                            ({"kernel": "rbf"}, "kernel must be None or a sklearn Kernel")]:
         with pytest.raises((ValueError, TypeError), match=message):
             clone(model).set_params(**params).fit(X, Y)
 
@@ -199,3 +199,4 @@ def test_kernel_subclasses_take_the_generic_path():
     direct = (-0.5 * np.sum(Y * np.linalg.solve(Q, Y)) - logdet - 40 * np.log(2 * np.pi)
               - (np.trace(kernel(X)) - np.trace(Q - 0.2 * np.eye(40))) / 0.2)
     assert reference == pytest.approx(direct, rel=1e-8)
+
