@@ -298,7 +298,8 @@ class SparseGaussianProcessRegressor(RegressorMixin, BaseEstimator):
     ----------
     kernel_ : Kernel
         Fitted kernel (with its ``WhiteKernel`` noise, if any).
-    inducing_points_ : ndarray of shape (n_inducing_, n_features)
+    inducing_points_ : ndarray of shape (m, n_features)
+        The ``m`` inducing inputs (at most ``n_inducing``).
     noise_variance_ : float
         Total noise variance (``alpha`` plus learned noise).
     log_marginal_likelihood_value_ : float
