@@ -110,6 +110,11 @@ class MotionTransfer(BaseEstimator):
         Likelihood maximiser (``"cg"`` for the paper's conjugate gradients).
     max_run : int, default=3
         DTW run limit (consecutive horizontal or vertical steps).
+    keypose_tolerance : int, default=2
+        How many frames, in either sequence, a keypose may be off: each keypose moves
+        within that window to where the association cost of the other keyposes puts
+        it (see :class:`~sklmotion.densify.DTWDensifier`). ``0`` keeps the keyposes as
+        exact anchors (the paper).
     correction, stitching : bool, default=True
         Shape reconstruction stages (paper 6.1 and 6.2); off gives the paper's raw output.
     n_neighbors : int, default=3
@@ -182,6 +187,7 @@ class MotionTransfer(BaseEstimator):
         "child_placement": [Bool()],
         "alpha": [Interval(numbers.Real, 0, None, closed="neither")],
         "max_run": [None, Interval(numbers.Integral, 1)],
+        "keypose_tolerance": [Interval(numbers.Integral, 0)],
         **{p: [Bool()] for p in ("correction", "stitching", "keep_bands")},
         "n_neighbors": [Interval(numbers.Integral, 1)],
         "prediction_weight": [Interval(numbers.Real, 0, 1, closed="left")],
@@ -205,6 +211,7 @@ class MotionTransfer(BaseEstimator):
         max_pairs: int | None = None,
         n_jobs: int | None = None,
         random_state=None,
+        keypose_tolerance: int = 2,
     ):
         self.n_components = n_components
         self.part_alignment = part_alignment
@@ -221,6 +228,7 @@ class MotionTransfer(BaseEstimator):
         self.max_pairs = max_pairs
         self.n_jobs = n_jobs
         self.random_state = random_state
+        self.keypose_tolerance = keypose_tolerance
 
     # ------------------------------------------------------------------ fit
     def _encode_subject(self, seqs, seg):
@@ -282,7 +290,7 @@ class MotionTransfer(BaseEstimator):
         Ft = np.split(self.target_parts_.transform(Zt), np.cumsum(lt)[:-1])
         self.densifier_ = DTWDensifier(
             max_run=self.max_run, source_blocks=self.source_parts_.blocks_,
-            target_blocks=self.target_parts_.blocks_,
+            target_blocks=self.target_parts_.blocks_, keypose_tolerance=self.keypose_tolerance,
         ).fit(list(zip(Fs, Ft, keys, strict=True)))
         dense = self.densifier_.dense_
 

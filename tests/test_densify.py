@@ -17,6 +17,7 @@ from sklmotion.densify import (
     constrained_dtw,
     path_to_mapping,
     predictive_distribution,
+    refine_keyposes,
 )
 
 STEPS = {(1, 1), (1, 0), (0, 1)}
@@ -527,12 +528,17 @@ def test_densifier_on_time_warped_toy_pairs():
         np.testing.assert_array_equal(dense.X[dense.pair == k], Xs)
         np.testing.assert_array_equal(dense.Y[dense.pair == k], Xt[targets])
         assert np.all(np.diff(targets) >= 0)
-        assert set(map(tuple, K.tolist())) <= set(zip(rows.tolist(), targets.tolist(),
-                                                      strict=True))
+        # the keyposes here are exact: refining them moves none by more than a frame
+        used = densifier.keyposes_[k]
+        np.testing.assert_array_equal(densifier.given_keyposes_[k], K)
+        np.testing.assert_array_equal(used[:, 0], K[:, 0])
+        assert np.abs(used[:, 1] - K[:, 1]).max() <= 1
+        assert set(map(tuple, used.tolist())) <= set(zip(rows.tolist(), targets.tolist(),
+                                                         strict=True))
         errors.append(np.abs(targets - truths[k]))
         interpolated.append(np.abs(np.interp(rows, K[:, 0], K[:, 1]).round() - truths[k]))
         assert np.median(errors[-1]) <= 1.0
-        assert admissible(densifier.paths_[k], 3, K.tolist())
+        assert admissible(densifier.paths_[k], 3, used.tolist())
         assert densifier.cost_matrices_[k].shape == (len(Xs), len(Xt))
     assert np.concatenate(errors).mean() < np.concatenate(interpolated).mean()
     folds = list(GroupKFold(n_splits=4).split(dense.X, dense.Y, dense.groups))
@@ -596,17 +602,21 @@ def test_plot_correspondence_draws_path_keyposes_and_truth():
 
 
 @pytest.fixture(scope="module")
-def synthetic_training_pairs():
+def small_subjects():
+    from sklmotion.datasets.body import make_subject
+
+    return (make_subject(900, name="source", random_state=0),
+            make_subject(1000, {"height": 1.9}, name="target", random_state=1))
+
+
+@pytest.fixture(scope="module")
+def synthetic_training_pairs(small_subjects):
     """The synthetic training pairs (small subjects), encoded as the pipeline does."""
-    try:
-        from sklmotion.datasets.body import make_subject
-        from sklmotion.datasets.transfer import make_transfer_dataset
-        from sklmotion.parts import BodyPartPCA
-        from sklmotion.rigid import RigidDisplacementEncoder
-    except ImportError as exc:  # pragma: no cover - only while the modules are missing
-        pytest.skip(f"synthetic dataset or encoders not available: {exc}")
-    source = make_subject(900, name="source", random_state=0)
-    target = make_subject(1000, {"height": 1.9}, name="target", random_state=1)
+    from sklmotion.datasets.transfer import make_transfer_dataset
+    from sklmotion.parts import BodyPartPCA
+    from sklmotion.rigid import RigidDisplacementEncoder
+
+    source, target = small_subjects
     ds = make_transfer_dataset(0, test_kinds=(), subjects=(source, target))
 
     def encode(sequences, subject):
@@ -647,3 +657,78 @@ def test_densified_synthetic_correspondence_beats_keypose_interpolation(
     assert np.median(e) <= np.median(lin)
     assert np.percentile(e, 90) <= np.percentile(lin, 90)
     assert np.median(e) <= 1.5  # frames at 50 fps
+
+
+# ------------------------------------------------------------------ soft keyposes
+
+
+@pytest.fixture(scope="module")
+def same_style_walk(small_subjects):
+    """A walk of two different bodies (25 vs 50 fps) in the same style: the pose-matching
+    target frame of every source frame is its phase-matching one, so the exact keyposes
+    are known. Encoded as the pipeline does."""
+    from sklmotion.datasets.transfer import make_motion_pair
+    from sklmotion.parts import BodyPartPCA
+    from sklmotion.rigid import RigidDisplacementEncoder
+
+    source, target = small_subjects
+    pair = make_motion_pair(source, target, "walk", random_state=0)
+
+    def encode(sequence, subject):
+        Z = RigidDisplacementEncoder().fit_transform(sequence.to_X())
+        pca = BodyPartPCA(subject.segmentation, n_components=10).fit(Z)
+        return pca.transform(Z), pca.blocks_
+
+    (Xs, sb), (Xt, tb) = encode(pair.source, source), encode(pair.target, target)
+    exact = pair.keyposes.copy()
+    exact[:, 1] = pair.correspondence[exact[:, 0]]
+    return Xs, Xt, sb, tb, exact
+
+
+def test_misclicked_keyposes_are_pulled_back(same_style_walk):
+    Xs, Xt, sb, tb, exact = same_style_walk
+    assert len(Xt) > 1.9 * len(Xs)  # 25 vs 50 fps
+    kw = dict(source_blocks=sb, target_blocks=tb)
+    np.testing.assert_array_equal(refine_keyposes(Xs, Xt, exact, **kw), exact)
+    misclicked = exact.copy()
+    misclicked[:, 1] += [2, -2, 2, -2, 2]  # every keypose two target frames off
+    refined = refine_keyposes(Xs, Xt, misclicked, 2, **kw)
+    np.testing.assert_array_equal(refined[:, 0], exact[:, 0])
+    assert np.abs(refined[:, 1] - exact[:, 1]).max() <= 1
+    # the densifier refines them by default, and keeps exact anchors on request
+    soft = DTWDensifier(**kw).fit([(Xs, Xt, misclicked)])
+    hard = DTWDensifier(keypose_tolerance=0, **kw).fit([(Xs, Xt, misclicked)])
+    np.testing.assert_array_equal(soft.keyposes_[0], refined)
+    np.testing.assert_array_equal(hard.keyposes_[0], misclicked)
+    np.testing.assert_array_equal(soft.given_keyposes_[0], misclicked)
+    on_path = {tuple(c) for c in hard.paths_[0].tolist()}
+    assert all(tuple(k) in on_path for k in misclicked.tolist())
+    truth = np.interp(np.arange(len(Xs)), exact[:, 0], exact[:, 1])
+    assert (np.abs(soft.mapping(0)[1] - truth).mean()
+            < np.abs(hard.mapping(0)[1] - truth).mean())
+
+
+def test_refine_keyposes_windows_order_and_errors(same_style_walk):
+    Xs, Xt, sb, tb, exact = same_style_walk
+    kw = dict(source_blocks=sb, target_blocks=tb)
+    far = exact.copy()
+    far[2, 1] += 12  # beyond the window: it can only come back part of the way
+    half = int(np.ceil(2 * (1 + len(Xt) / len(Xs))))
+    refined = refine_keyposes(Xs, Xt, far, 2, **kw)
+    assert refined[2, 1] == far[2, 1] - half
+    tight = refine_keyposes(Xs, Xt, far, 1, **kw)
+    assert tight[2, 1] == far[2, 1] - int(np.ceil(1 + len(Xt) / len(Xs)))
+    # given in any order, returned sorted; close neighbours never cross
+    close = np.array([[20, 40], [21, 41], [22, 42], [5, 10]])
+    out = refine_keyposes(Xs, Xt, close, 2, **kw)
+    assert np.all(np.diff(out[:, 0]) > 0) and np.all(np.diff(out[:, 1]) > 0)
+    np.testing.assert_array_equal(out[:, 0], [5, 20, 21, 22])
+    np.testing.assert_array_equal(refine_keyposes(Xs, Xt, close, 0, **kw), np.sort(close, 0))
+    ends = refine_keyposes(Xs, Xt, far + [0, 2], 2, span="anchors", **kw)
+    np.testing.assert_array_equal(ends[[0, -1]], (far + [0, 2])[[0, -1]])
+    with pytest.raises(ValueError, match="tolerance must be an integer >= 0"):
+        refine_keyposes(Xs, Xt, exact, -1, **kw)
+    with pytest.raises(ValueError, match="out of order"):
+        refine_keyposes(Xs, Xt, [[5, 30], [20, 10]], **kw)
+    with pytest.raises(ValueError, match="keypose_tolerance"):
+        DTWDensifier(keypose_tolerance=-1).fit([(Xs, Xt, exact)])
