@@ -318,20 +318,24 @@ def dtw_pairs(
     direction: str = "source->target",
     *,
     max_run: int | None = 3,
+    keypose_tolerance: int = 2,
 ) -> FramePairs:
     """The same rows as :func:`ground_truth_pairs`, labelled from the keyposes by DTW.
 
     :class:`~sklmotion.densify.DTWDensifier` on each motion's features and keyposes
     (swapped for ``target->source``), so every input frame gets the output frame the
-    densification finds instead of the true one; keypose frames keep their clicked
-    output frame. The input features are those of :func:`ground_truth_pairs`, row for
-    row: comparing the two isolates the effect of the labels.
+    densification finds instead of the true one; keypose frames keep the output frame
+    of their keypose as the densifier refined it (as clicked with
+    ``keypose_tolerance=0``). The input features are those of :func:`ground_truth_pairs`,
+    row for row: comparing the two isolates the effect of the labels.
 
     Parameters
     ----------
     pairs, source, target, direction
         As in :func:`ground_truth_pairs`.
     max_run : int or None, default=3
+        Passed to :class:`DTWDensifier`.
+    keypose_tolerance : int, default=2
         Passed to :class:`DTWDensifier`.
 
     Returns
@@ -342,7 +346,8 @@ def dtw_pairs(
     pairs = _check_pairs(pairs, source, target)
     inp, out, keys = _roles(pairs, source, target, forward)
     dense = DTWDensifier(max_run=max_run, source_blocks=inp.parts.blocks_,
-                         target_blocks=out.parts.blocks_, store_costs=False).fit(
+                         target_blocks=out.parts.blocks_, store_costs=False,
+                         keypose_tolerance=keypose_tolerance).fit(
         list(zip(inp.features, out.features, keys, strict=True))).dense_
     is_key = np.concatenate([np.isin(np.arange(len(f)), k[:, 0])
                              for f, k in zip(inp.features, keys, strict=True)])

@@ -104,7 +104,14 @@ def test_dtw_pairs_share_rows_and_follow_the_truth(data, encoders, direction):
     np.testing.assert_array_equal(dtw.is_keypose, gt.is_keypose)
     forward = direction == "source->target"
     clicked = np.concatenate([p.keyposes[:, 1 if forward else 0] for p in data.train])
-    np.testing.assert_array_equal(dtw.output_frame[dtw.is_keypose], clicked)
+    exact = dtw_pairs(data.train, *encoders, direction, keypose_tolerance=0)
+    np.testing.assert_array_equal(exact.output_frame[exact.is_keypose], clicked)
+    # refined keyposes (the default) stay within their window of the clicked frames
+    ratio = max(p.target.n_frames / p.source.n_frames for p in data.train)
+    if not forward:
+        ratio = max(p.source.n_frames / p.target.n_frames for p in data.train)
+    moved = np.abs(dtw.output_frame[dtw.is_keypose] - clicked)
+    assert moved.max() <= np.ceil(2 * (1 + ratio))
     error = np.abs(dtw.output_frame - gt.output_frame)
     out_frames = max((p.target if forward else p.source).n_frames for p in data.train)
     assert error.mean() < 0.05 * out_frames, error.mean()
