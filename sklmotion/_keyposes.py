@@ -94,14 +94,22 @@ def refine_keyposes(source_features, target_features, keyposes, tolerance: int =
         Bad features or keyposes (out of range, out of order), as
         :func:`constrained_dtw` would report them.
 
+    Notes
+    -----
+    The refinement trusts the association maps. They are fitted on few keyposes, and a
+    map fitted on the other keyposes can be biased where they do not span the poses
+    (e.g. features the keyposes leave unexplored, or a prior that is strong relative to
+    the features' scale); the keyposes then move the wrong way, at most to the edge of
+    their windows. Give ``tolerance=0`` for keyposes known to be exact.
+
     Examples
     --------
     >>> import numpy as np
-    >>> t = np.linspace(0, 1, 30)
-    >>> source = np.c_[np.sin(6 * t), np.cos(6 * t)]
-    >>> target = np.c_[np.sin(6 * t), np.cos(6 * t)]  # same motion, same timing
-    >>> refine_keyposes(source, target, [(5, 5), (12, 14), (20, 20)]).tolist()
-    [[5, 5], [12, 12], [20, 20]]
+    >>> source = np.linspace(0, 10, 30)[:, None]  # 30 frames ...
+    >>> target = 2 * np.linspace(0, 10, 59)[:, None]  # ... and the same motion at 2x the rate
+    >>> clicked = [(5, 10), (12, 27), (20, 40), (26, 52)]  # the second one 3 frames late
+    >>> refine_keyposes(source, target, clicked).tolist()
+    [[5, 10], [12, 24], [20, 40], [26, 52]]
     """
     Xs = _check_features(source_features, "source_features")
     Xt = _check_features(target_features, "target_features")

@@ -428,7 +428,7 @@ def run_fit(args: argparse.Namespace) -> int:
     print(f"fitting on {len(data['source'])} training pairs ...", flush=True)
     t0 = time.perf_counter()
     model = MotionTransfer(n_components=args.n_components, random_state=args.seed,
-                           n_jobs=args.n_jobs).fit(
+                           n_jobs=args.n_jobs, keypose_tolerance=args.keypose_tolerance).fit(
         data["source"], data["target"], data["keyposes"],
         source_segmentation=data["source_segmentation"],
         target_segmentation=data["target_segmentation"])
@@ -508,6 +508,9 @@ def build_parser() -> argparse.ArgumentParser:
                           "--trust-model")
     fit.add_argument("--n-components", type=int, default=20,
                      help="PCA coefficients per body part (default 20)")
+    fit.add_argument("--keypose-tolerance", type=int, default=2,
+                     help="frames a clicked keypose may be off; each is moved within that "
+                          "to where the motions match best (default 2; 0: exact keyposes)")
     fit.add_argument("--seed", type=int, default=0, help="random_state")
     fit.add_argument("--n-jobs", type=int, default=None, help="parallel jobs")
     fit.add_argument("--overwrite", action="store_true", help="replace an existing model")

@@ -125,3 +125,8 @@ def test_fit_reports_bad_pairs_files(tmp_path, demo_dir, capsys):
     assert main(["fit", str(missing), "--model", str(tmp_path / "m.joblib")]) == 2
     assert "nope.npz" in capsys.readouterr().err
     assert not (tmp_path / "m.joblib").exists()
+    pairs = demo_dir / "dataset" / "train_pairs.json"
+    assert main(["fit", str(pairs), "--model", str(tmp_path / "m.joblib"),
+                 "--keypose-tolerance", "-1"]) == 2
+    assert "keypose_tolerance" in capsys.readouterr().err
+    assert not (tmp_path / "m.joblib").exists()
