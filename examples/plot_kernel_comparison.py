@@ -59,13 +59,13 @@ kernels = {
     "squared exponential": ConstantKernel(1.0, (1e-5, 1e5)) * RBF(1.0),
     "arcsine": ConstantKernel(1.0, (1e-5, 1e5)) * ArcSine(1.0),
 }
-model = MotionTransferRegressor(source_blocks=FrozenEstimator(source_pca),
+model = MotionTransferRegressor(alpha=0.1, source_blocks=FrozenEstimator(source_pca),
                                 target_encoder=FrozenEstimator(target_pca))
 cv = GroupKFold(n_splits=len(dataset.train))
 
 # %%
-# The paper's setting: the kernel is the only choice, noise variance 0.1 (the default, on
-# normalised targets).
+# The paper's setting: the kernel is the only choice, noise variance fixed at 0.1 (on
+# normalised targets; the regressor's default learns it instead).
 search = GridSearchCV(model, {"kernel": list(kernels.values())},
                       scoring=vertex_rmse_scorer, cv=cv).fit(X, Y, groups=motion)
 print("kernel only, alpha=0.1 -> best:", search.best_params_["kernel"],

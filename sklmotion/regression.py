@@ -17,11 +17,12 @@ from collections.abc import Callable, Mapping
 import numpy as np
 import scipy.optimize
 from joblib import Parallel, delayed
-from scipy.linalg import lapack, solve_triangular
+from scipy.linalg import lapack
 from scipy.special import expit, logit
 from sklearn.base import BaseEstimator, RegressorMixin, clone
 from sklearn.exceptions import ConvergenceWarning, NotFittedError
 from sklearn.frozen import FrozenEstimator
+from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import ConstantKernel, Kernel, Product
 from sklearn.utils import check_random_state
 from sklearn.utils.validation import check_is_fitted, validate_data
@@ -38,6 +39,7 @@ __all__ = [
 ]
 
 WHOLE_BODY = "body"
+_NOISE_START = 0.1  # alpha="learn" starts each block's search at the former fixed noise
 _OPTIMIZERS = ("fmin_l_bfgs_b", "cg")
 
 
@@ -152,7 +154,8 @@ def _cholesky(K: np.ndarray):
 
 
 def block_log_marginal_likelihood(
-    kernel: Kernel, X: np.ndarray, Y: np.ndarray, alpha: float, eval_gradient: bool = True
+    kernel: Kernel, X: np.ndarray, Y: np.ndarray, alpha: float, eval_gradient: bool = True,
+    *, alpha_gradient: bool = False,
 ):
     """Log marginal likelihood of a multi-output GP whose outputs share one kernel.
 
@@ -172,13 +175,18 @@ def block_log_marginal_likelihood(
     alpha : float
         Noise variance added to the diagonal.
     eval_gradient : bool, default=True
+    alpha_gradient : bool, default=False
+        Append the derivative w.r.t. ``log(alpha)`` to the gradient (the noise variance
+        as one more log-hyperparameter): ``alpha/2 (sum_k |a_k|^2 - n_outputs tr K^-1)``,
+        almost free once ``K^-1`` is formed.
 
     Returns
     -------
     lml : float
         Log marginal likelihood (``-inf`` if ``K + alpha I`` is not positive definite).
-    grad : ndarray of shape (n_dims,)
-        Gradient w.r.t. ``kernel.theta``; only when ``eval_gradient``.
+    grad : ndarray of shape (n_dims,) or (n_dims + 1,)
+        Gradient w.r.t. ``kernel.theta`` (then ``log(alpha)`` with ``alpha_gradient``);
+        only when ``eval_gradient``.
     """
     Y = Y.reshape(Y.shape[0], -1)
     n, n_out = Y.shape
@@ -189,14 +197,15 @@ def block_log_marginal_likelihood(
         K_base = base(X)
     K = K_base * scale if base is not kernel else K_base  # K_base is kept for dK/dlog c
     K[np.diag_indices_from(K)] += alpha
+    n_grad = kernel.n_dims + int(alpha_gradient)
     L = _cholesky(K)
     if L is None:
-        return (-np.inf, np.zeros(kernel.theta.shape)) if eval_gradient else -np.inf
+        return (-np.inf, np.zeros(n_grad)) if eval_gradient else -np.inf
     a, _ = lapack.dpotrs(L, Y, lower=1)
     lml = _lml_from_factor(L, Y, a)
     if not eval_gradient:
         return lml
-    if kernel.n_dims == 0:
+    if n_grad == 0:
         return lml, np.zeros(0)
     # potri writes the lower triangle T of K^-1 (the upper stays zero: potrf cleaned it),
     # so K^-1 = T + T^T - diag(T). With every dK_p symmetric:
@@ -204,6 +213,11 @@ def block_log_marginal_likelihood(
     #          = 1/2 [ sum_ij M_ij dK_p,ij + n_out sum_i T_ii dK_p,ii ],  M = a a^T - 2 n_out T.
     T, _ = lapack.dpotri(L, lower=1, overwrite_c=1)
     d = np.diag(T).copy()
+    # dK/dlog(alpha) = alpha I: grad = alpha/2 tr(a a^T - n_out K^-1), diag(K^-1) = d
+    noise_grad = [0.5 * alpha * (np.einsum("ij,ij->", a, a) - n_out * d.sum())] \
+        if alpha_gradient else []
+    if kernel.n_dims == 0:
+        return lml, np.array(noise_grad)
     T *= -2.0 * n_out
     M = T
     M += a @ a.T
@@ -221,7 +235,7 @@ def block_log_marginal_likelihood(
             parts.append(scale * contract(dK))
     else:
         parts.append(contract(dK))
-    return lml, np.concatenate(parts)
+    return lml, np.concatenate([*parts, noise_grad])
 
 
 def _lml_from_factor(L: np.ndarray, Y: np.ndarray, a: np.ndarray) -> float:
@@ -246,62 +260,66 @@ def _split_constant(kernel):
     return 1.0, kernel
 
 
-class _BlockGP:
-    """A fitted GP of one block: normalised inputs -> normalised outputs (picklable)."""
+def _fit_block_gp(kernel, X, Y, alpha, optimizer, n_restarts, seed):
+    """Fit one block: hyperparameters by the lean likelihood, then sklearn's GP.
 
-    def __init__(self, kernel, alpha, optimizer, n_restarts, seed):
-        self.kernel = kernel
-        self.alpha = alpha
-        self.optimizer = optimizer
-        self.n_restarts = n_restarts
-        self.seed = seed
+    ``alpha`` is a float (fixed noise variance) or ``(start, (low, high))``: the noise
+    variance is then one more log-hyperparameter, searched with the kernel's. Returns the
+    fitted ``GaussianProcessRegressor`` (``optimizer=None``, so its own ``fit`` adds one
+    Cholesky of ``K + alpha I``) and the log marginal likelihood.
+    """
+    kernel = clone(kernel)
+    learn = not isinstance(alpha, numbers.Real)
+    noise, noise_bounds = (alpha[0], alpha[1]) if learn else (float(alpha), None)
+    theta0 = kernel.theta
+    bounds = kernel.bounds.reshape(-1, 2)
+    if learn:
+        theta0 = np.append(theta0, np.log(noise))
+        bounds = np.vstack([bounds, np.log(noise_bounds)])
+    if optimizer is not None and theta0.size > 0:
+        n_kernel = kernel.n_dims
 
-    def fit(self, X, Y):
-        kernel = clone(self.kernel)
-        if self.optimizer is not None and kernel.n_dims > 0:
-
-            def obj_func(theta, eval_gradient=True):
-                lml, grad = block_log_marginal_likelihood(
-                    kernel.clone_with_theta(theta), X, Y, self.alpha
-                )
-                return -lml, -grad
-
-            optimize = _get_optimizer(self.optimizer)
-            bounds = kernel.bounds
-            starts = [kernel.theta]
-            if self.n_restarts > 0:
-                if not np.isfinite(bounds).all():
-                    raise ValueError(
-                        "n_restarts_optimizer > 0 requires finite hyperparameter bounds"
-                    )
-                rng = np.random.RandomState(self.seed)
-                starts += [rng.uniform(bounds[:, 0], bounds[:, 1]) for _ in range(self.n_restarts)]
-            optima = [optimize(obj_func, theta0, bounds=bounds) for theta0 in starts]
-            best = int(np.argmin([value for _, value in optima]))
-            kernel = kernel.clone_with_theta(np.asarray(optima[best][0]))
-        self.kernel_ = kernel
-        K = kernel(X)
-        K[np.diag_indices_from(K)] += self.alpha
-        L = _cholesky(K)
-        if L is None:
-            raise ValueError(
-                "the kernel matrix plus noise is not positive definite at the fitted "
-                f"hyperparameters {kernel!r}; increase alpha"
+        def obj_func(theta, eval_gradient=True):
+            lml, grad = block_log_marginal_likelihood(
+                kernel.clone_with_theta(theta[:n_kernel]), X, Y,
+                float(np.exp(theta[-1])) if learn else noise, alpha_gradient=learn,
             )
-        self.L_ = L
-        self.dual_coef_, _ = lapack.dpotrs(L, Y, lower=1)
-        self.X_train_ = X
-        self.log_marginal_likelihood_ = _lml_from_factor(L, Y, self.dual_coef_)
-        return self
+            return -lml, -grad
 
-    def predict(self, X, return_std=False):
-        K_star = self.kernel_(X, self.X_train_)
-        mean = K_star @ self.dual_coef_
-        if not return_std:
-            return mean, None
-        v = solve_triangular(self.L_, K_star.T, lower=True, check_finite=False)
-        var = self.kernel_.diag(X) - np.einsum("ij,ij->j", v, v)
-        return mean, np.sqrt(np.maximum(var, 0.0))
+        optimize = _get_optimizer(optimizer)
+        starts = [theta0]
+        if n_restarts > 0:
+            if not np.isfinite(bounds).all():
+                raise ValueError("n_restarts_optimizer > 0 requires finite hyperparameter bounds")
+            rng = np.random.RandomState(seed)
+            starts += [rng.uniform(bounds[:, 0], bounds[:, 1]) for _ in range(n_restarts)]
+        optima = [optimize(obj_func, start, bounds=bounds) for start in starts]
+        theta = np.asarray(optima[int(np.argmin([value for _, value in optima]))][0])
+        kernel = kernel.clone_with_theta(theta[:n_kernel])
+        if learn:
+            noise = float(np.exp(theta[-1]))
+    gp = GaussianProcessRegressor(kernel, alpha=noise, optimizer=None, normalize_y=False,
+                                  copy_X_train=False)
+    try:
+        gp.fit(X, Y)
+    except np.linalg.LinAlgError:
+        raise ValueError(
+            "the kernel matrix plus noise is not positive definite at the fitted "
+            f"hyperparameters {kernel!r} (noise variance {noise:.3g}); increase alpha or "
+            "its lower bound"
+        ) from None
+    return gp
+
+
+def _warn_noise_at_upper_bound(noise, high, names) -> None:
+    """A noise variance at its upper bound: the block's targets look like pure noise."""
+    for name, value in zip(names, noise, strict=True):
+        if np.isclose(np.log(value), np.log(high), rtol=0, atol=1e-5):
+            warnings.warn(
+                f"block {name!r}: the learned noise variance {value:.3g} is at its upper "
+                f"bound {high:.3g} (normalised units): the inputs explain almost none of "
+                "the targets; check the pairs or raise noise_bounds", ConvergenceWarning,
+                stacklevel=3)
 
 
 def _warn_at_bounds(kernel: Kernel, block: str) -> None:
@@ -541,9 +559,23 @@ class MotionTransferRegressor(_BlockwiseRegressor):
     variance ``sqrt(mean_j var(y_j))``. Columns are *not* standardised one by one
     (that blows trailing PCA coefficients up into noise), so the relative sizes of the
     coefficients are kept. After this, the average target column has unit variance
-    and ``alpha`` (default 0.1) is the noise variance in those units: 10% of the mean
-    per-coefficient variance of the block. The kernel's length scale likewise acts on
+    and the noise variance ``alpha`` is in those units (0.1 = 10% of the mean
+    per-coefficient variance of the block). The kernel's length scale likewise acts on
     inputs whose mean column variance is 1.
+
+    **The fitted GPs.** The hyperparameters (and, with ``alpha="learn"``, the noise
+    variance) of each block are found on the lean multi-output likelihood
+    :func:`block_log_marginal_likelihood`; then ``estimators_[b]`` is a scikit-learn
+    :class:`~sklearn.gaussian_process.GaussianProcessRegressor` fitted with that kernel
+    and noise (``optimizer=None``), so ``sample_y``, ``predict(return_cov=True)``,
+    ``log_marginal_likelihood(theta)``, ``kernel_``, ``alpha_`` and ``L_`` are there.
+    It works in the normalised units above (sklearn's ``normalize_y`` standardises
+    each column, which this model avoids)::
+
+        Xb = (X[:, model.source_slices_[b]] - model.x_mean_[b]) / model.x_scale_[b]
+        Yb = model.estimators_[b].predict(Xb) * model.y_scale_[b] + model.y_mean_[b]
+
+    gives the block's columns of ``model.predict(X)``.
 
     Parameters
     ----------
@@ -552,8 +584,21 @@ class MotionTransferRegressor(_BlockwiseRegressor):
         ``ConstantKernel(1.0, (1e-5, 1e5)) * ArcSine(1.0)`` (the paper's
         :math:`s_f^2 \\arcsin(\\dots)`). ``DotProduct`` (linear) and ``RBF``
         (squared exponential) give the paper's other baselines.
-    alpha : float, default=0.1
+    alpha : float or "learn", default="learn"
         Noise variance added to the kernel diagonal, on normalised targets (above).
+        ``"learn"`` (the default): one more hyperparameter of each block's likelihood,
+        started at 0.1 and kept within ``noise_bounds``, found with the kernel's by the
+        same optimiser, so nearly noise-free pairs get a small noise and noisy ones a
+        larger one. It is the default because a fixed 0.1 over-smooths clean pairs
+        (ground-truth correspondences), where learning the noise brings the model level
+        with a ridge and with GPy's GP that learns its noise (``asv_bench/RESULTS.md``).
+    noise_bounds : pair of float, default=(1e-3, 10.0)
+        Bounds of the learned noise variance (normalised units) with ``alpha="learn"``.
+        The lower bound matters: with a few dozen pairs the likelihood can drive the
+        noise of a block to ~1e-5, where the GP all but interpolates its training pairs
+        and predicts held-out poses worse; 1e-3 (0.1% of the block's mean coefficient
+        variance) measured best on clean pairs. Densified pairs (DTW) need a higher
+        floor: see :class:`~sklmotion.transfer.MotionTransfer`.
     source_blocks : dict, fitted encoder or None, default=None
         Column blocks of X: a dict name -> ``slice`` or column indices (read as
         ``X[:, block]``: ``(0, 2)`` is columns 0 and 2, ``slice(0, 2)`` columns 0 and 1;
@@ -589,10 +634,15 @@ class MotionTransferRegressor(_BlockwiseRegressor):
         Block names, in target column order.
     source_slices_, target_slices_ : list of slice or ndarray
         Columns of each block in X and in y (a slice when contiguous, else indices).
+    estimators_ : list of GaussianProcessRegressor
+        The fitted GP of each block, on normalised data (above).
     kernels_ : list of Kernel
-        Fitted kernel of each block.
+        Fitted kernel of each block (``estimators_[b].kernel_``).
+    noise_variance_ : ndarray of shape (n_blocks,)
+        Noise variance of each block, normalised units (``estimators_[b].alpha``).
     log_marginal_likelihood_ : ndarray of shape (n_blocks,)
-        Log marginal likelihood of each block (on normalised data) at its kernel.
+        Log marginal likelihood of each block (on normalised data) at its kernel and
+        noise.
     x_mean_, x_scale_, y_mean_, y_scale_ : list
         Per-block centring vectors and common scales.
     n_features_in_ : int
@@ -616,7 +666,8 @@ class MotionTransferRegressor(_BlockwiseRegressor):
         self,
         kernel=None,
         *,
-        alpha: float = 0.1,
+        alpha="learn",
+        noise_bounds=(1e-3, 10.0),
         source_blocks=None,
         target_blocks=None,
         target_encoder=None,
@@ -627,6 +678,7 @@ class MotionTransferRegressor(_BlockwiseRegressor):
     ):
         self.kernel = kernel
         self.alpha = alpha
+        self.noise_bounds = noise_bounds
         self.source_blocks = source_blocks
         self.target_blocks = target_blocks
         self.target_encoder = target_encoder
@@ -653,7 +705,7 @@ class MotionTransferRegressor(_BlockwiseRegressor):
 
     _param_rules = {
         "kernel": [None, InstanceOf((Kernel, Mapping), "a Kernel or a dict of Kernels")],
-        "alpha": [Interval(numbers.Real, 0, None, closed="neither")],
+        "alpha": [Interval(numbers.Real, 0, None, closed="neither"), Options("learn")],
         "optimizer": [Options(*_OPTIMIZERS), callable, None],
         "n_restarts_optimizer": [Interval(numbers.Integral, 0)],
         "n_jobs": [None, Interval(numbers.Integral)],
@@ -661,6 +713,21 @@ class MotionTransferRegressor(_BlockwiseRegressor):
 
     def _check_params(self):
         check_params(self)
+        if self.alpha == "learn":
+            try:
+                low, high = (float(v) for v in self.noise_bounds)
+            except (TypeError, ValueError):
+                low = high = np.nan
+            if not 0 < low <= high < np.inf:
+                raise ValueError("noise_bounds must be a pair 0 < low <= high of floats; "
+                                 f"got {self.noise_bounds!r}")
+
+    def _noise(self):
+        """alpha as ``_fit_block_gp`` takes it: a float, or (start, bounds) to learn."""
+        if self.alpha != "learn":
+            return float(self.alpha)
+        low, high = (float(v) for v in self.noise_bounds)
+        return float(np.clip(_NOISE_START, low, high)), (low, high)
 
     def fit(self, X, y):
         """Fit one GP per block.
@@ -681,23 +748,22 @@ class MotionTransferRegressor(_BlockwiseRegressor):
         blocks = self._normalised_blocks(X, Y)
         rng = check_random_state(self.random_state)
         seeds = rng.randint(np.iinfo(np.int32).max, size=len(blocks))
-        models = [
-            _BlockGP(
-                self._block_kernel(name), float(self.alpha), self.optimizer,
-                self.n_restarts_optimizer, int(seed),
-            )
-            for name, seed in zip(self.block_names_, seeds, strict=True)
-        ]
-        self.block_models_ = Parallel(n_jobs=self.n_jobs)(
-            delayed(model.fit)(Xb, Yb) for model, (Xb, Yb) in zip(models, blocks, strict=True)
+        noise = self._noise()
+        self.estimators_ = Parallel(n_jobs=self.n_jobs)(
+            delayed(_fit_block_gp)(self._block_kernel(name), Xb, Yb, noise, self.optimizer,
+                                   self.n_restarts_optimizer, int(seed))
+            for name, seed, (Xb, Yb) in zip(self.block_names_, seeds, blocks, strict=True)
         )
-        self.kernels_ = [model.kernel_ for model in self.block_models_]
+        self.kernels_ = [gp.kernel_ for gp in self.estimators_]
+        self.noise_variance_ = np.array([gp.alpha for gp in self.estimators_], dtype=float)
         if self.optimizer is not None:
             for name, kernel in zip(self.block_names_, self.kernels_, strict=True):
                 _warn_at_bounds(kernel, name)
+            if self.alpha == "learn":
+                _warn_noise_at_upper_bound(self.noise_variance_, self.noise_bounds[1],
+                                           self.block_names_)
         self.log_marginal_likelihood_ = np.array(
-            [model.log_marginal_likelihood_ for model in self.block_models_]
-        )
+            [gp.log_marginal_likelihood_value_ for gp in self.estimators_], dtype=float)
         return self
 
     def predict(self, X, return_std: bool = False):
@@ -721,11 +787,12 @@ class MotionTransferRegressor(_BlockwiseRegressor):
         """
         X = self._validate_predict(X)
         means, stds = [], []
-        for b, model in enumerate(self.block_models_):
-            mean, std = model.predict(self._input_block(X, b), return_std)
-            means.append(mean)
-            if return_std:
-                stds.append(std * self.y_scale_[b])
+        for b, gp in enumerate(self.estimators_):
+            out = gp.predict(self._input_block(X, b), return_std=return_std)
+            mean, std = out if return_std else (out, None)
+            means.append(mean.reshape(len(X), -1))
+            if return_std:  # sklearn repeats the shared std for every output column
+                stds.append((std[:, 0] if std.ndim == 2 else std) * self.y_scale_[b])
         Y = self._assemble(means)
         if return_std:
             return Y, np.column_stack(stds)

@@ -82,9 +82,80 @@ def test_block_lml_and_gradient_equal_sklearn(kernel):
         pytest.approx(lml_ref, rel=1e-12)
 
 
+def test_noise_gradient_equals_finite_differences():
+    rng = np.random.RandomState(1)
+    X = rng.normal(size=(30, 3))
+    Y = np.tanh(X @ rng.normal(size=(3, 4)))
+    kernel = ConstantKernel(1.5) * ArcSine(0.8)
+    lml, grad = block_log_marginal_likelihood(kernel, X, Y, 0.05, alpha_gradient=True)
+    assert grad.shape == (3,)
+    np.testing.assert_array_equal(grad[:2], block_log_marginal_likelihood(kernel, X, Y, 0.05)[1])
+    h = 1e-6
+    up = block_log_marginal_likelihood(kernel, X, Y, 0.05 * np.exp(h), eval_gradient=False)
+    down = block_log_marginal_likelihood(kernel, X, Y, 0.05 * np.exp(-h), eval_gradient=False)
+    assert grad[2] == pytest.approx((up - down) / (2 * h), rel=1e-6)
+    # a kernel without hyperparameters: the gradient is the noise's alone
+    fixed = ConstantKernel(1.5, "fixed") * ArcSine(0.8, length_scale_bounds="fixed")
+    np.testing.assert_allclose(
+        block_log_marginal_likelihood(fixed, X, Y, 0.05, alpha_gradient=True)[1], grad[2:])
+
+
+def test_learned_noise_equals_sklearn_white_kernel_optimum():
+    """alpha="learn" is sklearn's GPR with a WhiteKernel term, at the same optimum."""
+    X, Y = make_pairs(60, noise=0.05)
+    model = MotionTransferRegressor(noise_bounds=(1e-5, 10.0)).fit(X, Y)
+    Xn = (X - X.mean(0)) / np.sqrt(np.mean((X - X.mean(0)) ** 2))
+    Yn = (Y - Y.mean(0)) / np.sqrt(np.mean((Y - Y.mean(0)) ** 2))
+    white = ConstantKernel(1.0, (1e-5, 1e5)) * ArcSine(1.0) + WhiteKernel(0.1, (1e-5, 10.0))
+    gpr = GaussianProcessRegressor(white, alpha=1e-12, n_restarts_optimizer=2,
+                                   random_state=0).fit(Xn, Yn)
+    assert model.log_marginal_likelihood_[0] == pytest.approx(
+        gpr.log_marginal_likelihood_value_, abs=1e-3)
+    assert model.noise_variance_[0] == pytest.approx(gpr.kernel_.k2.noise_level, rel=1e-2)
+    assert model.estimators_[0].alpha == model.noise_variance_[0]
+
+
+def test_learned_noise_follows_the_data():
+    """Clean pairs get a small noise variance, noisy pairs a large one."""
+    clean = blocked().fit(*make_pairs(80, noise=0.0))
+    noisy = blocked().fit(*make_pairs(80, noise=0.3))
+    assert np.all(clean.noise_variance_ < 0.05)  # below the 0.1 it starts from
+    assert np.all(noisy.noise_variance_ > 5 * clean.noise_variance_)
+    fixed = blocked(alpha=0.1).fit(*make_pairs(80, noise=0.0))
+    np.testing.assert_array_equal(fixed.noise_variance_, 0.1)
+    assert np.all(clean.log_marginal_likelihood_ > fixed.log_marginal_likelihood_)
+    with pytest.raises(ValueError, match="noise_bounds must be a pair"):
+        blocked(noise_bounds=(0.0, 1.0)).fit(*make_pairs(20))
+
+
+def test_estimators_are_sklearn_gps_that_predict_the_same():
+    X, Y = make_pairs(60)
+    model = blocked().fit(X, Y)
+    X_new = make_pairs(7, seed=3)[0]
+    mean, std = model.predict(X_new, return_std=True)
+    assert len(model.estimators_) == 3
+    for b, gp in enumerate(model.estimators_):
+        assert isinstance(gp, GaussianProcessRegressor) and gp.optimizer is None
+        assert gp.kernel_ is model.kernels_[b]
+        Xb = (X_new[:, model.source_slices_[b]] - model.x_mean_[b]) / model.x_scale_[b]
+        m_b, s_b = gp.predict(Xb, return_std=True)
+        np.testing.assert_allclose(mean[:, model.target_slices_[b]],
+                                   m_b * model.y_scale_[b] + model.y_mean_[b], rtol=1e-12)
+        np.testing.assert_allclose(std[:, b], s_b[:, 0] * model.y_scale_[b], rtol=1e-12)
+        # the lean likelihood and sklearn's agree at the fitted hyperparameters
+        assert gp.log_marginal_likelihood(gp.kernel_.theta) == pytest.approx(
+            model.log_marginal_likelihood_[b], rel=1e-10)
+        assert gp.sample_y(Xb[:2], n_samples=3, random_state=0).shape[0] == 2
+        assert gp.predict(Xb[:3], return_cov=True)[1].shape[:2] == (3, 3)
+        # the GP holds the normalised training block once (no copy besides it)
+        assert not gp.copy_X_train
+        np.testing.assert_allclose(gp.y_train_ * model.y_scale_[b] + model.y_mean_[b],
+                                   Y[:, model.target_slices_[b]], rtol=1e-12, atol=1e-12)
+
+
 def test_whole_body_equals_sklearn_gpr_on_normalised_data():
     X, Y = make_pairs(60)
-    model = MotionTransferRegressor().fit(X, Y)
+    model = MotionTransferRegressor(alpha=0.1).fit(X, Y)
     assert model.block_names_ == ["body"]
     # the documented normalisation: centre, divide by the root mean column variance
     Xn = (X - X.mean(0)) / np.sqrt(np.mean((X - X.mean(0)) ** 2))
@@ -102,16 +173,17 @@ def test_whole_body_equals_sklearn_gpr_on_normalised_data():
     np.testing.assert_allclose(std[:, 0], std_ref[:, 0] * y_scale, rtol=1e-4, atol=1e-8)
 
 
-def test_cg_and_lbfgs_reach_the_same_likelihood():
+@pytest.mark.parametrize("alpha", [0.1, "learn"])
+def test_cg_and_lbfgs_reach_the_same_likelihood(alpha):
     X, Y = make_pairs(80)
-    lbfgs = blocked().fit(X, Y)
-    cg = blocked(optimizer="cg").fit(X, Y)
+    lbfgs = blocked(alpha=alpha).fit(X, Y)
+    cg = blocked(optimizer="cg", alpha=alpha).fit(X, Y)
     np.testing.assert_allclose(cg.log_marginal_likelihood_, lbfgs.log_marginal_likelihood_,
                                atol=1e-3)
-    fixed = blocked(optimizer=None).fit(X, Y)
+    fixed = blocked(optimizer=None, alpha=alpha).fit(X, Y)
     assert np.all(fixed.log_marginal_likelihood_ < lbfgs.log_marginal_likelihood_)
     # the callable optimizer path gives the same as the "cg" string
-    callable_cg = blocked(optimizer=conjugate_gradient).fit(X, Y)
+    callable_cg = blocked(optimizer=conjugate_gradient, alpha=alpha).fit(X, Y)
     np.testing.assert_array_equal(callable_cg.predict(X), cg.predict(X))
 
 
@@ -136,8 +208,8 @@ def test_blocks_layout_and_training_fit_within_noise():
     assert pred.shape == Y.shape and std.shape == (80, 3)
     for b, tgt in enumerate(model.target_slices_):
         residual = (pred[:, tgt] - Y[:, tgt]) / model.y_scale_[b]
-        # normalised residual RMS is below the noise level sqrt(alpha) of the model
-        assert np.sqrt(np.mean(residual**2)) < np.sqrt(model.alpha)
+        # normalised residual RMS is below the learned noise level sqrt(alpha)
+        assert np.sqrt(np.mean(residual**2)) < np.sqrt(model.noise_variance_[b])
     # a block's prediction depends only on its own source columns
     X_changed = X.copy()
     X_changed[:, 11:15] += 1.0
