@@ -75,6 +75,29 @@ def _check_subject_sequences(sequences, role: str) -> list[MeshSequence]:
     return seqs
 
 
+def _pair_fields(item, k: int, need_truth: bool):
+    """(source, target, keyposes, frame_map) of one motion-pair item of X."""
+    if all(hasattr(item, a) for a in ("source", "target", "keyposes")):
+        fields = (item.source, item.target, item.keyposes, getattr(item, "correspondence", None))
+    elif isinstance(item, tuple | list) and len(item) in (3, 4):
+        fields = (*item, None)[:4]
+    else:
+        raise TypeError(f"X[{k}] must be a motion pair: an object with source, target, "
+                        "keyposes (and correspondence) attributes such as "
+                        "sklmotion.datasets.MotionPair, or a (source, target, keyposes[, "
+                        f"frame_map]) tuple; got {type(item).__name__}")
+    if need_truth and fields[3] is None:
+        raise ValueError(f"X[{k}] has no frame map (correspondence): score needs, for each "
+                         "source frame, the target frame that performs it")
+    return fields
+
+
+def _unpack_pairs(X, need_truth: bool = False) -> list[tuple]:
+    if isinstance(X, MeshSequence) or not isinstance(X, Sequence | np.ndarray):
+        raise TypeError("X must be a list of motion pairs (see MotionTransfer)")
+    return [_pair_fields(item, k, need_truth) for k, item in enumerate(X)]
+
+
 def _check_segmentation(seg, seq: MeshSequence, role: str) -> Segmentation:
     if seg is None:
         return Segmentation.whole_body(seq.n_vertices, seq.faces)
@@ -104,8 +127,19 @@ class MotionTransfer(BaseEstimator):
     kernel : Kernel, dict or None, default=None
         GP kernel (None: ``ConstantKernel * ArcSine``, the paper's); see
         :class:`MotionTransferRegressor`.
-    alpha : float, default=0.1
-        GP noise variance on normalised targets.
+    alpha : float or "learn", default="learn"
+        GP noise variance on normalised targets, or ``"learn"``: a hyperparameter of
+        each block's likelihood, within ``noise_bounds`` (see
+        :class:`MotionTransferRegressor`).
+    noise_bounds : pair of float, default=(0.1, 10.0)
+        Bounds of the learned noise variance. The floor is 0.1, a hundred times the
+        regressor's own: the dense pairs come from the DTW, and consecutive pairs are
+        near-duplicates whose correspondence errors run along the path together. The
+        likelihood counts them as independent, reads the shared error as signal and
+        drives the noise of the part blocks to 1e-4 to 1e-2, and the GP then
+        extrapolates worse to novel motions (the synthetic demo's novel motions lose
+        19% to 108% in shape RMSE). Floored at 0.1, a block whose pairs are noisier
+        still gets a higher noise; the others keep the paper's 0.1.
     optimizer : str or callable, default="fmin_l_bfgs_b"
         Likelihood maximiser (``"cg"`` for the paper's conjugate gradients).
     max_run : int, default=3
@@ -164,6 +198,19 @@ class MotionTransfer(BaseEstimator):
     frames* (``phi(i-1) -> phi(i)``), not between consecutive target frames: the
     transferred body then travels at the right speed at the output frame rate.
 
+    **Model selection.** For ``GridSearchCV``, ``cross_validate`` or ``learning_curve``
+    over whole motions, one sample is one motion pair: ``X`` is a list of pairs, each a
+    :class:`sklmotion.datasets.MotionPair` or a ``(source, target, keyposes,
+    frame_map)`` tuple, and ``y`` is None. ``fit(X, source_segmentation=...,
+    target_segmentation=...)`` trains on the pairs' keyposes (the segmentations pass
+    through the search as fit parameters) and :meth:`score` is minus the shape RMSE of
+    the transferred held-out motions against the frames their frame maps name. The
+    folds then split motions, never frames of one motion; with several takes of one
+    kind, ``GroupKFold`` with the kinds as ``groups`` keeps each kind on one side::
+
+        search = GridSearchCV(MotionTransfer(), {"n_components": [5, 10]}, cv=KFold(3))
+        search.fit(pairs, source_segmentation=seg_s, target_segmentation=seg_t)
+
     Both subjects' reference shapes (their first training frames) are assumed to face
     the same way, as the paper assumes all motions start at the same place and
     orientation; the transferred motion starts at the source sequence's first placement.
@@ -185,7 +232,7 @@ class MotionTransfer(BaseEstimator):
         "n_components": [Interval(numbers.Integral, 1), InstanceOf(Mapping, "a dict")],
         "part_alignment": [Options("rigid", "none")],
         "child_placement": [Bool()],
-        "alpha": [Interval(numbers.Real, 0, None, closed="neither")],
+        "alpha": [Interval(numbers.Real, 0, None, closed="neither"), Options("learn")],
         "max_run": [None, Interval(numbers.Integral, 1)],
         "keypose_tolerance": [Interval(numbers.Integral, 0)],
         **{p: [Bool()] for p in ("correction", "stitching", "keep_bands")},
@@ -200,7 +247,8 @@ class MotionTransfer(BaseEstimator):
         part_alignment: str = "rigid",
         child_placement: bool = False,
         kernel=None,
-        alpha: float = 0.1,
+        alpha="learn",
+        noise_bounds=(0.1, 10.0),
         optimizer="fmin_l_bfgs_b",
         max_run: int = 3,
         correction: bool = True,
@@ -218,6 +266,7 @@ class MotionTransfer(BaseEstimator):
         self.child_placement = child_placement
         self.kernel = kernel
         self.alpha = alpha
+        self.noise_bounds = noise_bounds
         self.optimizer = optimizer
         self.max_run = max_run
         self.correction = correction
@@ -243,9 +292,9 @@ class MotionTransfer(BaseEstimator):
 
     def fit(
         self,
-        source_sequences: Sequence[MeshSequence],
-        target_sequences: Sequence[MeshSequence],
-        keyposes: Sequence,
+        source_sequences: Sequence,
+        target_sequences: Sequence[MeshSequence] | None = None,
+        keyposes: Sequence | None = None,
         *,
         source_segmentation: Segmentation | None = None,
         target_segmentation: Segmentation | None = None,
@@ -256,7 +305,9 @@ class MotionTransfer(BaseEstimator):
         ----------
         source_sequences, target_sequences : list of MeshSequence
             Training motions of each subject; ``source_sequences[k]`` and
-            ``target_sequences[k]`` are the same kind of motion.
+            ``target_sequences[k]`` are the same kind of motion. Or, with
+            ``target_sequences`` and ``keyposes`` None, a list of motion pairs (the
+            ``X`` of the class docstring's model-selection layout).
         keyposes : list of array-like of shape (n_keyposes, 2)
             Per pair, ``(source frame, target frame)`` correspondences marked by the user.
         source_segmentation, target_segmentation : Segmentation or None
@@ -267,6 +318,13 @@ class MotionTransfer(BaseEstimator):
         self
         """
         check_params(self)
+        if target_sequences is None and keyposes is None:
+            pairs = _unpack_pairs(source_sequences)
+            source_sequences, target_sequences, keyposes = ([p[i] for p in pairs]
+                                                            for i in range(3))
+        elif target_sequences is None or keyposes is None:
+            raise TypeError("give target_sequences and keyposes, or neither (source_sequences "
+                            "then holds motion pairs)")
         src = _check_subject_sequences(source_sequences, "source")
         tgt = _check_subject_sequences(target_sequences, "target")
         if len(src) != len(tgt):
@@ -314,7 +372,7 @@ class MotionTransfer(BaseEstimator):
             subsample_by_time(dense.pair, dense.is_keypose, self.max_pairs)
 
         self.regressor_ = MotionTransferRegressor(
-            kernel=self.kernel, alpha=self.alpha,
+            kernel=self.kernel, alpha=self.alpha, noise_bounds=self.noise_bounds,
             source_blocks=self.source_parts_.blocks_, target_blocks=self.target_parts_.blocks_,
             target_encoder=FrozenEstimator(self.target_parts_), optimizer=self.optimizer,
             n_jobs=self.n_jobs, random_state=self.random_state,
@@ -404,3 +462,46 @@ class MotionTransfer(BaseEstimator):
         out.metadata["posterior_std"] = std
         out.metadata["blocks"] = list(self.regressor_.block_names_)
         return out
+
+    def score(self, X, y=None) -> float:
+        """Minus the shape RMSE of the transferred motions of X (greater is better).
+
+        Each motion pair of ``X`` is transferred (:meth:`transfer`) and compared, frame
+        by frame after a rigid alignment (:func:`sklmotion.metrics.shape_rmse`), with
+        the target frames its frame map names. The errors of all frames are pooled, so
+        longer motions weigh more.
+
+        Parameters
+        ----------
+        X : list of motion pairs
+            Each an object with ``source``, ``target`` and ``correspondence`` (the target
+            frame of every source frame), such as :class:`sklmotion.datasets.MotionPair`,
+            or a ``(source, target, keyposes, frame_map)`` tuple. The keyposes are not
+            used here.
+        y : None
+            Ignored (the targets are part of ``X``).
+
+        Returns
+        -------
+        score : float
+            ``-sqrt(mean over all frames and vertices of the squared distance)``.
+        """
+        from sklmotion.metrics import shape_rmse
+
+        check_is_fitted(self, "regressor_")
+        pairs = _unpack_pairs(X, need_truth=True)
+        if not pairs:
+            raise ValueError("X is empty: give at least one motion pair to score")
+        squared, frames = 0.0, 0
+        for k, (source, target, _, frame_map) in enumerate(pairs):
+            frame_map = np.asarray(frame_map)
+            if frame_map.shape != (source.n_frames,) or not np.issubdtype(frame_map.dtype,
+                                                                          np.integer) \
+                    or frame_map.min() < 0 or frame_map.max() >= target.n_frames:
+                raise ValueError(f"X[{k}]: the frame map must hold one target frame in "
+                                 f"[0, {target.n_frames}) per source frame "
+                                 f"({source.n_frames}); got shape {frame_map.shape}")
+            out = self.transfer(source)
+            squared += shape_rmse(target.vertices[frame_map], out.vertices) ** 2 * len(frame_map)
+            frames += len(frame_map)
+        return -float(np.sqrt(squared / frames))

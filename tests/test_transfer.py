@@ -137,3 +137,37 @@ def test_max_pairs_subsamples_the_training_pairs(data, model):
     truth = pair.target.vertices[pair.correspondence]
     err = shape_rmse(truth, small.transfer(pair.source).vertices)
     assert err < 2 * shape_rmse(truth, model.transfer(pair.source).vertices)
+
+
+# ------------------------------------------------------------- model selection on motions
+def test_score_is_minus_pooled_shape_rmse_and_pairs_layout_fits_the_same(data, model):
+    pairs = data.train[:2] + data.test
+    errors = [shape_rmse(p.target.vertices[p.correspondence], model.transfer(p.source).vertices)
+              for p in pairs]
+    frames = [p.source.n_frames for p in pairs]
+    expected = -np.sqrt(np.average(np.square(errors), weights=frames))
+    assert model.score(pairs) == pytest.approx(expected, rel=1e-12)
+    # tuples (source, target, keyposes, frame map) score the same as MotionPair objects
+    as_tuples = [(p.source, p.target, p.keyposes, p.correspondence) for p in pairs]
+    assert model.score(as_tuples) == model.score(pairs)
+    # fit(pairs) is fit(sources, targets, keyposes)
+    again = MotionTransfer(n_components=8, random_state=0).fit(
+        data.train, source_segmentation=data.source.segmentation,
+        target_segmentation=data.target.segmentation)
+    np.testing.assert_array_equal(again.predict_features(data.test[0].source),
+                                  model.predict_features(data.test[0].source))
+    with pytest.raises(ValueError, match=r"X\[0\] has no frame map"):
+        model.score([p[:3] for p in as_tuples])
+    with pytest.raises(TypeError, match=r"X\[1\] must be a motion pair"):
+        model.score([pairs[0], "walk"])
+    with pytest.raises(TypeError, match="give target_sequences and keyposes, or neither"):
+        MotionTransfer().fit(data.train, [p.target for p in data.train])
+
+
+def test_densified_pairs_get_the_noise_floor(model):
+    # MotionTransfer learns the noise of every block, floored at 0.1 for DTW pairs
+    regressor = model.regressor_
+    assert regressor.alpha == "learn" and tuple(regressor.noise_bounds) == (0.1, 10.0)
+    assert np.all(regressor.noise_variance_ >= 0.1 - 1e-12)
+    np.testing.assert_array_equal(regressor.noise_variance_,
+                                  [gp.alpha for gp in regressor.estimators_])
