@@ -261,7 +261,9 @@ def test_end_to_end_synthetic_transfer():
                                                                 strict=True)])
     rows_t = np.concatenate([p.correspondence + o for p, o in
                              zip(train.train, np.cumsum([0] + lt[:-1]), strict=True)])
-    reg = MotionTransferRegressor(source_blocks=ps, target_blocks=pt, random_state=0)
+    # the paper's noise (0.1): the thresholds below are for its smoother predictions
+    reg = MotionTransferRegressor(source_blocks=ps, target_blocks=pt, alpha=0.1,
+                                  random_state=0)
     reg.fit(ps.transform(Zs)[rows_s], pt.transform(Zt)[rows_t])
     edges, _ = mesh_edges(tgt.faces)
     with warnings.catch_warnings():
