@@ -31,6 +31,8 @@ from sklmotion._validation import Bool, InstanceOf, Interval, Options, check_par
 from sklmotion.densify import DTWDensifier
 from sklmotion.fingerprint import mesh_fingerprint
 from sklmotion.parts import BodyPartPCA
+from sklmotion.placement import GroundedPlacement
+from sklmotion.procrustes import apply_rigid
 from sklmotion.reconstruct.reconstructor import MeshReconstructor
 from sklmotion.regression import MotionTransferRegressor
 from sklmotion.rigid import RigidDisplacementEncoder, rigid_displacements
@@ -162,6 +164,17 @@ class MotionTransfer(BaseEstimator):
         highly redundant in time: every keypose row is kept and the rest are spread
         uniformly in time over each training motion
         (:func:`~sklmotion.subsampling.subsample_by_time`). None fits on every pair.
+    placement : {"grounded", "integrated"}, default="grounded"
+        Where each transferred frame is placed in the world. ``"grounded"``
+        (:class:`~sklmotion.placement.GroundedPlacement`): tilt and height above the
+        floor taken from the source frame itself, heading changes and travel integrated
+        from the source's own (scaled: a still source gives a still target), contact
+        feet kept planted. ``"integrated"``: the paper's, integrating the regressed
+        rigid displacements (errors accumulate: drift, hovering).
+    up_axis, floor : default=None
+        Up direction and floor height for ``placement="grounded"``
+        (see :class:`~sklmotion.placement.GroundedPlacement`); None finds them from the
+        training frames.
     n_jobs : int or None, default=None
         Parallel GP block fits and reconstruction chunks.
     random_state : int or None, default=None
@@ -179,6 +192,8 @@ class MotionTransfer(BaseEstimator):
     training_rows_ : ndarray of int
         Rows of ``dense_`` the regressor was fitted on (all of them unless ``max_pairs``).
     reconstructor_ : MeshReconstructor
+    placement_ : GroundedPlacement or None
+        Fitted with ``placement="grounded"``.
     start_offset_ : ndarray of shape (3,)
         Mean offset of the target's first training frame from the source's, in the
         source's body frame (the default start of :meth:`transfer`).
@@ -257,6 +272,9 @@ class MotionTransfer(BaseEstimator):
         keep_bands: bool = False,
         prediction_weight: float = 0.0,
         max_pairs: int | None = None,
+        placement: str = "grounded",
+        up_axis=None,
+        floor=None,
         n_jobs: int | None = None,
         random_state=None,
         keypose_tolerance: int = 2,
@@ -275,6 +293,9 @@ class MotionTransfer(BaseEstimator):
         self.keep_bands = keep_bands
         self.prediction_weight = prediction_weight
         self.max_pairs = max_pairs
+        self.placement = placement
+        self.up_axis = up_axis
+        self.floor = floor
         self.n_jobs = n_jobs
         self.random_state = random_state
         self.keypose_tolerance = keypose_tolerance
@@ -336,6 +357,9 @@ class MotionTransfer(BaseEstimator):
         if (source_segmentation is None) != (target_segmentation is None):
             raise ValueError("give a segmentation for both subjects or for neither "
                              "(whole-body mode)")
+        if self.placement not in ("grounded", "integrated"):
+            raise ValueError(f"placement must be 'grounded' or 'integrated'; got "
+                             f"{self.placement!r}")
         seg_s = _check_segmentation(source_segmentation, src[0], "source")
         seg_t = _check_segmentation(target_segmentation, tgt[0], "target")
         if set(seg_s.names) != set(seg_t.names):
@@ -370,6 +394,16 @@ class MotionTransfer(BaseEstimator):
         self.dense_ = dense
         self.training_rows_ = np.arange(len(dense)) if self.max_pairs is None else \
             subsample_by_time(dense.pair, dense.is_keypose, self.max_pairs)
+        self.placement_ = None
+        if self.placement == "grounded":
+            self.placement_ = GroundedPlacement(up_axis=self.up_axis, floor=self.floor).fit(
+                Xs.reshape(len(Xs), -1, 3), Xt.reshape(len(Xt), -1, 3),
+                source_faces=src[0].faces, target_faces=tgt[0].faces,
+                source_reference=self.source_rigid_.reference_,
+                target_reference=self.target_rigid_.reference_,
+                source_rows=np.concatenate([[0], np.cumsum(ls)[:-1]])[dense.pair]
+                + dense.source_frame, target_rows=rows, groups=dense.pair, fps=src[0].fps,
+                source_root=seg_s.parts[seg_s.root], target_root=seg_t.parts[seg_t.root])
 
         self.regressor_ = MotionTransferRegressor(
             kernel=self.kernel, alpha=self.alpha, noise_bounds=self.noise_bounds,
@@ -444,6 +478,7 @@ class MotionTransfer(BaseEstimator):
             model's own estimate of how far each pose is from what it was trained on.
         """
         Y, std = self.predict_features(sequence, return_std=True)
+        given_rotation, given_translation = initial_rotation, initial_translation
         if initial_rotation is None or initial_translation is None:
             R0, T0 = self.source_rigid_.initial_placements(sequence.to_X())
             initial_rotation = R0[0] if initial_rotation is None else initial_rotation
@@ -453,11 +488,18 @@ class MotionTransfer(BaseEstimator):
         if raw:  # same fitted state, stages off: a shallow copy with other parameters
             reconstructor = copy.copy(reconstructor)
             reconstructor.correction = reconstructor.stitching = False
-        out = reconstructor.reconstruct(
-            self.target_parts_.inverse_transform_parts(Y),
-            rigid=Y[:, self.target_parts_.blocks_["rigid"]],
-            initial_rotation=initial_rotation, initial_translation=initial_translation,
-            as_sequence=True, fps=sequence.fps)
+        parts = self.target_parts_.inverse_transform_parts(Y)
+        if self.placement_ is None:
+            out = reconstructor.reconstruct(
+                parts, rigid=Y[:, self.target_parts_.blocks_["rigid"]],
+                initial_rotation=initial_rotation, initial_translation=initial_translation,
+                as_sequence=True, fps=sequence.fps)
+        else:
+            aligned = reconstructor.reconstruct(parts)
+            R, T, contacts = self.placement_.place(
+                sequence.vertices, aligned, sequence.fps, given_rotation, given_translation)
+            out = MeshSequence(apply_rigid(aligned, R, T), self.target_faces_, fps=sequence.fps)
+            out.metadata["contacts"] = contacts
         out.name = f"{sequence.name} -> target" if sequence.name else "transferred"
         out.metadata["posterior_std"] = std
         out.metadata["blocks"] = list(self.regressor_.block_names_)

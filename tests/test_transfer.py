@@ -64,11 +64,16 @@ def test_transferred_shapes_beat_the_mean_pose(data, model):
     assert err < 0.05  # metres, on 1.85 m tall subject
 
 
-def test_transfer_travels_like_the_target(data, model):
+@pytest.fixture(scope="module")
+def paper_model(data):
+    return _fit(data, placement="integrated")
+
+
+def test_transfer_travels_like_the_target(data, paper_model):
     # The rigid targets are re-expressed per source frame (25 vs 50 fps): the output
     # must cover the target's distance at the output rate, and start at its place.
     pair = data.test[0]
-    out = model.transfer(pair.source).vertices
+    out = paper_model.transfer(pair.source).vertices
     truth = pair.target.vertices[pair.correspondence]
     travel_out = np.linalg.norm(out[-1].mean(0) - out[0].mean(0))
     travel_true = np.linalg.norm(truth[-1].mean(0) - truth[0].mean(0))
@@ -171,3 +176,53 @@ def test_densified_pairs_get_the_noise_floor(model):
     assert np.all(regressor.noise_variance_ >= 0.1 - 1e-12)
     np.testing.assert_array_equal(regressor.noise_variance_,
                                   [gp.alpha for gp in regressor.estimators_])
+
+
+# ------------------------------------------------------------------ placement in the world
+def _centroid_path(vertices):
+    return np.asarray(vertices).mean(axis=1)
+
+
+def test_still_source_gives_still_target(data, model):
+    still = MeshSequence(np.repeat(data.test[0].source.vertices[:1], 100, axis=0),
+                         data.test[0].source.faces, fps=data.test[0].source.fps)
+    out = model.transfer(still).vertices
+    drift = np.linalg.norm(_centroid_path(out) - _centroid_path(out)[0], axis=1).max()
+    assert drift < 0.01, drift
+
+
+def test_contact_feet_planted_better_than_the_paper(data, model, paper_model):
+    from sklmotion.metrics import floor_error, foot_skating
+
+    pair = data.test[0]
+    out = model.transfer(pair.source)
+    gp = model.placement_
+    contacts = out.metadata["contacts"]
+    assert contacts.shape == (out.n_frames, len(gp.target_feet_)) and contacts.any()
+    kw = dict(up_axis=gp.target_up_, floor=gp.target_floor_)
+    skate = foot_skating(out.vertices, gp.target_feet_, out.fps, contacts=contacts, **kw)
+    assert floor_error(out.vertices, contacts.any(axis=1), **kw) < 0.02
+    # the paper's integrated placement slides far more on the same frames
+    # (predicted legs are damped, so the transferred feet still slide: see
+    # tests/test_placement.py for planting with exact shapes)
+    paper = paper_model.transfer(pair.source).vertices
+    assert foot_skating(paper, gp.target_feet_, out.fps, contacts=contacts, **kw) > 2 * skate
+
+
+def test_paper_placement_integrates_the_regressed_displacements(data, paper_model):
+    from sklmotion.procrustes import apply_rigid
+    from sklmotion.rigid import integrate_displacements
+
+    paper = paper_model
+    assert paper.placement_ is None
+    seq = data.test[0].source
+    Y = paper.predict_features(seq)
+    aligned = paper.reconstructor_.reconstruct(paper.target_parts_.inverse_transform_parts(Y))
+    R0, T0 = paper.source_rigid_.initial_placements(seq.to_X())
+    R, T = integrate_displacements(Y[:, paper.target_parts_.blocks_["rigid"]],
+                                   initial_rotation=R0[0],
+                                   initial_translation=T0[0] + R0[0] @ paper.start_offset_)
+    np.testing.assert_allclose(paper.transfer(seq).vertices, apply_rigid(aligned, R, T),
+                               atol=1e-10)
+    with pytest.raises(ValueError, match="placement must be"):
+        _fit(data, placement="floating")

@@ -1,0 +1,594 @@
+"""Where the transferred body stands in the world: gravity, floor, feet and travel.
+
+The paper places every transferred frame by integrating regressed frame-to-frame rigid
+displacements, so every regression error accumulates: the body drifts, floats or sinks,
+and a still source does not give a still target. :class:`GroundedPlacement` treats the
+placement as its own problem and splits it into what is absolute and what is integrated:
+
+- **absolute, from the source's own values** (nothing accumulates):
+
+  - *tilt* (pitch and roll relative to gravity): the swing part of the source frame's
+    rotation about the up axis (:func:`swing_twist`), copied;
+  - *height*: the target's lowest vertex is placed ``height_scale_`` times as high above
+    its floor as the source's lowest vertex is above the source's floor (feet on the
+    ground when the source stands, the scaled clearance in a jump, the scaled rise of a
+    stair);
+
+- **integrated, "zero in, zero out"** (a still source gives a still target):
+
+  - *heading*: the source's heading changes times ``heading_scale_``;
+  - *horizontal travel*: the source centroid's displacement in its heading frame, times
+    ``travel_scale_``, re-expressed in the target's heading frame;
+
+- **ground contact**: the source's foot contacts are detected (:func:`ground_contacts`: a
+  foot that does not move and is the lowest part of the body); while a source foot is in
+  contact, the matching target foot is kept planted: the horizontal root path is the
+  least-squares solution of "follow the scaled travel" plus, with weight ``plant_weight``,
+  "each contact foot stays at one (unknown) place for the whole contact" (one sparse
+  solve per horizontal axis and sequence).
+
+The scales are fitted on the training pairs by least squares, shrunk towards the ratio of
+the two subjects' heights (``prior_weight``), so that the "walks with shorter steps"
+style of a target carries over while a single odd training motion cannot set it.
+
+The up axis and floor of each subject come from its training frames
+(:func:`up_axis_and_floor`) unless given.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+from scipy.sparse.linalg import spsolve
+from scipy.spatial.transform import Rotation
+from sklearn.base import BaseEstimator
+from sklearn.utils.validation import check_is_fitted
+
+from sklmotion.procrustes import rigid_align
+
+__all__ = [
+    "GroundedPlacement",
+    "up_axis_and_floor",
+    "check_up_axis",
+    "find_feet",
+    "ground_contacts",
+    "swing_twist",
+]
+
+_AXES = {"x": 0, "y": 1, "z": 2}
+
+
+def check_up_axis(up_axis) -> np.ndarray | None:
+    """The unit up vector of ``up_axis``: ``None`` (automatic), ``"x"``, ``"-y"``, ``"+z"``...,
+    an axis index 0-2, or a 3-vector.
+
+    Examples
+    --------
+    >>> check_up_axis("-y")
+    array([-0., -1., -0.])
+    >>> check_up_axis(None) is None
+    True
+    """
+    if up_axis is None:
+        return None
+    if isinstance(up_axis, str):
+        name = up_axis.strip().lower()
+        sign = -1.0 if name.startswith("-") else 1.0
+        name = name.lstrip("+-")
+        if name not in _AXES:
+            raise ValueError(f"up_axis must be None, 'x', 'y', 'z' (optionally signed, e.g. "
+                             f"'-y'), an axis index or a 3-vector; got {up_axis!r}")
+        return sign * np.eye(3)[_AXES[name]]
+    if isinstance(up_axis, int | np.integer) and not isinstance(up_axis, bool):
+        if up_axis not in (0, 1, 2):
+            raise ValueError(f"up_axis index must be 0, 1 or 2; got {up_axis}")
+        return np.eye(3)[int(up_axis)]
+    v = np.asarray(up_axis, dtype=float)
+    if v.shape != (3,) or not np.all(np.isfinite(v)) or np.linalg.norm(v) == 0:
+        raise ValueError(f"up_axis as a vector must be 3 finite numbers, not all zero; got "
+                         f"{up_axis!r}")
+    return v / np.linalg.norm(v)
+
+
+def up_axis_and_floor(frames, up_axis=None, floor=None) -> tuple[np.ndarray, float]:
+    """Up direction and floor height of a subject, from its training frames.
+
+    Automatic up axis: the coordinate axis along which the body is tallest (median over
+    frames of each frame's extent); its sign is the one along which the lowest vertices
+    stay flattest over the frames (median frame-to-frame change: feet on the floor; the
+    top of the body moves more).
+    Automatic floor: the median over frames of each frame's lowest vertex height (most
+    frames of a capture have a foot on the floor; a single sunken or noisy frame does
+    not move the median).
+
+    Parameters
+    ----------
+    frames : array-like of shape (n_frames, n_vertices, 3)
+    up_axis : see :func:`check_up_axis`; given, it is used as is.
+    floor : float, optional
+        Given, it is used as is.
+
+    Returns
+    -------
+    up : ndarray of shape (3,)
+    floor : float
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> body = np.random.default_rng(0).uniform([-.2, -.1, 0], [.2, .1, 1.7], (2, 50, 3))
+    >>> up, floor = up_axis_and_floor(body)
+    >>> up.tolist(), round(floor, 3)
+    ([0.0, 0.0, 1.0], 0.001)
+    """
+    F = np.asarray(frames, dtype=float)
+    if F.ndim != 3 or F.shape[2] != 3 or F.shape[0] < 1:
+        raise ValueError(f"frames must have shape (n_frames, n_vertices, 3); got {F.shape}")
+    up = check_up_axis(up_axis)
+    if up is None:
+        lo, hi = F.min(axis=1), F.max(axis=1)  # (n_frames, 3)
+        axis = int(np.argmax(np.median(hi - lo, axis=0)))
+        # the floor end is the one whose extreme moves least from frame to frame (median:
+        # a jump or a step down moves it a lot, but in few frames)
+        def wobble(x):
+            return np.median(np.abs(np.diff(x))) if len(x) > 1 else 0.0
+
+        sign = 1.0 if wobble(lo[:, axis]) <= wobble(hi[:, axis]) else -1.0
+        up = sign * np.eye(3)[axis]
+    if floor is None:
+        floor = float(np.median((F @ up).min(axis=1)))
+    elif not np.isfinite(floor):
+        raise ValueError(f"floor must be a finite number; got {floor!r}")
+    return up, float(floor)
+
+
+def _horizontal_basis(up: np.ndarray) -> np.ndarray:
+    """Two orthonormal horizontal axes ``(2, 3)`` completing ``up``."""
+    helper = np.eye(3)[int(np.argmin(np.abs(up)))]
+    e1 = np.cross(up, helper)
+    e1 /= np.linalg.norm(e1)
+    return np.stack([e1, np.cross(up, e1)])
+
+
+def find_feet(frames, faces, up, contact_fraction: float = 0.01, min_share: float = 0.05,
+              rings: int = 3) -> list[np.ndarray]:
+    """Vertex indices of each foot: the mesh regions a subject stands on.
+
+    A vertex is a *sole* vertex when it is within ``contact_fraction`` body heights of
+    its frame's lowest vertex in at least ``min_share`` of the frames. The sole set,
+    grown by ``rings`` rings of mesh neighbours (joining heel and toes across the arch),
+    splits into connected components: one per foot. Each foot is returned as its grown
+    sole region, most often touching first; regions touching in under a quarter as many
+    frames as the first (a hand or the seat in a crouch) are dropped.
+
+    Parameters
+    ----------
+    frames : array-like of shape (n_frames, n_vertices, 3) or (n_vertices, 3)
+        Frames of the subject (training motions: the feet are what touches the floor
+        most often).
+    faces : array-like of shape (n_faces, 3)
+    up : array-like of shape (3,)
+    contact_fraction, min_share : float
+    rings : int
+
+    Returns
+    -------
+    list of ndarray of int
+    """
+    V = np.asarray(frames, dtype=float)
+    if V.ndim == 2:
+        V = V[None]
+    F = np.asarray(faces, dtype=np.int64)
+    h = V @ np.asarray(up, dtype=float)
+    height = float(np.median(h.max(axis=1) - h.min(axis=1)))
+    touching = h <= h.min(axis=1, keepdims=True) + contact_fraction * height
+    sole = touching.mean(axis=0) >= min(min_share, touching.mean(axis=0).max())
+    n = V.shape[1]
+    edges = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    adjacency = sp.coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])),
+                              shape=(n, n)).tocsr()
+    adjacency = adjacency + adjacency.T
+    region = sole.copy()
+    for _ in range(rings):
+        region |= (adjacency @ region.astype(float)) > 0
+    inside = adjacency[region][:, region]
+    _, label = connected_components(inside, directed=False)
+    idx = np.flatnonzero(region)
+    comps = [idx[label == c] for c in np.unique(label)]
+    share = np.array([touching[:, c].any(axis=1).mean() for c in comps])
+    order = np.argsort(-share, kind="stable")
+    return [comps[i] for i in order if share[i] >= share.max() / 4]
+
+
+def ground_contacts(frames, feet, up, floor, fps, speed_tol: float = 0.05,
+                    height_tol: float = 0.02, body_height: float | None = None) -> np.ndarray:
+    """Which feet touch the ground in which frames.
+
+    A foot is in contact when its vertices move slowly (mean vertex speed under
+    ``speed_tol`` body heights per second) and its lowest vertex is within
+    ``height_tol`` body heights of the lowest vertex of the whole body (it carries the
+    body: on a flat floor, on a stair or on a raised box alike).
+
+    Parameters
+    ----------
+    frames : array-like of shape (n_frames, n_vertices, 3)
+    feet : list of ndarray of int
+    up : array-like of shape (3,)
+    floor : float
+        Unused by the test itself (the body's lowest point is the reference); kept for
+        the signature's symmetry with the metrics.
+    fps : float
+    speed_tol, height_tol : float
+        In body heights (per second for the speed).
+    body_height : float, optional
+        Default: the median extent of the frames along ``up``.
+
+    Returns
+    -------
+    ndarray of bool of shape (n_frames, n_feet)
+    """
+    V = np.asarray(frames, dtype=float)
+    up = np.asarray(up, dtype=float)
+    h = V @ up
+    if body_height is None:
+        body_height = float(np.median(h.max(axis=1) - h.min(axis=1)))
+    lowest = h.min(axis=1)
+    out = np.zeros((len(V), len(feet)), dtype=bool)
+    for k, idx in enumerate(feet):
+        centre = V[:, idx].mean(axis=1)
+        speed = np.linalg.norm(np.gradient(centre, axis=0), axis=1) * fps if len(V) > 1 \
+            else np.zeros(len(V))
+        out[:, k] = ((speed < speed_tol * body_height)
+                     & (h[:, idx].min(axis=1) - lowest < height_tol * body_height))
+    return out
+
+
+def swing_twist(R, up) -> tuple[np.ndarray, np.ndarray]:
+    """Split rotations into a heading about ``up`` and a tilt: ``R = Twist(angle) @ Swing``.
+
+    Returns
+    -------
+    angle : ndarray of shape (n,)
+        Heading angle about ``up`` (radians, in (-pi, pi]).
+    swing : ndarray of shape (n, 3, 3)
+        The remaining rotation, about horizontal axes only (pitch and roll).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from scipy.spatial.transform import Rotation
+    >>> R = (Rotation.from_rotvec([0, 0, 0.7]) * Rotation.from_rotvec([0.2, 0, 0])).as_matrix()
+    >>> angle, swing = swing_twist(R[None], [0, 0, 1])
+    >>> round(float(angle[0]), 6), np.round(Rotation.from_matrix(swing).as_rotvec(), 6) + 0
+    (0.7, array([[0.2, 0. , 0. ]]))
+    """
+    up = np.asarray(up, dtype=float)
+    q = Rotation.from_matrix(np.asarray(R, dtype=float)).as_quat()  # x, y, z, w
+    angle = 2.0 * np.arctan2(q[:, :3] @ up, q[:, 3])
+    angle = (angle + np.pi) % (2 * np.pi) - np.pi
+    twist = Rotation.from_rotvec(angle[:, None] * up)
+    swing = (twist.inv() * Rotation.from_quat(q)).as_matrix()
+    return angle, swing
+
+
+def _sole(foot, up, tol: float) -> np.ndarray:
+    """Per frame, the mean of a foot's vertices within ``tol`` of its lowest one."""
+    h = foot @ up
+    near = h <= h.min(axis=1, keepdims=True) + tol
+    return np.einsum("fv,fva->fa", near, foot) / near.sum(axis=1)[:, None]
+
+
+def _heading(angle, up) -> np.ndarray:
+    return Rotation.from_rotvec(np.asarray(angle)[:, None] * up).as_matrix()
+
+
+def _segments(contact: np.ndarray) -> list[np.ndarray]:
+    """Frame indices of each run of consecutive True values."""
+    padded = np.concatenate([[False], contact, [False]]).astype(np.int8)
+    d = np.diff(padded)
+    return [np.arange(a, b) for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1),
+                                             strict=True)]
+
+
+def _shrunk_scale(a, b, prior: float, weight: float) -> float:
+    """Least-squares ``s`` in ``a ~ s b`` shrunk towards ``prior``."""
+    a, b = np.ravel(a), np.ravel(b)
+    bb = float(b @ b)
+    lam = weight * max(bb, 1e-12)
+    return float((a @ b + lam * prior) / (bb + lam))
+
+
+class GroundedPlacement(BaseEstimator):
+    """Place transferred frames in the world from the source's own placement.
+
+    See the module docstring for the model. Fitted by :class:`~sklmotion.MotionTransfer`
+    (``placement="grounded"``), usable alone on any aligned target frames.
+
+    Parameters
+    ----------
+    up_axis : None, str, int or array-like, default=None
+        Up direction of both subjects' captures (see :func:`check_up_axis`); ``None``
+        finds it from the training frames (:func:`up_axis_and_floor`).
+    floor : float or (float, float), optional
+        Floor height along the up axis (one for both subjects or ``(source, target)``);
+        default: each subject's lowest training vertex.
+    plant_weight : float, default=3.0
+        Weight of "contact feet stay put" against "follow the scaled source travel".
+    prior_weight : float, default=0.1
+        Shrinkage of the fitted scales towards the height ratio (0: pure least squares).
+    speed_tol, height_tol : float, default=0.05, 0.02
+        Contact detection thresholds, in source body heights (see :func:`ground_contacts`).
+    turn_weight : float, default=1.0
+        How much the planting may turn the body about the up axis (larger: less).
+    contact_fraction : float, default=0.01
+        Soles: vertices within this many body heights of the lowest one (feet are found
+        as the regions that touch the floor most often, :func:`find_feet`; a planted
+        foot is held by its vertices this close to its lowest one).
+
+    Attributes
+    ----------
+    source_up_, target_up_ : ndarray of shape (3,)
+    source_floor_, target_floor_ : float
+    source_height_, target_height_ : float
+        Upright body heights (reference frames' extent along up).
+    source_feet_, target_feet_ : list of ndarray
+        Vertex indices of each foot, matched by order (sorted left to right).
+    travel_scale_, heading_scale_, height_scale_ : float
+    start_offset_ : ndarray of shape (3,)
+        Mean horizontal offset of the target's centroid from the source's at the start
+        of the training motions, in the source's heading frame.
+    """
+
+    def __init__(self, up_axis=None, floor=None, plant_weight: float = 3.0,
+                 prior_weight: float = 0.1, speed_tol: float = 0.05, height_tol: float = 0.02,
+                 contact_fraction: float = 0.01, turn_weight: float = 1.0):
+        self.up_axis = up_axis
+        self.floor = floor
+        self.plant_weight = plant_weight
+        self.prior_weight = prior_weight
+        self.speed_tol = speed_tol
+        self.height_tol = height_tol
+        self.contact_fraction = contact_fraction
+        self.turn_weight = turn_weight
+
+    def _check_params(self):
+        check_up_axis(self.up_axis)
+        for name in ("plant_weight", "prior_weight", "speed_tol", "height_tol",
+                     "contact_fraction", "turn_weight"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float | np.integer | np.floating) and np.isfinite(v)
+                    and v >= 0) or isinstance(v, bool):
+                raise ValueError(f"{name} must be a finite number >= 0; got {v!r}")
+        if not 0 < self.contact_fraction < 1:
+            raise ValueError(f"contact_fraction must lie in (0, 1); got "
+                             f"{self.contact_fraction!r}")
+        floors = self.floor if isinstance(self.floor, tuple | list) else (self.floor,) * 2
+        if len(floors) != 2:
+            raise ValueError(f"floor must be a number or (source, target); got {self.floor!r}")
+        return floors
+
+    def fit(self, source_frames, target_frames, *, source_faces, target_faces,
+            source_reference, target_reference, source_rows, target_rows, groups,
+            fps: float, source_root=None, target_root=None):
+        """Find up axes, floors and feet; fit the travel, heading and height scales.
+
+        Parameters
+        ----------
+        source_frames, target_frames : array-like of shape (n_frames, n_vertices, 3)
+            All training frames of each subject, stacked.
+        source_faces, target_faces : array-like of shape (n_faces, 3)
+        source_reference, target_reference : array-like of shape (n_vertices, 3)
+            Each subject's upright reference shape (feet are found on it).
+        source_rows, target_rows, groups : array-like of shape (n_pairs,)
+            Matched training frames (rows of the stacked frames) and the training pair of
+            each match, in order of source frame within each pair.
+        fps : float
+            Frame rate of the source training motions (for contact detection).
+        source_root, target_root : array-like of int, optional
+            Vertices of each subject's root part (the torso): its orientation is the
+            body's orientation. Default: all vertices.
+
+        Returns
+        -------
+        self
+        """
+        floor_s, floor_t = self._check_params()
+        Vs = np.asarray(source_frames, dtype=float)
+        Vt = np.asarray(target_frames, dtype=float)
+        self.source_up_, self.source_floor_ = up_axis_and_floor(Vs, self.up_axis, floor_s)
+        self.target_up_, self.target_floor_ = up_axis_and_floor(Vt, self.up_axis, floor_t)
+        ref_s = np.asarray(source_reference, dtype=float)
+        ref_t = np.asarray(target_reference, dtype=float)
+        self.source_height_ = float(np.ptp(ref_s @ self.source_up_))
+        self.target_height_ = float(np.ptp(ref_t @ self.target_up_))
+        feet_s = find_feet(Vs, source_faces, self.source_up_, self.contact_fraction)
+        feet_t = find_feet(Vt, target_faces, self.target_up_, self.contact_fraction)
+        k = min(len(feet_s), len(feet_t))  # the feet both subjects stand on most
+        feet_s, feet_t = feet_s[:k], feet_t[:k]
+        self.source_reference_, self.target_reference_ = ref_s, ref_t
+        n_s, n_t = len(ref_s), len(ref_t)
+        self.source_root_ = np.arange(n_s) if source_root is None else np.asarray(source_root)
+        self.target_root_ = np.arange(n_t) if target_root is None else np.asarray(target_root)
+        Q_s, Q_t = self._root_rotation(Vs, "source"), self._root_rotation(Vt, "target")
+
+        def mean_foot(V, Q, feet):  # each foot's mean place in the body (root) frame
+            c = V.mean(axis=1, keepdims=True)
+            return np.stack([np.einsum("nba,nb->a", Q, V[:, f].mean(axis=1) - c[:, 0]) / len(V)
+                             for f in feet])
+
+        # order the feet across the body: over all frames the strides average out and
+        # the feet's mean places differ by the stance width
+        c_s, c_t = mean_foot(Vs, Q_s, feet_s), mean_foot(Vt, Q_t, feet_t)
+        across = np.linalg.svd(c_s - c_s.mean(axis=0))[2][0] if len(feet_s) > 1 else np.zeros(3)
+        self.source_feet_ = [feet_s[i] for i in np.argsort(c_s @ across, kind="stable")]
+        self.target_feet_ = [feet_t[i] for i in np.argsort(c_t @ across, kind="stable")]
+        self.source_reference_, self.target_reference_ = ref_s, ref_t
+
+        prior = self.target_height_ / self.source_height_
+        rs, rt = np.asarray(source_rows), np.asarray(target_rows)
+        g = np.asarray(groups)
+        Ts, Tt = Vs.mean(axis=1), Vt.mean(axis=1)
+        yaw_s = swing_twist(Q_s, self.source_up_)[0]
+        yaw_t = swing_twist(Q_t, self.target_up_)[0]
+
+        def local(yaw, up, a, vec):  # horizontal part of vec in the heading frame at a
+            d = np.einsum("nba,nb->na", _heading(yaw[a], up), vec)
+            return d - np.outer(d @ up, up)
+
+        # where the target starts relative to the source (first match of each pair)
+        first = np.flatnonzero(np.r_[True, g[1:] != g[:-1]])
+        self.start_offset_ = local(yaw_s, self.source_up_, rs[first],
+                                   Tt[rt[first]] - Ts[rs[first]]).mean(axis=0)
+        # scales from the lengths of the paths over half-second steps: per frame, the
+        # correspondence's stalls (a target frame repeated) and the subjects' different
+        # sway would dominate
+        lag = max(1, int(round(fps / 2)))
+        b = np.flatnonzero(g[lag:] == g[:-lag]) + lag
+        a = b - lag
+        ds = local(yaw_s, self.source_up_, rs[a], Ts[rs[b]] - Ts[rs[a]])
+        dt = local(yaw_t, self.target_up_, rt[a], Tt[rt[b]] - Tt[rt[a]])
+        self.travel_scale_ = _shrunk_scale(np.linalg.norm(dt, axis=1).sum(),
+                                           np.linalg.norm(ds, axis=1).sum(), prior,
+                                           self.prior_weight)
+
+        def turn(yaw, i, j):
+            return (yaw[j] - yaw[i] + np.pi) % (2 * np.pi) - np.pi
+
+        self.heading_scale_ = _shrunk_scale(np.abs(turn(yaw_t, rt[a], rt[b])).sum(),
+                                            np.abs(turn(yaw_s, rs[a], rs[b])).sum(), 1.0,
+                                            self.prior_weight)
+        self.height_scale_ = prior
+        return self
+
+    # ------------------------------------------------------------------ placing
+    def source_contacts(self, frames, fps: float) -> np.ndarray:
+        """:func:`ground_contacts` of source frames ``(n_frames, n_vertices, 3)``."""
+        check_is_fitted(self, "source_feet_")
+        return ground_contacts(frames, self.source_feet_, self.source_up_, self.source_floor_,
+                               fps, self.speed_tol, self.height_tol, self.source_height_)
+
+    def _root_rotation(self, frames, who: str) -> np.ndarray:
+        """Rotation of the root part of each frame relative to the subject's reference."""
+        root = getattr(self, f"{who}_root_")
+        ref = getattr(self, f"{who}_reference_")
+        return rigid_align(ref[root], np.asarray(frames, dtype=float)[:, root])[0]
+
+    def place(self, source_frames, aligned, fps: float, initial_rotation=None,
+              initial_translation=None):
+        """Rigid placement of each aligned target frame, following one source sequence.
+
+        Parameters
+        ----------
+        source_frames : array-like of shape (n_frames, n_source_vertices, 3)
+            The source motion.
+        aligned : array-like of shape (n_frames, n_target_vertices, 3)
+            The transferred target shapes in the target's reference frame. Their root
+            parts are turned to the source root's orientation (heading scaled).
+        fps : float
+        initial_rotation : array-like of shape (3, 3), optional
+            Its heading sets the first frame's heading (default: the source's); the tilt
+            always comes from the source frame.
+        initial_translation : array-like of shape (3,), optional
+            Its horizontal part sets the first frame's centroid (default: the source's
+            first centroid shifted by ``start_offset_``); the height always comes from
+            the floor rule.
+
+        Returns
+        -------
+        R : ndarray of shape (n_frames, 3, 3)
+        T : ndarray of shape (n_frames, 3)
+            Placed frame ``i`` is ``aligned[i] @ R[i].T + T[i]``.
+        contacts : ndarray of bool of shape (n_frames, n_feet)
+            The source contacts the target feet were planted on.
+        """
+        check_is_fitted(self, "source_feet_")
+        Vs = np.asarray(source_frames, dtype=float)
+        A = np.asarray(aligned, dtype=float)
+        n = len(A)
+        if len(Vs) != n:
+            raise ValueError(f"source_frames ({len(Vs)}) and aligned ({n}) must have one "
+                             "entry per frame")
+        Ts = Vs.mean(axis=1)
+        up_s, up_t = self.source_up_, self.target_up_
+        yaw_s, swing = swing_twist(self._root_rotation(Vs, "source"), up_s)
+        turn = np.unwrap(yaw_s) - np.unwrap(yaw_s)[0]
+        yaw0 = yaw_s[0] if initial_rotation is None else swing_twist(
+            np.asarray(initial_rotation, dtype=float)[None], up_t)[0][0]
+        yaw_t = yaw0 + self.heading_scale_ * turn
+        H_t = _heading(yaw_t, up_t)
+        # turn each aligned frame so that its root has the wanted world orientation
+        R = np.matmul(np.matmul(H_t, swing), self._root_rotation(A, "target").transpose(0, 2, 1))
+        W = np.matmul(A, R.transpose(0, 2, 1))  # rotated, not yet translated
+        centre = W.mean(axis=1)
+        W -= centre[:, None]  # placed centroid = T + centre
+
+        # height: the lowest vertex as high above the floor as the source's, scaled
+        lift = (Vs @ up_s).min(axis=1) - self.source_floor_
+        height = self.target_floor_ + self.height_scale_ * lift - (W @ up_t).min(axis=1)
+
+        # horizontal: scaled source travel, contact feet planted
+        H_s = _heading(yaw_s, up_s)
+        d = np.einsum("nba,nb->na", H_s[:-1], np.diff(Ts, axis=0))
+        d -= np.outer(d @ up_s, up_s)
+        velocity = self.travel_scale_ * np.einsum("nab,nb->na", H_t[:-1], d)
+        if initial_translation is None:
+            start = Ts[0] + H_t[0] @ self.start_offset_
+        else:
+            start = np.asarray(initial_translation, dtype=float)
+        contacts = self.source_contacts(Vs, fps)
+        feet = np.stack([_sole(W[:, f], up_t, self.contact_fraction * self.target_height_)
+                         for f in self.target_feet_], axis=1)
+        basis = _horizontal_basis(up_t)
+        horizontal, turn = self._plant(start @ basis.T, velocity @ basis.T, feet @ basis.T,
+                                       contacts, lever=0.1 * self.target_height_)
+        correction = _heading(turn, up_t)
+        R = np.matmul(correction, R)
+        centre = np.einsum("nab,nb->na", correction, centre)
+        T = horizontal @ basis + height[:, None] * up_t - centre
+        return R, T, contacts
+
+    def _plant(self, start, velocity, feet, contacts, lever: float):
+        """Least-squares horizontal root path ``(n, 2)`` and turn corrections ``(n,)``.
+
+        Follow ``velocity`` from ``start``; keep each contact foot at one place per
+        contact run, allowing a small turn of the body about the up axis (two planted
+        feet can only both stay put if the body may turn a little); the turns are kept
+        small and smooth (weighted by ``lever``, a typical foot distance).
+        """
+        n = len(velocity) + 1
+        segs = [(k, s) for k in range(contacts.shape[1]) for s in _segments(contacts[:, k])]
+        if not segs or self.plant_weight == 0:
+            path = start + np.concatenate([np.zeros((1, 2)), np.cumsum(velocity, axis=0)])
+            return path, np.zeros(n)
+        n_var = 3 * n + 2 * len(segs)  # p (n x 2), turn (n), anchors (segs x 2)
+        rows, cols, vals, rhs = [], [], [], []
+        r = 0
+
+        def add(coefs, value):
+            nonlocal r
+            for c, v in coefs:
+                rows.append(r), cols.append(c), vals.append(v)
+            rhs.append(value)
+            r += 1
+
+        for d in range(2):
+            add([(d, 1e3)], 1e3 * start[d])
+        for i in range(1, n):
+            for d in range(2):
+                add([(2 * i + d, 1.0), (2 * (i - 1) + d, -1.0)], velocity[i - 1, d])
+        for i in range(n):
+            add([(2 * n + i, self.turn_weight * lever)], 0.0)
+            if i:
+                add([(2 * n + i, lever), (2 * n + i - 1, -lever)], 0.0)
+        w = float(self.plant_weight)
+        for a, (k, frames) in enumerate(segs):
+            for i in frames:
+                f = feet[i, k]
+                jf = (-f[1], f[0])  # up x f in the horizontal basis
+                for d in range(2):
+                    add([(2 * i + d, w), (2 * n + i, w * jf[d]), (3 * n + 2 * a + d, -w)],
+                        -w * f[d])
+        M = sp.csr_matrix((vals, (rows, cols)), shape=(r, n_var))
+        sol = spsolve((M.T @ M).tocsc(), M.T @ np.asarray(rhs))
+        return sol[:2 * n].reshape(n, 2), sol[2 * n:3 * n]

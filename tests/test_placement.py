@@ -1,0 +1,119 @@
+"""GroundedPlacement and its helpers on sklmotion.datasets data with exact shapes."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from sklmotion.datasets.body import make_subject
+from sklmotion.datasets.transfer import make_transfer_dataset
+from sklmotion.metrics import floor_error, foot_skating
+from sklmotion.placement import (
+    GroundedPlacement,
+    check_up_axis,
+    find_feet,
+    swing_twist,
+    up_axis_and_floor,
+)
+from sklmotion.procrustes import apply_rigid
+from sklmotion.sequence import stack_sequences
+
+
+@pytest.fixture(scope="module")
+def data():
+    source = make_subject(900, {"height": 1.65, "girth": 1.15}, name="source", random_state=1)
+    target = make_subject(1400, {"height": 1.85, "girth": 0.9}, name="target", random_state=2)
+    return make_transfer_dataset(0, subjects=(source, target),
+                                 train_kinds=("walk", "jog", "jump"), test_kinds=("walk",))
+
+
+def _fit(data, turn=None, **kw):
+    """Fitted on the exact frame correspondences (no DTW, no regression)."""
+    pairs = data.train
+    Xs, ls = stack_sequences([p.source for p in pairs])
+    Xt, lt = stack_sequences([p.target for p in pairs])
+    offs_s = np.concatenate([[0], np.cumsum(ls)[:-1]])
+    offs_t = np.concatenate([[0], np.cumsum(lt)[:-1]])
+    rs = np.concatenate([o + np.arange(p.source.n_frames)
+                         for o, p in zip(offs_s, pairs, strict=True)])
+    rt = np.concatenate([o + p.correspondence for o, p in zip(offs_t, pairs, strict=True)])
+    g = np.concatenate([np.full(p.source.n_frames, k) for k, p in enumerate(pairs)])
+    Vs, Vt = Xs.reshape(len(Xs), -1, 3), Xt.reshape(len(Xt), -1, 3)
+    seg_s, seg_t = data.source.segmentation, data.target.segmentation
+    return GroundedPlacement(**kw).fit(
+        Vs, Vt, source_faces=data.source.faces, target_faces=data.target.faces,
+        source_reference=Vs[0] - Vs[0].mean(0), target_reference=Vt[0] - Vt[0].mean(0),
+        source_rows=rs, target_rows=rt, groups=g, fps=pairs[0].source.fps,
+        source_root=seg_s.parts[seg_s.root], target_root=seg_t.parts[seg_t.root])
+
+
+@pytest.fixture(scope="module")
+def placement(data):
+    return _fit(data)
+
+
+def test_up_axis_floor_and_feet_found_from_the_data(data, placement):
+    assert placement.source_up_.tolist() == [0, 0, 1] and placement.target_up_.tolist() == [0, 0, 1]
+    assert abs(placement.target_floor_) < 0.01
+    assert len(placement.source_feet_) == len(placement.target_feet_) == 2
+    # y-up captures (the realistic convention): the same body turned -90 deg about x
+    turn = Rotation.from_rotvec([-np.pi / 2, 0, 0]).as_matrix()
+    walk = data.train[0].target.vertices @ turn.T
+    up, floor = up_axis_and_floor(walk)
+    assert up.tolist() == [0, 1, 0]
+    assert floor == pytest.approx(placement.target_floor_, abs=1e-9)
+    feet = find_feet(walk, data.target.faces, up)
+    assert sorted(map(len, feet)) == sorted(map(len, placement.target_feet_))
+    # the feet are left and right: apart across the body (x), at the bottom
+    x = [data.target.vertices[f, 0].mean() for f in placement.target_feet_]
+    assert x[0] * x[1] < 0
+    assert check_up_axis("-y").tolist() == [0, -1, 0]
+    with pytest.raises(ValueError, match="up_axis"):
+        check_up_axis("w")
+
+
+def test_swing_twist_round_trip():
+    R = Rotation.random(20, random_state=0)
+    angle, swing = swing_twist(R.as_matrix(), [0, 0, 1])
+    back = Rotation.from_rotvec(angle[:, None] * [0, 0, 1]) * Rotation.from_matrix(swing)
+    np.testing.assert_allclose(back.as_matrix(), R.as_matrix(), atol=1e-10)
+    # the swing leaves the up axis's heading alone: its rotation axis is horizontal
+    np.testing.assert_allclose(Rotation.from_matrix(swing).as_rotvec()[:, 2], 0, atol=1e-10)
+
+
+def _place_truth(placement, pair):
+    truth = pair.target.vertices[pair.correspondence]
+    # shapes without placement: each true frame moved to an arbitrary rigid placement
+    R = Rotation.from_rotvec([0.3, -0.2, 1.0]).as_matrix()
+    aligned = truth @ R.T + [1.0, 2.0, 3.0]
+    Rp, Tp, contacts = placement.place(pair.source.vertices, aligned, pair.source.fps)
+    return apply_rigid(aligned, Rp, Tp), truth, contacts
+
+
+def test_still_source_gives_still_target(data, placement):
+    pair = data.test[0]
+    still = pair.source.vertices[[10] * 100]
+    shapes = pair.target.vertices[[pair.correspondence[10]] * 100]
+    R, T, contacts = placement.place(still, shapes, pair.source.fps)
+    out = apply_rigid(shapes, R, T)
+    drift = np.linalg.norm(out.mean(1) - out[0].mean(0), axis=1).max()
+    assert drift < 0.01 and contacts.any(axis=1).all()
+
+
+def test_exact_shapes_are_put_on_the_floor_and_slide_less_than_unplanted(data, placement):
+    out, truth, contacts = _place_truth(placement, data.test[0])
+    gp = placement
+    kw = dict(up_axis=gp.target_up_, floor=gp.target_floor_)
+    assert contacts.any(axis=1).mean() > 0.5
+    assert floor_error(out, contacts.any(axis=1), **kw) < 0.01
+    # planting lowers the sliding of the same shapes placed by the scaled travel alone
+    loose = _fit(data, plant_weight=0.0)
+    free, _, _ = _place_truth(loose, data.test[0])
+    assert foot_skating(out, gp.target_feet_, 25.0, contacts=contacts, **kw) < 0.8 * \
+        foot_skating(free, gp.target_feet_, 25.0, contacts=contacts, **kw)
+
+
+def test_bad_parameters_are_named(data):
+    with pytest.raises(ValueError, match="plant_weight"):
+        _fit(data, plant_weight=-1)
+    with pytest.raises(ValueError, match="floor"):
+        _fit(data, floor=(0.0, 0.0, 0.0))
