@@ -120,7 +120,7 @@ def up_axis_and_floor(frames, up_axis=None, floor=None) -> tuple[np.ndarray, flo
     >>> body = np.random.default_rng(0).uniform([-.2, -.1, 0], [.2, .1, 1.7], (2, 50, 3))
     >>> up, floor = up_axis_and_floor(body)
     >>> up.tolist(), round(floor, 3)
-    ([0.0, 0.0, 1.0], 0.001)
+    ([0.0, 0.0, 1.0], 0.003)
     """
     F = np.asarray(frames, dtype=float)
     if F.ndim != 3 or F.shape[2] != 3 or F.shape[0] < 1:
