@@ -22,10 +22,10 @@ placement as its own problem and splits it into what is absolute and what is int
 
 - **ground contact**: the source's foot contacts are detected (:func:`ground_contacts`: a
   foot that does not move and is the lowest part of the body); while a source foot is in
-  contact, the matching target foot is kept planted: the horizontal root path is the
-  least-squares solution of "follow the scaled travel" plus, with weight ``plant_weight``,
-  "each contact foot stays at one (unknown) place for the whole contact" (one sparse
-  solve per horizontal axis and sequence).
+  contact, the matching target foot is kept planted: the horizontal root path and a small
+  turn per frame are the least-squares solution of "follow the scaled travel" plus, with
+  weight ``plant_weight``, "the touching vertices of each contact foot do not move from
+  one frame to the next" (one sparse solve per sequence).
 
 The scales are fitted on the training pairs by least squares, shrunk towards the ratio of
 the two subjects' heights (``prior_weight``), so that the "walks with shorter steps"
@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.ndimage import uniform_filter1d
 from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import spsolve
 from scipy.spatial.transform import Rotation
@@ -205,8 +206,8 @@ def ground_contacts(frames, feet, up, floor, fps, speed_tol: float = 0.05,
                     height_tol: float = 0.02, body_height: float | None = None) -> np.ndarray:
     """Which feet touch the ground in which frames.
 
-    A foot is in contact when its vertices move slowly (mean vertex speed under
-    ``speed_tol`` body heights per second) and its lowest vertex is within
+    A foot is in contact when its touching vertices (within ``height_tol`` of its lowest
+    one) move slowly, under ``speed_tol`` body heights per second, and its lowest vertex is within
     ``height_tol`` body heights of the lowest vertex of the whole body (it carries the
     body: on a flat floor, on a stair or on a raised box alike).
 
@@ -236,9 +237,12 @@ def ground_contacts(frames, feet, up, floor, fps, speed_tol: float = 0.05,
     lowest = h.min(axis=1)
     out = np.zeros((len(V), len(feet)), dtype=bool)
     for k, idx in enumerate(feet):
-        centre = V[:, idx].mean(axis=1)
-        speed = np.linalg.norm(np.gradient(centre, axis=0), axis=1) * fps if len(V) > 1 \
-            else np.zeros(len(V))
+        # speed of the touching vertices (the same ones in both frames): a rolling foot,
+        # heel off and toes down, is still planted
+        cur, prev = _sole_steps(V[:, idx], up, height_tol * body_height)
+        speed = np.linalg.norm(cur - prev, axis=1) * fps
+        if len(V) > 1:
+            speed[0] = speed[1]
         out[:, k] = ((speed < speed_tol * body_height)
                      & (h[:, idx].min(axis=1) - lowest < height_tol * body_height))
     return out
@@ -272,23 +276,20 @@ def swing_twist(R, up) -> tuple[np.ndarray, np.ndarray]:
     return angle, swing
 
 
-def _sole(foot, up, tol: float) -> np.ndarray:
-    """Per frame, the mean of a foot's vertices within ``tol`` of its lowest one."""
+def _sole_steps(foot, up, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per frame ``i``, the mean of a foot's vertices within ``tol`` of its lowest one,
+    at frame ``i`` and (the same vertices) at frame ``i - 1``."""
     h = foot @ up
-    near = h <= h.min(axis=1, keepdims=True) + tol
-    return np.einsum("fv,fva->fa", near, foot) / near.sum(axis=1)[:, None]
+    near = (h <= h.min(axis=1, keepdims=True) + tol).astype(float)
+    count = near.sum(axis=1)[:, None]
+    cur = np.einsum("fv,fva->fa", near, foot) / count
+    prev = cur.copy()
+    prev[1:] = np.einsum("fv,fva->fa", near[1:], foot[:-1]) / count[1:]
+    return cur, prev
 
 
 def _heading(angle, up) -> np.ndarray:
     return Rotation.from_rotvec(np.asarray(angle)[:, None] * up).as_matrix()
-
-
-def _segments(contact: np.ndarray) -> list[np.ndarray]:
-    """Frame indices of each run of consecutive True values."""
-    padded = np.concatenate([[False], contact, [False]]).astype(np.int8)
-    d = np.diff(padded)
-    return [np.arange(a, b) for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1),
-                                             strict=True)]
 
 
 def _shrunk_scale(a, b, prior: float, weight: float) -> float:
@@ -313,7 +314,7 @@ class GroundedPlacement(BaseEstimator):
     floor : float or (float, float), optional
         Floor height along the up axis (one for both subjects or ``(source, target)``);
         default: each subject's lowest training vertex.
-    plant_weight : float, default=3.0
+    plant_weight : float, default=10.0
         Weight of "contact feet stay put" against "follow the scaled source travel".
     prior_weight : float, default=0.1
         Shrinkage of the fitted scales towards the height ratio (0: pure least squares).
@@ -340,7 +341,7 @@ class GroundedPlacement(BaseEstimator):
         of the training motions, in the source's heading frame.
     """
 
-    def __init__(self, up_axis=None, floor=None, plant_weight: float = 3.0,
+    def __init__(self, up_axis=None, floor=None, plant_weight: float = 10.0,
                  prior_weight: float = 0.1, speed_tol: float = 0.05, height_tol: float = 0.02,
                  contact_fraction: float = 0.01, turn_weight: float = 1.0):
         self.up_axis = up_axis
@@ -531,37 +532,43 @@ class GroundedPlacement(BaseEstimator):
         H_s = _heading(yaw_s, up_s)
         d = np.einsum("nba,nb->na", H_s[:-1], np.diff(Ts, axis=0))
         d -= np.outer(d @ up_s, up_s)
+        # smoothed over half a second: the centroid's sway within a step is the
+        # target's own (its planted feet decide it); the prior only carries the travel
+        d = uniform_filter1d(d, size=max(1, int(round(fps / 2))), axis=0, mode="nearest")
         velocity = self.travel_scale_ * np.einsum("nab,nb->na", H_t[:-1], d)
         if initial_translation is None:
             start = Ts[0] + H_t[0] @ self.start_offset_
         else:
             start = np.asarray(initial_translation, dtype=float)
         contacts = self.source_contacts(Vs, fps)
-        feet = np.stack([_sole(W[:, f], up_t, self.contact_fraction * self.target_height_)
-                         for f in self.target_feet_], axis=1)
+        soles = [_sole_steps(W[:, f], up_t, self.contact_fraction * self.target_height_)
+                 for f in self.target_feet_]
+        cur = np.stack([c for c, _ in soles], axis=1)
+        prev = np.stack([p for _, p in soles], axis=1)
         basis = _horizontal_basis(up_t)
-        horizontal, turn = self._plant(start @ basis.T, velocity @ basis.T, feet @ basis.T,
-                                       contacts, lever=0.1 * self.target_height_)
+        horizontal, turn = self._plant(start @ basis.T, velocity @ basis.T, cur @ basis.T,
+                                       prev @ basis.T, contacts, lever=0.1 * self.target_height_)
         correction = _heading(turn, up_t)
         R = np.matmul(correction, R)
         centre = np.einsum("nab,nb->na", correction, centre)
         T = horizontal @ basis + height[:, None] * up_t - centre
         return R, T, contacts
 
-    def _plant(self, start, velocity, feet, contacts, lever: float):
+    def _plant(self, start, velocity, cur, prev, contacts, lever: float):
         """Least-squares horizontal root path ``(n, 2)`` and turn corrections ``(n,)``.
 
-        Follow ``velocity`` from ``start``; keep each contact foot at one place per
-        contact run, allowing a small turn of the body about the up axis (two planted
-        feet can only both stay put if the body may turn a little); the turns are kept
-        small and smooth (weighted by ``lever``, a typical foot distance).
+        Follow ``velocity`` from ``start``; while a foot stays in contact from frame
+        ``i - 1`` to ``i``, its touching vertices (``cur``: their mean at ``i``, ``prev``:
+        the same vertices' mean at ``i - 1``, relative to the centroid) must not move,
+        allowing a small turn of the body about the up axis (two planted feet can only
+        both stay put if the body may turn a little); the turns are kept small and
+        smooth (weighted by ``lever``, a typical foot distance).
         """
         n = len(velocity) + 1
-        segs = [(k, s) for k in range(contacts.shape[1]) for s in _segments(contacts[:, k])]
-        if not segs or self.plant_weight == 0:
+        steps = np.argwhere(contacts[1:] & contacts[:-1])  # (i - 1, foot)
+        if len(steps) == 0 or self.plant_weight == 0:
             path = start + np.concatenate([np.zeros((1, 2)), np.cumsum(velocity, axis=0)])
             return path, np.zeros(n)
-        n_var = 3 * n + 2 * len(segs)  # p (n x 2), turn (n), anchors (segs x 2)
         rows, cols, vals, rhs = [], [], [], []
         r = 0
 
@@ -582,13 +589,13 @@ class GroundedPlacement(BaseEstimator):
             if i:
                 add([(2 * n + i, lever), (2 * n + i - 1, -lever)], 0.0)
         w = float(self.plant_weight)
-        for a, (k, frames) in enumerate(segs):
-            for i in frames:
-                f = feet[i, k]
-                jf = (-f[1], f[0])  # up x f in the horizontal basis
-                for d in range(2):
-                    add([(2 * i + d, w), (2 * n + i, w * jf[d]), (3 * n + 2 * a + d, -w)],
-                        -w * f[d])
-        M = sp.csr_matrix((vals, (rows, cols)), shape=(r, n_var))
+        for i0, k in steps:
+            i = i0 + 1
+            f, g = cur[i, k], prev[i, k]
+            jf, jg = (-f[1], f[0]), (-g[1], g[0])  # up x f in the horizontal basis
+            for d in range(2):
+                add([(2 * i + d, w), (2 * i0 + d, -w), (2 * n + i, w * jf[d]),
+                     (2 * n + i0, -w * jg[d])], -w * (f[d] - g[d]))
+        M = sp.csr_matrix((vals, (rows, cols)), shape=(r, 3 * n))
         sol = spsolve((M.T @ M).tocsc(), M.T @ np.asarray(rhs))
-        return sol[:2 * n].reshape(n, 2), sol[2 * n:3 * n]
+        return sol[:2 * n].reshape(n, 2), sol[2 * n:]

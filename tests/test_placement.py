@@ -99,17 +99,25 @@ def test_still_source_gives_still_target(data, placement):
     assert drift < 0.01 and contacts.any(axis=1).all()
 
 
-def test_exact_shapes_are_put_on_the_floor_and_slide_less_than_unplanted(data, placement):
+def test_planted_feet_stay_planted_and_walk_travels_the_true_distance(data, placement):
+    # exact target shapes, placed from the source alone: the feet the source stands on
+    # stay put, on the floor, and the body covers the target's own distance
     out, truth, contacts = _place_truth(placement, data.test[0])
     gp = placement
     kw = dict(up_axis=gp.target_up_, floor=gp.target_floor_)
     assert contacts.any(axis=1).mean() > 0.5
+    assert foot_skating(out, gp.target_feet_, 25.0, contacts=contacts, **kw) < 0.02
     assert floor_error(out, contacts.any(axis=1), **kw) < 0.01
-    # planting lowers the sliding of the same shapes placed by the scaled travel alone
-    loose = _fit(data, plant_weight=0.0)
-    free, _, _ = _place_truth(loose, data.test[0])
-    assert foot_skating(out, gp.target_feet_, 25.0, contacts=contacts, **kw) < 0.8 * \
-        foot_skating(free, gp.target_feet_, 25.0, contacts=contacts, **kw)
+
+    def travel(v):
+        d = v.mean(1)[-1] - v.mean(1)[0]
+        return np.linalg.norm(d[:2])
+
+    assert travel(truth) > 1.0
+    assert abs(travel(out) - travel(truth)) < 0.1 * travel(truth), (travel(out), travel(truth))
+    # without planting the same shapes slide
+    free, _, _ = _place_truth(_fit(data, plant_weight=0.0), data.test[0])
+    assert foot_skating(free, gp.target_feet_, 25.0, contacts=contacts, **kw) > 0.05
 
 
 def test_bad_parameters_are_named(data):

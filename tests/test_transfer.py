@@ -191,7 +191,7 @@ def test_still_source_gives_still_target(data, model):
     assert drift < 0.01, drift
 
 
-def test_contact_feet_planted_better_than_the_paper(data, model, paper_model):
+def test_contact_feet_stay_planted_and_on_the_floor(data, model, paper_model):
     from sklmotion.metrics import floor_error, foot_skating
 
     pair = data.test[0]
@@ -201,10 +201,9 @@ def test_contact_feet_planted_better_than_the_paper(data, model, paper_model):
     assert contacts.shape == (out.n_frames, len(gp.target_feet_)) and contacts.any()
     kw = dict(up_axis=gp.target_up_, floor=gp.target_floor_)
     skate = foot_skating(out.vertices, gp.target_feet_, out.fps, contacts=contacts, **kw)
+    assert skate < 0.05, skate
     assert floor_error(out.vertices, contacts.any(axis=1), **kw) < 0.02
     # the paper's integrated placement slides far more on the same frames
-    # (predicted legs are damped, so the transferred feet still slide: see
-    # tests/test_placement.py for planting with exact shapes)
     paper = paper_model.transfer(pair.source).vertices
     assert foot_skating(paper, gp.target_feet_, out.fps, contacts=contacts, **kw) > 2 * skate
 
