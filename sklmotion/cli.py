@@ -204,18 +204,18 @@ def _step_transfer(ctx: DemoContext) -> None:
                 f"{shape_rmse(truth, out.vertices):.4f}            "
                 f"{vertex_rmse(truth, out.vertices):.3f}             "
                 f"{out.metadata['posterior_std'].mean():.3f}   ({rate:.0f} frames/s)")
-        ctx.log(_placement_summary(ctx.model, out))
+        ctx.log(_placement_summary(ctx.model, out, truth))
         out.metadata.clear()
         pc2 = save_sequence(out, folder / f"{pair.kind}.pc2", overwrite=ctx.overwrite)
         ctx.written += [pc2, pc2.with_suffix(".obj"),
                         save_sequence(out, folder / f"{pair.kind}.npz", overwrite=ctx.overwrite)]
     ctx.log(f"  shape RMSE: after a rigid alignment per frame; placed RMSE: as placed in the "
             f"world; skating: mean horizontal speed of the feet while the source's feet are "
-            f"in contact; floor: lowest vertex's distance to the floor then. "
-            f"Sequences in {folder}")
+            f"in contact; floor: lowest vertex's distance to the ground under the true target "
+            f"then. Sequences in {folder}")
 
 
-def _placement_summary(model, out) -> str:
+def _placement_summary(model, out, truth) -> str:
     from sklmotion.metrics import floor_error, foot_skating
 
     gp = getattr(model, "placement_", None)
@@ -224,7 +224,9 @@ def _placement_summary(model, out) -> str:
     contacts = out.metadata["contacts"]
     kw = dict(up_axis=gp.target_up_, floor=gp.target_floor_)
     skate = foot_skating(out.vertices, gp.target_feet_, out.fps, contacts=contacts, **kw)
-    floor = floor_error(out.vertices, contacts.any(axis=1), **kw)
+    # the ground is where the true target's lowest vertex is (the stairs are not flat)
+    ground = (np.asarray(truth) @ gp.target_up_).min(axis=1)
+    floor = floor_error(out.vertices, contacts.any(axis=1), up_axis=gp.target_up_, floor=ground)
     return (f"                feet skating {skate:.3f} m/s, floor error {1000 * floor:.0f} mm "
             f"({100 * contacts.any(axis=1).mean():.0f}% contact frames)")
 

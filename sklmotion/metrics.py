@@ -249,9 +249,12 @@ def floor_error(vertices, contact_frames=None, up_axis=None, floor=None) -> floa
     contact_frames : array-like of bool of shape (n_frames,), optional
         Frames in which the body should touch the floor (e.g. any source foot in
         contact). Default: all frames.
-    up_axis, floor : optional
-        Default: found from ``vertices`` (:func:`sklmotion.placement.up_axis_and_floor`);
-        give the target subject's floor to measure against it.
+    up_axis : optional
+        Default: found from ``vertices`` (:func:`sklmotion.placement.up_axis_and_floor`).
+    floor : float or array-like of shape (n_frames,), optional
+        The floor height, or the ground height under the body per frame (stairs).
+        Default: found from ``vertices``; give the target subject's floor to measure
+        against it.
 
     Returns
     -------
@@ -266,7 +269,13 @@ def floor_error(vertices, contact_frames=None, up_axis=None, floor=None) -> floa
     0.025
     """
     V = _as_vertices(vertices, "vertices")
-    up, fl = _up_and_floor(V, up_axis, floor)
+    per_frame = floor is not None and np.ndim(floor) == 1
+    up, fl = _up_and_floor(V, up_axis, None if per_frame else floor)
+    if per_frame:
+        fl = np.asarray(floor, dtype=float)
+        if fl.shape != (len(V),):
+            raise ValueError(f"floor must be a number or one height per frame ({len(V)}); "
+                             f"got shape {fl.shape}")
     lowest = (V @ up).min(axis=1)
     mask = np.ones(len(V), bool) if contact_frames is None else np.asarray(contact_frames, bool)
     if mask.shape != (len(V),):

@@ -25,7 +25,8 @@ placement as its own problem and splits it into what is absolute and what is int
   contact, the matching target foot is kept planted: the horizontal root path and a small
   turn per frame are the least-squares solution of "follow the scaled travel" plus, with
   weight ``plant_weight``, "the touching vertices of each contact foot do not move from
-  one frame to the next" (one sparse solve per sequence).
+  one frame to the next", plus, with weight ``travel_weight``, "over each second, travel
+  as far as the scaled source" (one sparse solve per sequence).
 
 The scales are fitted on the training pairs by least squares, shrunk towards the ratio of
 the two subjects' heights (``prior_weight``), so that the "walks with shorter steps"
@@ -322,6 +323,10 @@ class GroundedPlacement(BaseEstimator):
         Contact detection thresholds, in source body heights (see :func:`ground_contacts`).
     turn_weight : float, default=1.0
         How much the planting may turn the body about the up axis (larger: less).
+    travel_weight, travel_span : float, default=1.0, 1.0
+        Weight of "over every ``travel_span`` seconds, travel as far as the scaled
+        source": planted feet alone make the body travel as far as the predicted legs
+        step, and predicted steps are often too short or too long.
     contact_fraction : float, default=0.01
         Soles: vertices within this many body heights of the lowest one (feet are found
         as the regions that touch the floor most often, :func:`find_feet`; a planted
@@ -343,7 +348,8 @@ class GroundedPlacement(BaseEstimator):
 
     def __init__(self, up_axis=None, floor=None, plant_weight: float = 10.0,
                  prior_weight: float = 0.1, speed_tol: float = 0.05, height_tol: float = 0.02,
-                 contact_fraction: float = 0.01, turn_weight: float = 1.0):
+                 contact_fraction: float = 0.01, turn_weight: float = 1.0,
+                 travel_weight: float = 1.0, travel_span: float = 1.0):
         self.up_axis = up_axis
         self.floor = floor
         self.plant_weight = plant_weight
@@ -352,11 +358,13 @@ class GroundedPlacement(BaseEstimator):
         self.height_tol = height_tol
         self.contact_fraction = contact_fraction
         self.turn_weight = turn_weight
+        self.travel_weight = travel_weight
+        self.travel_span = travel_span
 
     def _check_params(self):
         check_up_axis(self.up_axis)
         for name in ("plant_weight", "prior_weight", "speed_tol", "height_tol",
-                     "contact_fraction", "turn_weight"):
+                     "contact_fraction", "turn_weight", "travel_weight", "travel_span"):
             v = getattr(self, name)
             if not (isinstance(v, int | float | np.integer | np.floating) and np.isfinite(v)
                     and v >= 0) or isinstance(v, bool):
@@ -547,14 +555,15 @@ class GroundedPlacement(BaseEstimator):
         prev = np.stack([p for _, p in soles], axis=1)
         basis = _horizontal_basis(up_t)
         horizontal, turn = self._plant(start @ basis.T, velocity @ basis.T, cur @ basis.T,
-                                       prev @ basis.T, contacts, lever=0.1 * self.target_height_)
+                                       prev @ basis.T, contacts, lever=0.1 * self.target_height_,
+                                       fps=fps)
         correction = _heading(turn, up_t)
         R = np.matmul(correction, R)
         centre = np.einsum("nab,nb->na", correction, centre)
         T = horizontal @ basis + height[:, None] * up_t - centre
         return R, T, contacts
 
-    def _plant(self, start, velocity, cur, prev, contacts, lever: float):
+    def _plant(self, start, velocity, cur, prev, contacts, lever: float, fps: float):
         """Least-squares horizontal root path ``(n, 2)`` and turn corrections ``(n,)``.
 
         Follow ``velocity`` from ``start``; while a foot stays in contact from frame
@@ -584,6 +593,14 @@ class GroundedPlacement(BaseEstimator):
         for i in range(1, n):
             for d in range(2):
                 add([(2 * i + d, 1.0), (2 * (i - 1) + d, -1.0)], velocity[i - 1, d])
+        span = max(1, int(round(self.travel_span * fps)))
+        cumulative = np.concatenate([np.zeros((1, 2)), np.cumsum(velocity, axis=0)])
+        if self.travel_weight > 0:  # the scaled travel over longer spans
+            for i in range(0, n - span):
+                for d in range(2):
+                    add([(2 * (i + span) + d, self.travel_weight),
+                         (2 * i + d, -self.travel_weight)],
+                        self.travel_weight * (cumulative[i + span, d] - cumulative[i, d]))
         for i in range(n):
             add([(2 * n + i, self.turn_weight * lever)], 0.0)
             if i:

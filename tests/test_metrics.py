@@ -68,3 +68,28 @@ def test_shape_rmse_ignores_per_frame_placement_only():
     assert shape_rmse(true, placed) < vertex_rmse(true, placed)
     with pytest.raises(ValueError, match="different shapes"):
         shape_rmse(true, placed[:, :10])
+
+
+def test_placement_metrics():
+    from sklmotion.metrics import floor_error, foot_skating, placed_rmse, vertex_rmse
+
+    rng = np.random.default_rng(0)
+    body = rng.uniform([-0.2, -0.1, 0.0], [0.2, 0.1, 1.7], size=(1, 60, 3)).repeat(5, axis=0)
+    foot = np.argsort(body[0, :, 2])[:6]  # the lowest vertices
+    assert foot_skating(body, [foot], fps=25, up_axis="z") == 0.0
+    sliding = body.copy()
+    sliding[:, :, 1] += 0.02 * np.arange(5)[:, None]  # 2 cm a frame along y
+    assert foot_skating(sliding, [foot], fps=25, up_axis="z") == pytest.approx(0.5)
+    # vertical motion is not skating, and no contact frames give NaN
+    lifted = body.copy()
+    lifted[:, :, 2] += 0.01 * np.arange(5)[:, None]
+    contacts = np.ones((5, 1), bool)
+    assert foot_skating(lifted, [foot], 25, contacts=contacts, up_axis="z") == pytest.approx(0)
+    assert np.isnan(foot_skating(body, [foot], 25, contacts=~contacts, up_axis="z"))
+    low = body[0, :, 2].min()
+    assert floor_error(lifted, up_axis="z", floor=low) == pytest.approx(0.02)
+    assert floor_error(lifted, up_axis="z", floor=low + 0.01 * np.arange(5)) == \
+        pytest.approx(0, abs=1e-12)
+    assert placed_rmse(body, sliding) == vertex_rmse(body, sliding)
+    with pytest.raises(ValueError, match="contacts"):
+        foot_skating(body, [foot], 25, contacts=np.ones((4, 1), bool))
