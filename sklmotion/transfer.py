@@ -254,6 +254,8 @@ class MotionTransfer(BaseEstimator):
         "n_neighbors": [Interval(numbers.Integral, 1)],
         "prediction_weight": [Interval(numbers.Real, 0, 1, closed="left")],
         "n_jobs": [None, Interval(numbers.Integral)],
+        "placement": [Options("grounded", "integrated")],
+        "floor": [None, Interval(numbers.Real), InstanceOf(tuple, "a (source, target) tuple")],
     }
 
     def __init__(
@@ -357,9 +359,6 @@ class MotionTransfer(BaseEstimator):
         if (source_segmentation is None) != (target_segmentation is None):
             raise ValueError("give a segmentation for both subjects or for neither "
                              "(whole-body mode)")
-        if self.placement not in ("grounded", "integrated"):
-            raise ValueError(f"placement must be 'grounded' or 'integrated'; got "
-                             f"{self.placement!r}")
         seg_s = _check_segmentation(source_segmentation, src[0], "source")
         seg_t = _check_segmentation(target_segmentation, tgt[0], "target")
         if set(seg_s.names) != set(seg_t.names):

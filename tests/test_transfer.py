@@ -223,5 +223,5 @@ def test_paper_placement_integrates_the_regressed_displacements(data, paper_mode
                                    initial_translation=T0[0] + R0[0] @ paper.start_offset_)
     np.testing.assert_allclose(paper.transfer(seq).vertices, apply_rigid(aligned, R, T),
                                atol=1e-10)
-    with pytest.raises(ValueError, match="placement must be"):
+    with pytest.raises(ValueError, match="placement"):
         _fit(data, placement="floating")
