@@ -18,7 +18,8 @@ placement as its own problem and splits it into what is absolute and what is int
 
   - *heading*: the source's heading changes times ``heading_scale_``;
   - *horizontal travel*: the source centroid's displacement in its heading frame, times
-    ``travel_scale_``, re-expressed in the target's heading frame;
+    a ratio that depends on the source's speed (:meth:`GroundedPlacement.travel_ratio`),
+    re-expressed in the target's heading frame;
 
 - **ground contact**: the source's foot contacts are detected (:func:`ground_contacts`: a
   foot that does not move and is the lowest part of the body); while a source foot is in
@@ -28,9 +29,11 @@ placement as its own problem and splits it into what is absolute and what is int
   one frame to the next", plus, with weight ``travel_weight``, "over each second, travel
   as far as the scaled source" (one sparse solve per sequence).
 
-The scales are fitted on the training pairs by least squares, shrunk towards the ratio of
-the two subjects' heights (``prior_weight``), so that the "walks with shorter steps"
-style of a target carries over while a single odd training motion cannot set it.
+The travel ratio and heading scale are fitted on half-second steps of the training pairs
+by least squares, shrunk towards the ratio of the two subjects' heights and towards 1
+(``prior_weight``), so that the "walks with shorter steps" style of a target carries
+over while a single odd training motion cannot set it. Heights scale by the height ratio
+(bodies and the terrain they were captured on: a stair's rise).
 
 The up axis and floor of each subject come from its training frames
 (:func:`up_axis_and_floor`) unless given.
@@ -340,7 +343,11 @@ class GroundedPlacement(BaseEstimator):
         Upright body heights (reference frames' extent along up).
     source_feet_, target_feet_ : list of ndarray
         Vertex indices of each foot, matched by order (sorted left to right).
-    travel_scale_, heading_scale_, height_scale_ : float
+    travel_scale_, travel_speed_slope_ : float
+        Target step length per source step length: ``travel_scale_ +
+        travel_speed_slope_ * speed`` (source speed in body heights per second), fitted
+        on half-second steps of the training pairs (:meth:`travel_ratio`).
+    heading_scale_, height_scale_ : float
     start_offset_ : ndarray of shape (3,)
         Mean horizontal offset of the target's centroid from the source's at the start
         of the training motions, in the source's heading frame.
@@ -457,9 +464,14 @@ class GroundedPlacement(BaseEstimator):
         a = b - lag
         ds = local(yaw_s, self.source_up_, rs[a], Ts[rs[b]] - Ts[rs[a]])
         dt = local(yaw_t, self.target_up_, rt[a], Tt[rt[b]] - Tt[rt[a]])
-        self.travel_scale_ = _shrunk_scale(np.linalg.norm(dt, axis=1).sum(),
-                                           np.linalg.norm(ds, axis=1).sum(), prior,
-                                           self.prior_weight)
+        # target step length = (a + b * source speed) * source step length: a target
+        # with another gait covers other ratios walking and running
+        ls, lt = np.linalg.norm(ds, axis=1), np.linalg.norm(dt, axis=1)
+        speed = ls * fps / lag / self.source_height_
+        F = np.stack([ls, ls * speed], axis=1)
+        lam = self.prior_weight * max(float(ls @ ls), 1e-12)
+        coef = np.linalg.solve(F.T @ F + lam * np.eye(2), F.T @ lt + lam * np.array([prior, 0]))
+        self.travel_scale_, self.travel_speed_slope_ = float(coef[0]), float(coef[1])
 
         def turn(yaw, i, j):
             return (yaw[j] - yaw[i] + np.pi) % (2 * np.pi) - np.pi
@@ -476,6 +488,15 @@ class GroundedPlacement(BaseEstimator):
         check_is_fitted(self, "source_feet_")
         return ground_contacts(frames, self.source_feet_, self.source_up_, self.source_floor_,
                                fps, self.speed_tol, self.height_tol, self.source_height_)
+
+    def travel_ratio(self, speed) -> np.ndarray:
+        """Target step length per source step length at a source speed (body heights
+        per second): ``travel_scale_ + travel_speed_slope_ * speed``, kept within a
+        quarter and four times the height ratio (no wild extrapolation)."""
+        check_is_fitted(self, "travel_scale_")
+        prior = self.target_height_ / self.source_height_
+        ratio = self.travel_scale_ + self.travel_speed_slope_ * np.asarray(speed, dtype=float)
+        return np.clip(ratio, prior / 4, 4 * prior)
 
     def _root_rotation(self, frames, who: str) -> np.ndarray:
         """Rotation of the root part of each frame relative to the subject's reference."""
@@ -543,7 +564,8 @@ class GroundedPlacement(BaseEstimator):
         # smoothed over half a second: the centroid's sway within a step is the
         # target's own (its planted feet decide it); the prior only carries the travel
         d = uniform_filter1d(d, size=max(1, int(round(fps / 2))), axis=0, mode="nearest")
-        velocity = self.travel_scale_ * np.einsum("nab,nb->na", H_t[:-1], d)
+        velocity = np.einsum("nab,nb->na", H_t[:-1], d) * self.travel_ratio(
+            np.linalg.norm(d, axis=1) * fps / self.source_height_)[:, None]
         if initial_translation is None:
             start = Ts[0] + H_t[0] @ self.start_offset_
         else:
