@@ -280,4 +280,5 @@ def floor_error(vertices, contact_frames=None, up_axis=None, floor=None) -> floa
     mask = np.ones(len(V), bool) if contact_frames is None else np.asarray(contact_frames, bool)
     if mask.shape != (len(V),):
         raise ValueError(f"contact_frames must have shape ({len(V)},); got {mask.shape}")
-    return float(np.mean(np.abs(lowest[mask] - fl))) if mask.any() else float("nan")
+    fl = np.broadcast_to(fl, lowest.shape)
+    return float(np.mean(np.abs(lowest[mask] - fl[mask]))) if mask.any() else float("nan")

@@ -90,6 +90,9 @@ def test_placement_metrics():
     assert floor_error(lifted, up_axis="z", floor=low) == pytest.approx(0.02)
     assert floor_error(lifted, up_axis="z", floor=low + 0.01 * np.arange(5)) == \
         pytest.approx(0, abs=1e-12)
+    some = np.array([True, False, True, True, False])
+    assert floor_error(lifted, some, up_axis="z", floor=low + 0.01 * np.arange(5)) == \
+        pytest.approx(0, abs=1e-12)
     assert placed_rmse(body, sliding) == vertex_rmse(body, sliding)
     with pytest.raises(ValueError, match="contacts"):
         foot_skating(body, [foot], 25, contacts=np.ones((4, 1), bool))
