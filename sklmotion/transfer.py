@@ -255,7 +255,6 @@ class MotionTransfer(BaseEstimator):
         "prediction_weight": [Interval(numbers.Real, 0, 1, closed="left")],
         "n_jobs": [None, Interval(numbers.Integral)],
         "placement": [Options("grounded", "integrated")],
-        "floor": [None, Interval(numbers.Real), InstanceOf(tuple, "a (source, target) tuple")],
     }
 
     def __init__(
