@@ -148,6 +148,16 @@ class RealisticPair:
         return (1 - w) * A.vertices[f0] + w * A.vertices[f1]
 
 
+def frame_map(data: RealisticPair, motion: str, forward: bool) -> np.ndarray:
+    """The true target frame (fractional) of every source frame, clipped to the clip."""
+    c = data.correspondence(motion)
+    if forward:
+        m, n = c["b_frame_of_a"], data.sequence("B", motion).n_frames
+    else:
+        m, n = c["a_frame_of_b"], data.sequence("A", motion).n_frames
+    return np.clip(m, 0, n - 1)
+
+
 def roles(direction: str) -> tuple[str, str, bool]:
     forward = direction == "AB"
     return ("A", "B", True) if forward else ("B", "A", False)
@@ -245,6 +255,8 @@ def main(argv=None) -> int:
     ap.add_argument("--params", default="{}", help="MotionTransfer parameters as JSON")
     ap.add_argument("--band-width", type=float, default=1.0)
     ap.add_argument("--no-peers", action="store_true", help="skip the ridge and the floor")
+    ap.add_argument("--budget", action="store_true",
+                    help="also print sklmotion.evaluation.error_budget per motion")
     ap.add_argument("--json", metavar="OUT", help="also append one JSON line per direction")
     ap.add_argument("--quiet", action="store_true", help="hide warnings")
     args = ap.parse_args(argv)
@@ -270,12 +282,26 @@ def main(argv=None) -> int:
         peers = None if args.no_peers else score_peers(data, direction, motions)
         print_table(direction, motions, ours, peers)
         print(f"fit {fit_s:.1f} s, params {json.dumps(params)}, keyposes {args.keyposes}")
+        budgets = {}
+        if args.budget:
+            from sklmotion.evaluation import error_budget
+
+            S, T, forward = roles(direction)
+            for m in motions:
+                b = error_budget(model, data.sequence(S, m), data.sequence(T, m),
+                                 frame_map(data, m, forward))
+                budgets[m] = {"placement_share": round(b.placement_share, 3),
+                              **{r["name"]: round(1000 * r["shape"], 1) for r in b.rows}}
+                print(f"\nerror budget, {direction} {m} (frame per source frame):")
+                print(b.to_table(1000, "mm"))
         if args.json:
             row = {"data": str(args.data), "direction": direction, "params": params,
                    "keyposes": args.keyposes, "fit_s": round(fit_s, 1),
                    "motions": {m: {k: round(v, 1) for k, v in
                                    {**ours[m], **(peers[m] if peers else {})}.items()}
                                for m in motions}}
+            if budgets:
+                row["budgets"] = budgets
             with open(args.json, "a") as f:
                 f.write(json.dumps(row) + "\n")
         sys.stdout.flush()

@@ -492,6 +492,42 @@ def run_transfer(args: argparse.Namespace) -> int:
     return 0
 
 
+def _read_frame_map(path: str | None, source, truth) -> np.ndarray:
+    """The target frame of every source frame: from a .npy/.txt file, or by frame rate."""
+    if path is None:  # the same motion, both captures started together
+        t = np.arange(source.n_frames) * (truth.fps / source.fps)
+        return np.clip(t, 0, truth.n_frames - 1)
+    try:
+        m = np.load(path) if str(path).endswith(".npy") else np.loadtxt(path, ndmin=1)
+    except (OSError, ValueError) as exc:
+        raise UsageError(f"--frame-map {path}: cannot read it ({exc})") from None
+    return np.asarray(m, dtype=float).ravel()
+
+
+def run_inspect(args: argparse.Namespace) -> int:
+    import joblib
+
+    from sklmotion.evaluation import error_budget
+    from sklmotion.io import load_sequence
+    from sklmotion.transfer import MotionTransfer
+
+    try:
+        model = joblib.load(args.model)
+    except FileNotFoundError:
+        raise UsageError(f"model {args.model} not found") from None
+    if not isinstance(model, MotionTransfer):
+        raise UsageError(f"{args.model} holds a {type(model).__name__}, not a MotionTransfer")
+    source = load_sequence(args.input)
+    truth = load_sequence(args.truth)
+    frame_map = _read_frame_map(args.frame_map, source, truth)
+    budget = error_budget(model, source, truth, frame_map)
+    print(f"error budget of {args.input} -> {args.truth} ({source.n_frames} frames); "
+          "share: part of the corrected output's squared shape error that goes away")
+    print(budget.to_table(args.scale, args.unit))
+    print(f"limb placement share: {100 * budget.placement_share:.0f}%")
+    return 0
+
+
 # ----------------------------------------------------------------------------- parser
 
 
@@ -552,6 +588,22 @@ def build_parser() -> argparse.ArgumentParser:
                          "pickle file. Loading such a file runs any code its author put in "
                          "it: only for files from a source you trust")
     tr.set_defaults(func=run_transfer)
+
+    ins = sub.add_parser(
+        "inspect", help="error budget: which stage a transfer's error comes from",
+        description="Transfer a source motion whose true target motion you have, and print "
+                    "the error with each predicted block (rigid, each part, each limb's "
+                    "placement) replaced by its true value, the representation floor and "
+                    "the raw and corrected errors (sklmotion.evaluation.error_budget).")
+    ins.add_argument("model", help="model written by 'sklmotion fit'")
+    ins.add_argument("input", help="source motion (folder of frames, .npz or .pc2)")
+    ins.add_argument("truth", help="the same motion captured on the target subject")
+    ins.add_argument("--frame-map", help=".npy or text file: the (fractional) target frame "
+                     "of every source frame; default: by the two frame rates")
+    ins.add_argument("--scale", type=float, default=1.0,
+                     help="multiply errors by this for printing (e.g. 1000 for m -> mm)")
+    ins.add_argument("--unit", default="", help="unit label of the printed errors")
+    ins.set_defaults(func=run_inspect)
     return parser
 
 

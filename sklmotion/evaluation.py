@@ -12,6 +12,8 @@ objects (or anything with ``source``, ``target``, ``keyposes``, ``correspondence
 - :func:`ground_truth_pairs` pools the encoded ground-truth frame pairs of all motions;
 - :func:`dtw_pairs` the same rows labelled by :class:`~sklmotion.densify.DTWDensifier`
   from the keyposes alone (what a user without annotations trains on);
+- :func:`error_budget` (for one transferred motion and its truth) how much of the
+  error each stage causes: every block of the prediction swapped for its true value;
 - :func:`train_cv_split` the fixed 70/30 split, its training rows ordered so that
   ``sklearn.model_selection.learning_curve(..., cv=[(train, cv)], shuffle=False)`` trains on
   nested prefixes, optionally seeded with the keypose rows first (the paper's fig. 8).
@@ -27,6 +29,7 @@ import numpy as np
 from sklearn.frozen import FrozenEstimator
 from sklearn.utils import check_random_state
 
+from sklmotion._error_budget import ErrorBudget, error_budget
 from sklmotion.datasets.transfer import phase_correspondence
 from sklmotion.densify import DTWDensifier
 from sklmotion.parts import BodyPartPCA
@@ -37,6 +40,8 @@ from sklmotion.sequence import MeshSequence, stack_sequences
 __all__ = [
     "DIRECTIONS",
     "EncodedSubject",
+    "ErrorBudget",
+    "error_budget",
     "FramePairs",
     "encode_subject",
     "true_frames",

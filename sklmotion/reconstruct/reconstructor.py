@@ -250,6 +250,7 @@ class MeshReconstructor(BaseEstimator):
         sequence_lengths=None,
         as_sequence: bool = False,
         fps: float = 25.0,
+        align_children: bool | None = None,
     ):
         """One mesh per frame from predicted part meshes (and rigid displacements).
 
@@ -270,12 +271,23 @@ class MeshReconstructor(BaseEstimator):
             Return a :class:`~sklmotion.sequence.MeshSequence` with the template's faces.
         fps : float, default=25.0
             Frame rate of the returned sequence (``as_sequence=True``).
+        align_children : bool or None, default=None
+            Override the fitted ``align_children`` for this call: ``False`` when the
+            children of ``parts`` are already placed (e.g. by
+            :func:`sklmotion.evaluation.error_budget`, which places a limb where the true
+            limb sits). ``None`` keeps the estimator's setting.
 
         Returns
         -------
         ndarray of shape (n_frames, n_vertices, 3), or MeshSequence
         """
         check_is_fitted(self, "stitcher_")
+        if align_children not in (None, True, False):
+            raise ValueError(f"align_children must be None or a bool; got {align_children!r}")
+        align = self.stitcher_.align_children if align_children is None else align_children
+        if align and not self.stitcher_.align_children:
+            raise ValueError("align_children=True: this reconstructor was fitted with "
+                             "align_children=False (its parts come placed)")
         parts = self.stitcher_.check_parts(parts)
         n_frames = next(iter(parts.values())).shape[0]
         starts = list(range(0, n_frames, self.chunk_size))
@@ -283,11 +295,11 @@ class MeshReconstructor(BaseEstimator):
         show = self.progress if self.progress is not None or len(starts) > 1 else False
         chunks = _progress(chunks, show, len(starts), "reconstruct")
         if self.n_jobs in (None, 1) or len(starts) == 1:
-            pieces = [self._reconstruct_chunk(c) for c in chunks]
+            pieces = [self._reconstruct_chunk(c, align) for c in chunks]
         else:
             self.stitcher_.factorize()  # once, not in every thread
             pieces = Parallel(n_jobs=self.n_jobs, prefer="threads")(
-                delayed(self._reconstruct_chunk)(c) for c in chunks)
+                delayed(self._reconstruct_chunk)(c, align) for c in chunks)
         out = np.concatenate(pieces, axis=0)
         if self.placement and rigid is not None:
             out = self._place(out, rigid, initial_rotation, initial_translation,
@@ -298,14 +310,16 @@ class MeshReconstructor(BaseEstimator):
             return MeshSequence(out, self.faces_, fps=fps)
         return out
 
-    def _reconstruct_chunk(self, parts: dict) -> np.ndarray:
+    def _reconstruct_chunk(self, parts: dict, align: bool = True) -> np.ndarray:
+        stitcher = self.stitcher_ if align == self.stitcher_.align_children else \
+            self.stitcher_.without_alignment()
         if not self.correction:
             if self.stitching:
-                return self.stitcher_.stitch(parts)
-            return raw_merge(self.stitcher_.place(parts), self.segmentation_)
+                return stitcher.stitch(parts)
+            return raw_merge(stitcher.place(parts), self.segmentation_)
         # children placed on the predicted bands, then corrected (the correction keeps a
         # part where it is), then merged without aligning again
-        placed = self.stitcher_.place(parts)
+        placed = stitcher.place(parts)
         placed = {n: self.correctors_[n].correct(p) for n, p in placed.items()}
         if self.stitching:
             return self.stitcher_.without_alignment().stitch(placed)

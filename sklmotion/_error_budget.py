@@ -1,0 +1,232 @@
+"""Where a transfer's error comes from: swap each predicted block for its true value.
+
+Public through :mod:`sklmotion.evaluation` (:func:`error_budget`, :class:`ErrorBudget`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sklmotion.metrics import shape_rmse, vertex_rmse
+from sklmotion.procrustes import apply_rigid, rigid_align
+from sklmotion.sequence import MeshSequence
+
+__all__ = ["ErrorBudget", "error_budget"]
+
+_PLACEMENT_BLOCK = "placement:"
+
+
+@dataclass(eq=False)
+class ErrorBudget:
+    """Errors of one transferred motion with blocks of the prediction replaced by truth.
+
+    Attributes
+    ----------
+    rows : list of dict
+        One per variant, in display order, each with ``name``, ``what`` (a short
+        explanation), ``shape`` (vertex RMSE after rigidly aligning each frame onto its
+        true frame) and ``placed`` (vertex RMSE in the world; NaN where the variant
+        does not define a placement), in the data's units.
+    parts, children : list of str
+        The target subject's parts and its non-root parts (the limbs).
+
+    Notes
+    -----
+    The *share* of a block is the fraction of the corrected output's mean squared shape
+    error that goes away when that block takes its true value,
+    ``1 - shape(block true)**2 / shape(corrected)**2``. Squared errors of independent
+    sources add, so the shares of independent blocks add up too (they need not sum to 1:
+    blocks interact).
+    """
+
+    rows: list = field(default_factory=list)
+    parts: list = field(default_factory=list)
+    children: list = field(default_factory=list)
+
+    def __getitem__(self, name: str) -> dict:
+        for row in self.rows:
+            if row["name"] == name:
+                return row
+        raise KeyError(f"no row {name!r}; rows: {[r['name'] for r in self.rows]}")
+
+    def share(self, name: str) -> float:
+        """Fraction of the corrected output's squared shape error removed by row ``name``."""
+        total = self["corrected"]["shape"]
+        if total == 0:
+            return 0.0
+        return float(1.0 - (self[name]["shape"] / total) ** 2)
+
+    @property
+    def placement_share(self) -> float:
+        """Share of the limb placements relative to the torso (all limbs true at once)."""
+        return self.share("placements") if self.children else 0.0
+
+    def to_table(self, scale: float = 1.0, unit: str = "") -> str:
+        """The budget as an aligned text table (errors multiplied by ``scale``)."""
+        u = f" ({unit})" if unit else ""
+        lines = [f"{'variant':<24}{'shape' + u:>14}{'placed' + u:>14}{'share':>8}  what"]
+        for row in self.rows:
+            placed = "-" if np.isnan(row["placed"]) else f"{scale * row['placed']:.4g}"
+            share = "" if row["name"] in ("raw", "corrected", "floor", "rigid") else \
+                f"{100 * self.share(row['name']):.0f}%"
+            lines.append(f"{row['name']:<24}{scale * row['shape']:>14.4g}{placed:>14}"
+                         f"{share:>8}  {row['what']}")
+        return "\n".join(lines)
+
+    def __str__(self) -> str:
+        return self.to_table()
+
+
+def _truth_frames(target_truth: MeshSequence, frame_map, n_source: int) -> np.ndarray:
+    m = np.asarray(frame_map, dtype=float)
+    if m.shape != (n_source,):
+        raise ValueError(f"frame_map must give one target frame per source frame: shape "
+                         f"({n_source},); got {m.shape}")
+    last = target_truth.n_frames - 1
+    if not np.all(np.isfinite(m)) or m.min() < 0 or m.max() > last:
+        raise ValueError(f"frame_map values must lie in [0, {last}] (the frames of "
+                         f"target_truth {target_truth.name!r}); got [{m.min()}, {m.max()}]")
+    f0 = np.floor(m).astype(np.int64)
+    f1 = np.minimum(f0 + 1, last)
+    w = (m - f0)[:, None, None]
+    V = target_truth.vertices
+    return (1 - w) * V[f0] + w * V[f1]
+
+
+def _limbs_placed_as_truth(placed: dict, truth_aligned: np.ndarray, seg, limbs) -> dict:
+    """Each limb in ``limbs`` moved rigidly to where the true limb sits relative to the torso.
+
+    The true mesh is brought onto the predicted torso (Procrustes on the torso vertices),
+    then each listed limb is moved onto its true counterpart; its shape is unchanged.
+    """
+    out = dict(placed)
+    root = seg.root
+    Rr, tr = rigid_align(truth_aligned[:, seg.parts[root]], placed[root])
+    truth_on_torso = apply_rigid(truth_aligned, Rr, tr)
+    for limb in limbs:
+        R, t = rigid_align(placed[limb], truth_on_torso[:, seg.parts[limb]])
+        out[limb] = apply_rigid(placed[limb], R, t)
+    return out
+
+
+def error_budget(model, source_sequence: MeshSequence, target_truth: MeshSequence,
+                 frame_map) -> ErrorBudget:
+    """Where the error of one transferred motion comes from.
+
+    Transfers ``source_sequence`` with the fitted ``model``, then recomputes the result
+    with pieces of the prediction replaced by their true values, measured on
+    ``target_truth`` (the same motion performed by the target subject):
+
+    - ``raw``: the prediction without part correction and stitching;
+    - ``corrected``: the prediction as :meth:`MotionTransfer.transfer` returns it;
+    - ``floor``: every block true (the true target features of each frame decoded and
+      reconstructed by the model's own reconstruction, true world placement): what the
+      representation can reach at best;
+    - ``rigid``: the true global displacement (changes the placed error only);
+    - ``part <name>``: that part's true shape coefficients;
+    - ``parts``: every part's true shape coefficients;
+    - ``placement <limb>``: the limb moved rigidly to where the true limb sits relative
+      to the torso (its predicted shape kept); ``placements``: all limbs at once.
+
+    Parameters
+    ----------
+    model : MotionTransfer
+        Fitted.
+    source_sequence : MeshSequence
+        A motion of the source subject.
+    target_truth : MeshSequence
+        The same motion captured on the target subject (the target's topology).
+    frame_map : array-like of shape (source_sequence.n_frames,)
+        For each source frame, the target frame it corresponds to; fractional values
+        interpolate ``target_truth`` linearly between frames.
+
+    Returns
+    -------
+    ErrorBudget
+        ``print(budget.to_table(1000, "mm"))`` for a table, ``budget.placement_share``
+        for the limb placements' share of the error.
+
+    Examples
+    --------
+    >>> from sklmotion.datasets import make_transfer_dataset  # doctest: +SKIP
+    >>> data = make_transfer_dataset(random_state=0)  # doctest: +SKIP
+    >>> model = MotionTransfer(random_state=0).fit(...)  # doctest: +SKIP
+    >>> pair = data.test[0]  # doctest: +SKIP
+    >>> budget = error_budget(model, pair.source, pair.target,  # doctest: +SKIP
+    ...                       pair.correspondence)
+    >>> print(budget.to_table())  # doctest: +SKIP
+    """
+    from sklearn.utils.validation import check_is_fitted
+
+    check_is_fitted(model, "regressor_")
+    for name, seq in (("source_sequence", source_sequence), ("target_truth", target_truth)):
+        if not isinstance(seq, MeshSequence):
+            raise TypeError(f"{name} must be a MeshSequence; got {type(seq).__name__}")
+    if target_truth.n_vertices != model.target_parts_.n_vertices_ or \
+            not np.array_equal(target_truth.faces, model.target_faces_):
+        raise ValueError(f"target_truth {target_truth.name!r} does not have the target "
+                         f"subject's mesh ({target_truth.n_vertices} vertices)")
+    truth = _truth_frames(target_truth, frame_map, source_sequence.n_frames)
+    n = len(truth)
+    enc, rec = model.target_parts_, model.reconstructor_
+    seg = enc.segmentation_
+    blocks = enc.blocks_
+    children = [c for c in seg.names if seg.parents[c] is not None]
+
+    # predictions and the truth in feature space
+    Y_pred = model.predict_features(source_sequence)
+    Z_true = model.target_rigid_.transform(truth.reshape(n, -1))
+    Y_true = enc.transform(Z_true)
+    R_true, T_true = model.target_rigid_.placements(truth.reshape(n, -1))
+    out = model.transfer(source_sequence).vertices
+    raw_out = model.transfer(source_sequence, raw=True).vertices
+
+    def aligned(Y, limbs=()):
+        parts = enc.inverse_transform_parts(Y)
+        if not limbs:
+            return rec.reconstruct(parts)
+        placed = _limbs_placed_as_truth(rec.stitcher_.place(parts), truth, seg, limbs)
+        return rec.reconstruct(placed, align_children=False)
+
+    # the transfer's own world placement of each frame, applied to every variant
+    pred_aligned = aligned(Y_pred)
+    R_out, t_out = rigid_align(pred_aligned, out)
+
+    rows = []
+
+    def add(name, what, mesh, placed=None):
+        rows.append({"name": name, "what": what, "shape": shape_rmse(truth, mesh),
+                     "placed": np.nan if placed is None else vertex_rmse(truth, placed)})
+
+    add("raw", "prediction, no correction or stitching", raw_out, raw_out)
+    add("corrected", "prediction, as transfer() returns it", out, out)
+    floor = aligned(Y_true)
+    add("floor", "every block true: the representation's best",
+        floor, apply_rigid(floor, R_true, T_true))
+    add("rigid", "true global displacement", out, apply_rigid(pred_aligned, R_true, T_true))
+    shape_blocks = [p for p in seg.names if p in blocks]
+    for p in shape_blocks:
+        Y = Y_pred.copy()
+        Y[:, blocks[p]] = Y_true[:, blocks[p]]
+        mesh = aligned(Y)
+        add(f"part {p}", f"true shape coefficients of {p}", mesh, apply_rigid(mesh, R_out, t_out))
+    if len(shape_blocks) > 1:
+        Y = Y_pred.copy()
+        for p in shape_blocks:
+            Y[:, blocks[p]] = Y_true[:, blocks[p]]
+        mesh = aligned(Y)
+        add("parts", "true shape coefficients of every part", mesh,
+            apply_rigid(mesh, R_out, t_out))
+    for c in children:
+        mesh = aligned(Y_pred, [c])
+        add(f"placement {c}", f"{c} placed as the true one relative to {seg.root}", mesh,
+            apply_rigid(mesh, R_out, t_out))
+    if len(children) > 1:
+        mesh = aligned(Y_pred, children)
+        add("placements", f"every limb placed as the true one relative to {seg.root}", mesh,
+            apply_rigid(mesh, R_out, t_out))
+    elif children:
+        rows.append({**rows[-1], "name": "placements"})
+    return ErrorBudget(rows, list(seg.names), children)

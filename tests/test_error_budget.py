@@ -1,0 +1,112 @@
+"""error_budget: each block swapped for its truth, on small synthetic subjects."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from sklmotion.datasets.body import make_subject
+from sklmotion.datasets.transfer import make_transfer_dataset
+from sklmotion.evaluation import error_budget
+from sklmotion.sequence import MeshSequence
+from sklmotion.transfer import MotionTransfer
+
+
+@pytest.fixture(scope="module")
+def data():
+    source = make_subject(900, {"height": 1.65, "girth": 1.15}, name="source", random_state=1)
+    target = make_subject(1400, {"height": 1.85, "girth": 0.9}, name="target", random_state=2)
+    return make_transfer_dataset(0, subjects=(source, target),
+                                 train_kinds=("walk", "jump"), test_kinds=("walk",))
+
+
+@pytest.fixture(scope="module")
+def source(data):
+    s = data.test[0].source  # a short clip keeps the dozen reconstructions cheap
+    return MeshSequence(s.vertices[:12], s.faces, fps=s.fps)
+
+
+@pytest.fixture(scope="module")
+def model(data):
+    # without the part correction the limbs reach the stitching exactly as placed
+    return MotionTransfer(n_components=6, correction=False, random_state=0).fit(
+        [p.source for p in data.train], [p.target for p in data.train],
+        [p.keyposes for p in data.train],
+        source_segmentation=data.source.segmentation,
+        target_segmentation=data.target.segmentation)
+
+
+@pytest.fixture(scope="module")
+def output(source, model):
+    return model.transfer(source)
+
+
+def _moved_limb(seq: MeshSequence, seg, limb: str, angle: float) -> MeshSequence:
+    """``seq`` with one limb turned rigidly about its band centre, every frame."""
+    V = seq.vertices.copy()
+    idx = seg.parts[limb]
+    centre = V[:, seg.bands[limb]].mean(axis=1, keepdims=True)
+    R = Rotation.from_rotvec([angle, 0.3 * angle, 0.0]).as_matrix()
+    V[:, idx] = (V[:, idx] - centre) @ R.T + centre
+    return MeshSequence(V, seq.faces, fps=seq.fps)
+
+
+def test_budget_of_the_output_itself_is_zero(source, model, output):
+    budget = error_budget(model, source, output, np.arange(source.n_frames))
+    scale = np.ptp(output.vertices[0], axis=0).max()
+    assert budget["corrected"]["shape"] < 1e-9 * scale
+    assert budget["corrected"]["placed"] < 1e-9 * scale
+    assert budget["raw"]["shape"] > 1e-6 * scale  # the stitching does change it
+    for limb in budget.children:  # a limb already where the truth has it stays there
+        assert budget[f"placement {limb}"]["shape"] < 1e-4 * scale
+
+
+def test_a_misplaced_limb_is_found(source, model, output):
+    seg = model.target_parts_.segmentation_
+    limb = budget_limb = seg.children(seg.root)[0]
+    truth = _moved_limb(output, seg, limb, 0.4)
+    budget = error_budget(model, source, truth, np.arange(source.n_frames))
+    total = budget["corrected"]["shape"]
+    assert budget[f"placement {budget_limb}"]["shape"] < 0.3 * total
+    for other in budget.children:
+        if other != limb:
+            assert budget[f"placement {other}"]["shape"] > 0.9 * total
+    assert budget.placement_share > 0.9
+    table = budget.to_table(1000, "mm")
+    assert f"placement {limb}" in table and "floor" in table
+
+
+def test_fractional_frame_map_interpolates_and_bad_maps_are_named(source, model, output):
+    n = source.n_frames
+    with pytest.raises(ValueError, match="one target frame per source frame"):
+        error_budget(model, source, output, np.arange(n - 1))
+    with pytest.raises(ValueError, match=r"must lie in \[0, "):
+        error_budget(model, source, output, np.arange(n) + 0.5)
+    # a frame map half-way between two frames of a sequence whose consecutive frames
+    # are equal pairs compares with that frame exactly
+    doubled = MeshSequence(np.repeat(output.vertices, 2, axis=0), output.faces)
+    budget = error_budget(model, source, doubled, 2 * np.arange(n) + 0.5)
+    assert budget["corrected"]["shape"] < 1e-9
+
+
+def test_cli_inspect_prints_the_budget(tmp_path, source, model, output, capsys):
+    import joblib
+
+    from sklmotion.cli import main
+    from sklmotion.io import save_sequence
+
+    joblib.dump(model, tmp_path / "model.joblib")
+    save_sequence(source, tmp_path / "source.npz")
+    save_sequence(output, tmp_path / "truth.npz")
+    np.save(tmp_path / "map.npy", np.arange(source.n_frames))
+    code = main(["inspect", str(tmp_path / "model.joblib"), str(tmp_path / "source.npz"),
+                 str(tmp_path / "truth.npz"), "--frame-map", str(tmp_path / "map.npy"),
+                 "--scale", "1000", "--unit", "mm"])
+    printed = capsys.readouterr().out
+    assert code == 0
+    corrected = next(line for line in printed.splitlines() if line.startswith("corrected"))
+    assert float(corrected.split()[1]) < 1e-6  # the output against itself
+    assert "placement left_arm" in printed and "limb placement share" in printed
+    np.save(tmp_path / "short.npy", np.arange(3))
+    assert main(["inspect", str(tmp_path / "model.joblib"), str(tmp_path / "source.npz"),
+                 str(tmp_path / "truth.npz"), "--frame-map", str(tmp_path / "short.npy")]) == 1
+    assert "one target frame per source frame" in capsys.readouterr().err
