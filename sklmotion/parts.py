@@ -28,6 +28,12 @@ from sklearn.utils.validation import (
 )
 
 from sklmotion._validation import Bool, InstanceOf, Interval, Options, check_params
+from sklmotion.limbs import (
+    N_JOINT_FEATURES,
+    fit_joint_centre,
+    joint_features,
+    placement_from_joint_features,
+)
 from sklmotion.procrustes import apply_rigid, generalized_procrustes, rigid_align
 from sklmotion.segmentation import Segmentation
 
@@ -53,15 +59,19 @@ class BodyPartPCA(TransformerMixin, BaseEstimator):
         translation) to the part's reference shape, the generalized Procrustes mean of that
         part over the training frames, before PCA (the paper). ``"none"``: parts are
         kept in the body frame given by ``X``.
-    child_placement : bool, default=False
-        Only with ``part_alignment="rigid"``. When True, the rigid placement of each
-        non-root part relative to the root part becomes its own 6-column output block
-        ``"placement:<child>"``: translation then rotation vector of the map from the
-        child's reference coordinates to the root's reference coordinates (so it does not
-        change when the whole input moves rigidly). :meth:`inverse_transform_parts` then
-        puts each child back relative to the root instead of leaving it in its reference
-        placement. This is the alternative to recovering the placement from the overlap
-        bands at stitching time (the paper's choice).
+    child_placement : {False, True, "joint"}, default=False
+        Only with ``part_alignment="rigid"``. When not False, the rigid placement of each
+        non-root part relative to the root part becomes its own output block
+        ``"placement:<child>"``, describing the map from the child's reference
+        coordinates to the root's reference coordinates (so it does not change when the
+        whole input moves rigidly). :meth:`inverse_transform_parts` then puts each child
+        back relative to the root instead of leaving it in its reference placement. This
+        is the alternative to recovering the placement from the overlap bands at
+        stitching time (the paper's choice). ``True``: 6 columns, translation then
+        rotation vector of that map. ``"joint"``: 9 columns about the limb's joint centre
+        (:func:`sklmotion.limbs.joint_features`): the rotation's continuous 6-D form and
+        the joint's offset, the joint centre being the pivot of the training frames
+        (:func:`sklmotion.limbs.fit_joint_centre`, started from the band's centre).
     rigid_columns : int, default=6
         Number of leading columns of ``X`` passed through unchanged as the ``"rigid"``
         block: 6 for the output of ``RigidDisplacementEncoder``, 0 when ``X`` holds only
@@ -87,7 +97,10 @@ class BodyPartPCA(TransformerMixin, BaseEstimator):
     blocks_ : dict
         Block name -> ``slice`` of the output columns, in output order: ``"rigid"``
         (when ``rigid_columns > 0``), then each part name in segmentation order, then
-        ``"placement:<child>"`` for each non-root part when ``child_placement=True``.
+        ``"placement:<child>"`` for each non-root part when ``child_placement`` is set.
+    joint_centres_ : dict
+        ``child_placement="joint"`` only: child name -> ``(c_child, c_root)``, its joint
+        centre in the child's and in the root's reference coordinates.
     n_features_in_ : int
     feature_names_in_ : ndarray of str
         Only when ``X`` has string column names.
@@ -128,7 +141,7 @@ class BodyPartPCA(TransformerMixin, BaseEstimator):
         segmentation: Segmentation | None = None,
         n_components: int | dict = 20,
         part_alignment: str = "rigid",
-        child_placement: bool = False,
+        child_placement: bool | str = False,
         rigid_columns: int = 6,
         svd_solver: str = "auto",
         random_state=None,
@@ -168,23 +181,50 @@ class BodyPartPCA(TransformerMixin, BaseEstimator):
         self.segmentation_ = seg
         self.n_vertices_ = n_vertices
         self.references_, self.pcas_, self.n_components_ = {}, {}, {}
+        alignments = {}
         for name in seg.names:
             part = vertices[:, seg.parts[name]]
             if self.part_alignment == "rigid":
                 self.references_[name] = generalized_procrustes(part)
-                part = apply_rigid(part, *rigid_align(part, self.references_[name]))
+                alignments[name] = rigid_align(part, self.references_[name])
+                part = apply_rigid(part, *alignments[name])
             k = _capped_components(k_requested[name], n_frames, part[0].size, name)
             pca = PCA(n_components=k, svd_solver=self.svd_solver,
                       random_state=self.random_state)
             self.pcas_[name] = pca.fit(part.reshape(n_frames, -1))
             self.n_components_[name] = k
+        if self.child_placement == "joint":
+            self.joint_centres_ = self._fit_joint_centres(seg, alignments)
         self.blocks_ = self._make_blocks(seg)
         self._n_features_out = next(reversed(self.blocks_.values())).stop
         return self
 
+    def _fit_joint_centres(self, seg: Segmentation, alignments: dict) -> dict:
+        centres = {}
+        R_root, t_root = alignments[seg.root]
+        for name in seg.names:
+            if name == seg.root:
+                continue
+            R, t = _relative_transform(R_root, t_root, *alignments[name])
+            band = np.searchsorted(seg.parts[name], seg.bands[name])
+            start = self.references_[name][band].mean(axis=0)
+            centres[name] = fit_joint_centre(R, t, start)
+        return centres
+
+    def _placement_numbers(self, name: str, R_root, t_root, R_child, t_child) -> np.ndarray:
+        if self.child_placement == "joint":
+            R, t = _relative_transform(R_root, t_root, R_child, t_child)
+            return joint_features(R, t, *self.joint_centres_[name])
+        return _relative_placement(R_root, t_root, R_child, t_child)
+
+    def _placement(self, name: str, numbers: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self.child_placement == "joint":
+            return placement_from_joint_features(numbers, *self.joint_centres_[name])
+        return _placement_from_numbers(numbers)
+
     _param_rules = {
         "part_alignment": [Options("rigid", "none")],
-        "child_placement": [Bool()],
+        "child_placement": [Bool(), Options("joint")],
         "rigid_columns": [Interval(numbers.Integral, 0)],
         "segmentation": [None, InstanceOf(Segmentation, "a sklmotion Segmentation")],
     }
@@ -254,7 +294,8 @@ class BodyPartPCA(TransformerMixin, BaseEstimator):
         sizes = [("rigid", self.rigid_columns)] if self.rigid_columns else []
         sizes += [(name, self.n_components_[name]) for name in seg.names]
         if self.child_placement:
-            sizes += [(_PLACEMENT + name, 6) for name in seg.names if name != seg.root]
+            size = N_JOINT_FEATURES if self.child_placement == "joint" else 6
+            sizes += [(_PLACEMENT + name, size) for name in seg.names if name != seg.root]
         for name, size in sizes:
             blocks[name] = slice(start, start + size)
             start += size
@@ -295,8 +336,8 @@ class BodyPartPCA(TransformerMixin, BaseEstimator):
             R_root, t_root = alignments[seg.root]
             for name in seg.names:
                 if name != seg.root:
-                    Z[:, self.blocks_[_PLACEMENT + name]] = _relative_placement(
-                        R_root, t_root, *alignments[name])
+                    Z[:, self.blocks_[_PLACEMENT + name]] = self._placement_numbers(
+                        name, R_root, t_root, *alignments[name])
         return Z
 
     def _validate_X(self, X) -> np.ndarray:
@@ -343,7 +384,7 @@ class BodyPartPCA(TransformerMixin, BaseEstimator):
         if self.child_placement:
             for name in seg.names:
                 if name != seg.root:
-                    R, t = _placement_from_numbers(Z[:, self.blocks_[_PLACEMENT + name]])
+                    R, t = self._placement(name, Z[:, self.blocks_[_PLACEMENT + name]])
                     parts[name] = apply_rigid(parts[name], R, t)
         return parts
 
@@ -374,7 +415,7 @@ class BodyPartPCA(TransformerMixin, BaseEstimator):
             part = (pca.components_.T @ Z[:, self.blocks_[name]].T
                     + pca.mean_[:, None]).reshape(len(idx), 3, n_frames)
             if self.child_placement and name != seg.root:
-                R, t = _placement_from_numbers(Z[:, self.blocks_[_PLACEMENT + name]])
+                R, t = self._placement(name, Z[:, self.blocks_[_PLACEMENT + name]])
                 part = _apply_rigid_vertex_major(part, R, t)
             merged[idx] += part  # indices are unique within a part
             counts[idx] += 1.0
@@ -463,8 +504,8 @@ def _apply_rigid_vertex_major(points: np.ndarray, R: np.ndarray, t: np.ndarray) 
     return out
 
 
-def _relative_placement(R_root, t_root, R_child, t_child) -> np.ndarray:
-    """6 numbers per frame: the map from child reference to root reference coordinates.
+def _relative_transform(R_root, t_root, R_child, t_child):
+    """The map ``x -> R x + t`` from child reference to root reference coordinates.
 
     ``rigid_align`` gives ``x_ref = R x_body + t`` for each part, so the child's
     reference coordinates map to the root's by ``R_root R_child^T`` and
@@ -472,6 +513,12 @@ def _relative_placement(R_root, t_root, R_child, t_child) -> np.ndarray:
     """
     R = np.einsum("fab,fcb->fac", R_root, R_child)
     t = t_root - np.einsum("fab,fb->fa", R, t_child)
+    return R, t
+
+
+def _relative_placement(R_root, t_root, R_child, t_child) -> np.ndarray:
+    """6 numbers per frame: translation and rotation vector of :func:`_relative_transform`."""
+    R, t = _relative_transform(R_root, t_root, R_child, t_child)
     return np.hstack([t, Rotation.from_matrix(R).as_rotvec()])
 
 

@@ -30,6 +30,7 @@ from sklearn.utils.validation import check_is_fitted
 from sklmotion._validation import Bool, InstanceOf, Interval, Options, check_params
 from sklmotion.densify import DTWDensifier
 from sklmotion.fingerprint import mesh_fingerprint
+from sklmotion.limbs import source_prior
 from sklmotion.parts import BodyPartPCA
 from sklmotion.placement import GroundedPlacement
 from sklmotion.procrustes import apply_rigid
@@ -123,9 +124,25 @@ class MotionTransfer(BaseEstimator):
         torso on its overlap band at stitching time (the paper); ``"none"``: parts kept
         in the body frame (an alternative to the paper, more robust on motions unlike
         the training ones).
-    child_placement : bool, default=False
-        With ``part_alignment="rigid"``: regress each limb's placement relative to the
-        torso as its own 6-number block instead of recovering it from the band.
+    child_placement : {"joint", False, True}, default="joint"
+        How each limb is placed relative to the torso (with ``part_alignment="rigid"``).
+        ``"joint"`` (default): the limb's placement is its own regressed block, written
+        about the limb's joint centre as a rotation (continuous 6-D form) and the
+        joint's offset (:mod:`sklmotion.limbs`), and the rotation is learnt as a
+        *correction of the source limb's rotation* relative to the source torso: far from
+        the training poses the prediction falls back to copying the source limb's joint
+        rotation, i.e. to plain retargeting. ``False``: the paper's choice, each limb
+        re-attached to the torso by aligning it on their overlap band at stitching time.
+        ``True``: the limb's placement regressed as translation and rotation vector of
+        its reference frame, from the source's. Ignored with ``part_alignment="none"``
+        (the parts then keep their placement in the body frame).
+        Why ``"joint"`` is the default: on realistic bodies (two pairs of MakeHuman
+        subjects posed by CMU motion capture, both directions, unseen motions, clicked
+        keyposes) the band re-attachment turns small band errors into whole-limb tilts
+        (true limb placements remove 78-96% of its squared error), and the regressed
+        placement extrapolates badly; the joint placement cut the shape error by 10-60%
+        on every unseen motion (``asv_bench/RESULTS.md``). The source and target limbs
+        correspond by part name.
     kernel : Kernel, dict or None, default=None
         GP kernel (None: ``ConstantKernel * ArcSine``, the paper's); see
         :class:`MotionTransferRegressor`.
@@ -246,7 +263,7 @@ class MotionTransfer(BaseEstimator):
     _param_rules = {
         "n_components": [Interval(numbers.Integral, 1), InstanceOf(Mapping, "a dict")],
         "part_alignment": [Options("rigid", "none")],
-        "child_placement": [Bool()],
+        "child_placement": [Bool(), Options("joint")],
         "alpha": [Interval(numbers.Real, 0, None, closed="neither"), Options("learn")],
         "max_run": [None, Interval(numbers.Integral, 1)],
         "keypose_tolerance": [Interval(numbers.Integral, 0)],
@@ -261,7 +278,7 @@ class MotionTransfer(BaseEstimator):
         self,
         n_components=20,
         part_alignment: str = "rigid",
-        child_placement: bool = False,
+        child_placement: bool | str = "joint",
         kernel=None,
         alpha="learn",
         noise_bounds=(0.1, 10.0),
@@ -302,13 +319,17 @@ class MotionTransfer(BaseEstimator):
         self.keypose_tolerance = keypose_tolerance
 
     # ------------------------------------------------------------------ fit
+    def _child_placement(self):
+        """``child_placement`` as the part encoders get it (no limb blocks in the body frame)."""
+        return self.child_placement if self.part_alignment == "rigid" else False
+
     def _encode_subject(self, seqs, seg):
         X, lengths = stack_sequences(seqs)
         rigid = RigidDisplacementEncoder().fit(X, sequence_lengths=lengths)
         Z = rigid.transform(X, sequence_lengths=lengths)
         parts = BodyPartPCA(segmentation=seg, n_components=self.n_components,
                             part_alignment=self.part_alignment,
-                            child_placement=self.child_placement,
+                            child_placement=self._child_placement(),
                             random_state=self.random_state).fit(Z)
         return X, lengths, rigid, Z, parts
 
@@ -388,6 +409,9 @@ class MotionTransfer(BaseEstimator):
         Y = dense.Y.copy()
         Y[:, self.target_parts_.blocks_["rigid"]] = rigid_displacements(
             R_t[rows], T_t[rows], rows_per_pair[rows_per_pair > 0])
+        if self.child_placement == "joint":  # limb rotations as corrections of the source's
+            Y = source_prior(dense.X, Y, self.source_parts_.blocks_,
+                             self.target_parts_.blocks_, -1.0)
         dense.Y = Y
         self.dense_ = dense
         self.training_rows_ = np.arange(len(dense)) if self.max_pairs is None else \
@@ -411,7 +435,7 @@ class MotionTransfer(BaseEstimator):
         ).fit(dense.X[self.training_rows_], Y[self.training_rows_])
         self.reconstructor_ = MeshReconstructor(
             correction=self.correction, stitching=self.stitching and len(seg_t.names) > 1,
-            align_children=self.part_alignment == "rigid" and not self.child_placement,
+            align_children=self.part_alignment == "rigid" and not self._child_placement(),
             n_neighbors=self.n_neighbors, keep_bands=self.keep_bands,
             prediction_weight=self.prediction_weight, n_jobs=self.n_jobs, progress=False,
         ).fit(Zt[:, N_RIGID:], tgt[0].faces, seg_t)
@@ -441,7 +465,13 @@ class MotionTransfer(BaseEstimator):
                                  f"model was trained on: {'; '.join(diffs)}")
         _check_finite_sequence(sequence, "sequence")
         Z = self.source_rigid_.transform(sequence.to_X())
-        return self.regressor_.predict(self.source_parts_.transform(Z), return_std=return_std)
+        X = self.source_parts_.transform(Z)
+        out = self.regressor_.predict(X, return_std=return_std)
+        if self.child_placement != "joint":
+            return out
+        Y = source_prior(X, out[0] if return_std else out, self.source_parts_.blocks_,
+                         self.target_parts_.blocks_, 1.0)
+        return (Y, out[1]) if return_std else Y
 
     def transfer(
         self,
