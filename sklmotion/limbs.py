@@ -18,9 +18,10 @@ pivot about which the limb turns over the training frames (:func:`fit_joint_cent
 
 :func:`source_prior` turns a target's limb rotations into corrections of the source
 limb's rotation (residual learning on the identity retargeting "copy the source limb's
-joint rotation relative to the torso"): far from the training poses a regressor's
-prediction falls back to its training mean, i.e. to copying the source rotation plus
-the mean style offset, instead of to a mean limb pose.
+joint rotation relative to the torso"), and optionally its joint offsets into
+corrections of the source's offsets scaled to the target's size: far from the training
+poses a regressor's prediction falls back to its training mean, i.e. to copying the
+source limb plus the mean style correction, instead of to a mean limb pose.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ __all__ = [
     "joint_features",
     "placement_from_joint_features",
     "source_prior",
+    "part_size",
     "N_JOINT_FEATURES",
 ]
 
@@ -157,13 +159,16 @@ def placement_from_joint_features(F: np.ndarray, c_limb: np.ndarray,
 
 
 def source_prior(X: np.ndarray, Y: np.ndarray, source_blocks: dict, target_blocks: dict,
-                 sign: float) -> np.ndarray:
+                 sign: float, offset_scale: float | None = None) -> np.ndarray:
     """Add (``sign=+1``) or remove (``-1``) the source limb rotations in ``Y``'s limbs.
 
     For every joint placement block present in both layouts (same name, 9 columns each),
     the 6 rotation columns of ``Y`` get ``sign`` times the source's rotation columns of
     the same rows of ``X``. ``sign=-1`` turns the target's limb rotations into residuals
     on "copy the source limb's rotation"; ``sign=+1`` turns predicted residuals back.
+    With ``offset_scale``, the 3 joint-offset columns get ``sign * offset_scale`` times
+    the source's joint offsets too (the source's joint motion scaled to the target's
+    size: e.g. the hip moving in the torso's coordinates when the spine bends).
 
     Returns
     -------
@@ -178,4 +183,12 @@ def source_prior(X: np.ndarray, Y: np.ndarray, source_blocks: dict, target_block
         if tgt.stop - tgt.start != N_JOINT_FEATURES or src.stop - src.start != N_JOINT_FEATURES:
             continue
         Y[:, tgt.start:tgt.start + 6] += sign * X[:, src.start:src.start + 6]
+        if offset_scale is not None:
+            Y[:, tgt.start + 6:tgt.stop] += sign * offset_scale * X[:, src.start + 6:src.stop]
     return Y
+
+
+def part_size(reference: np.ndarray) -> float:
+    """Root mean square distance of a part's reference vertices from their centroid."""
+    P = np.asarray(reference, dtype=float)
+    return float(np.sqrt(np.mean(np.sum((P - P.mean(axis=0)) ** 2, axis=1))))

@@ -30,7 +30,7 @@ from sklearn.utils.validation import check_is_fitted
 from sklmotion._validation import Bool, InstanceOf, Interval, Options, check_params
 from sklmotion.densify import DTWDensifier
 from sklmotion.fingerprint import mesh_fingerprint
-from sklmotion.limbs import source_prior
+from sklmotion.limbs import part_size, source_prior
 from sklmotion.parts import BodyPartPCA
 from sklmotion.placement import GroundedPlacement
 from sklmotion.procrustes import apply_rigid
@@ -409,9 +409,9 @@ class MotionTransfer(BaseEstimator):
         Y = dense.Y.copy()
         Y[:, self.target_parts_.blocks_["rigid"]] = rigid_displacements(
             R_t[rows], T_t[rows], rows_per_pair[rows_per_pair > 0])
-        if self.child_placement == "joint":  # limb rotations as corrections of the source's
+        if self._child_placement() == "joint":  # limbs as corrections of the source's
             Y = source_prior(dense.X, Y, self.source_parts_.blocks_,
-                             self.target_parts_.blocks_, -1.0)
+                             self.target_parts_.blocks_, -1.0, self._offset_scale())
         dense.Y = Y
         self.dense_ = dense
         self.training_rows_ = np.arange(len(dense)) if self.max_pairs is None else \
@@ -445,6 +445,13 @@ class MotionTransfer(BaseEstimator):
         self.source_fingerprint_ = mesh_fingerprint(src[0].faces, src[0].n_vertices)
         return self
 
+    def _offset_scale(self) -> float:
+        """Target / source torso size: the joint offsets' prior is the source's, scaled."""
+        root = self.target_parts_.segmentation_.root
+        source_root = self.source_parts_.segmentation_.root
+        return part_size(self.target_parts_.references_[root]) / part_size(
+            self.source_parts_.references_[source_root])
+
     # ------------------------------------------------------------------ transfer
     def predict_features(self, sequence: MeshSequence, return_std: bool = False):
         """Target features (and per-block posterior std) for every source frame."""
@@ -467,10 +474,10 @@ class MotionTransfer(BaseEstimator):
         Z = self.source_rigid_.transform(sequence.to_X())
         X = self.source_parts_.transform(Z)
         out = self.regressor_.predict(X, return_std=return_std)
-        if self.child_placement != "joint":
+        if self._child_placement() != "joint":
             return out
         Y = source_prior(X, out[0] if return_std else out, self.source_parts_.blocks_,
-                         self.target_parts_.blocks_, 1.0)
+                         self.target_parts_.blocks_, 1.0, self._offset_scale())
         return (Y, out[1]) if return_std else Y
 
     def transfer(

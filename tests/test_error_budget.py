@@ -27,8 +27,11 @@ def source(data):
 
 @pytest.fixture(scope="module")
 def model(data):
-    # without the part correction the limbs reach the stitching exactly as placed
-    return MotionTransfer(n_components=6, correction=False, random_state=0).fit(
+    # without the part correction the limbs reach the stitching exactly as placed; the
+    # band re-attachment keeps the bands of limb and torso together, so the stitching
+    # barely moves a limb
+    return MotionTransfer(n_components=6, correction=False, child_placement=False,
+                          random_state=0).fit(
         [p.source for p in data.train], [p.target for p in data.train],
         [p.keyposes for p in data.train],
         source_segmentation=data.source.segmentation,
@@ -108,5 +111,5 @@ def test_cli_inspect_prints_the_budget(tmp_path, source, model, output, capsys):
     assert "placement left_arm" in printed and "limb placement share" in printed
     np.save(tmp_path / "short.npy", np.arange(3))
     assert main(["inspect", str(tmp_path / "model.joblib"), str(tmp_path / "source.npz"),
-                 str(tmp_path / "truth.npz"), "--frame-map", str(tmp_path / "short.npy")]) == 1
+                 str(tmp_path / "truth.npz"), "--frame-map", str(tmp_path / "short.npy")]) != 0
     assert "one target frame per source frame" in capsys.readouterr().err

@@ -64,6 +64,9 @@ def test_source_prior_removes_then_restores_the_source_rotation():
     np.testing.assert_array_equal(res[:, :9], Y[:, :9])   # other blocks untouched
     np.testing.assert_array_equal(res[:, 15:], Y[:, 15:])  # joint offsets untouched
     np.testing.assert_allclose(source_prior(X, res, blocks, blocks, 1.0), Y)
+    scaled = source_prior(X, Y, blocks, blocks, -1.0, offset_scale=0.5)
+    np.testing.assert_allclose(scaled[:, 15:], Y[:, 15:] - 0.5 * X[:, 15:])
+    np.testing.assert_allclose(source_prior(X, scaled, blocks, blocks, 1.0, 0.5), Y)
 
 
 @pytest.fixture(scope="module")
