@@ -16,12 +16,14 @@ moves ``t``) and the rotation vector wraps at pi, so a regressor extrapolates it
 ``c_limb`` / ``c_torso`` is one point seen from both parts' reference coordinates: the
 pivot about which the limb turns over the training frames (:func:`fit_joint_centre`).
 
-:func:`source_prior` turns a target's limb rotations into corrections of the source
-limb's rotation (residual learning on the identity retargeting "copy the source limb's
-joint rotation relative to the torso"), and optionally its joint offsets into
-corrections of the source's offsets scaled to the target's size: far from the training
-poses a regressor's prediction falls back to its training mean, i.e. to copying the
-source limb plus the mean style correction, instead of to a mean limb pose.
+:func:`fit_limb_priors` and :func:`apply_limb_priors` turn a target's joint features
+into corrections of a prior built on the identity retargeting "copy the source limb's
+joint rotation relative to the torso" (and its joint offsets scaled to the target's
+size): a linear map shrunk towards that copy, so that the linear part of a style (a
+target swinging its arms less) is learnt and extrapolates, and directions the training
+poses never explored keep copying the source. A regressor fitted on the residuals
+falls back, far from the training poses, to its training mean: the prior plus the mean
+correction, instead of a mean limb pose.
 """
 
 from __future__ import annotations
@@ -34,8 +36,8 @@ __all__ = [
     "fit_joint_centre",
     "joint_features",
     "placement_from_joint_features",
-    "source_prior",
-    "part_size",
+    "fit_limb_priors",
+    "apply_limb_priors",
     "N_JOINT_FEATURES",
 ]
 
@@ -158,17 +160,54 @@ def placement_from_joint_features(F: np.ndarray, c_limb: np.ndarray,
     return R, t
 
 
-def source_prior(X: np.ndarray, Y: np.ndarray, source_blocks: dict, target_blocks: dict,
-                 sign: float, offset_scale: float | None = None) -> np.ndarray:
-    """Add (``sign=+1``) or remove (``-1``) the source limb rotations in ``Y``'s limbs.
+def fit_limb_priors(X: np.ndarray, Y: np.ndarray, source_blocks: dict, target_blocks: dict,
+                    offset_scale: float = 1.0, regularization: float | None = 0.1) -> dict:
+    """Per limb, a linear map from source to target joint features, shrunk to a copy.
 
-    For every joint placement block present in both layouts (same name, 9 columns each),
-    the 6 rotation columns of ``Y`` get ``sign`` times the source's rotation columns of
-    the same rows of ``X``. ``sign=-1`` turns the target's limb rotations into residuals
-    on "copy the source limb's rotation"; ``sign=+1`` turns predicted residuals back.
-    With ``offset_scale``, the 3 joint-offset columns get ``sign * offset_scale`` times
-    the source's joint offsets too (the source's joint motion scaled to the target's
-    size: e.g. the hip moving in the torso's coordinates when the spine bends).
+    For every joint placement block in both layouts (same name, 9 columns each) fits
+    ``y ~ y_mean + (x - x_mean) W`` by ridge regression towards the *copy* map
+    ``W0 = diag(1, 1, 1, 1, 1, 1, s, s, s)`` (the source limb's rotation as it is, its
+    joint offsets scaled by ``s = offset_scale``, e.g. the target / source torso size)::
+
+        min_W |Yc - Xc W|^2 + lam |W - W0|^2,    lam = regularization * n * mean(var(Xc))
+
+    Directions of the source features the training frames explore get the learnt
+    linear style (e.g. a target that swings its arms less); unexplored directions keep
+    copying the source. ``regularization=None`` is the copy map itself (plain
+    retargeting as the prior).
+
+    Returns
+    -------
+    dict
+        Block name -> ``(source_slice, target_slice, x_mean, y_mean, W)``, for
+        :func:`apply_limb_priors`.
+    """
+    priors = {}
+    W0 = np.diag([1.0] * 6 + [float(offset_scale)] * 3)
+    for name, tgt in target_blocks.items():
+        src = source_blocks.get(name)
+        if not name.startswith("placement:") or src is None:
+            continue
+        if tgt.stop - tgt.start != N_JOINT_FEATURES or src.stop - src.start != N_JOINT_FEATURES:
+            continue
+        Xb, Yb = np.asarray(X[:, src], float), np.asarray(Y[:, tgt], float)
+        xm, ym = Xb.mean(axis=0), Yb.mean(axis=0)
+        if regularization is None:
+            W = W0
+        else:
+            Xc, Yc = Xb - xm, Yb - ym
+            lam = regularization * len(Xb) * max(float(Xc.var(axis=0).mean()), 1e-12)
+            W = np.linalg.solve(Xc.T @ Xc + lam * np.eye(N_JOINT_FEATURES),
+                                Xc.T @ Yc + lam * W0)
+        priors[name] = (src, tgt, xm, ym, W)
+    return priors
+
+
+def apply_limb_priors(X: np.ndarray, Y: np.ndarray, priors: dict, sign: float) -> np.ndarray:
+    """Add (``sign=+1``) or remove (``-1``) the limb priors' predictions in ``Y``.
+
+    ``sign=-1`` turns the target's joint features into residuals on the prior (what a
+    regressor then learns); ``sign=+1`` turns predicted residuals back into features.
 
     Returns
     -------
@@ -176,19 +215,6 @@ def source_prior(X: np.ndarray, Y: np.ndarray, source_blocks: dict, target_block
         A copy of ``Y``.
     """
     Y = np.array(Y, dtype=float, copy=True)
-    for name, tgt in target_blocks.items():
-        src = source_blocks.get(name)
-        if not name.startswith("placement:") or src is None:
-            continue
-        if tgt.stop - tgt.start != N_JOINT_FEATURES or src.stop - src.start != N_JOINT_FEATURES:
-            continue
-        Y[:, tgt.start:tgt.start + 6] += sign * X[:, src.start:src.start + 6]
-        if offset_scale is not None:
-            Y[:, tgt.start + 6:tgt.stop] += sign * offset_scale * X[:, src.start + 6:src.stop]
+    for src, tgt, xm, ym, W in priors.values():
+        Y[:, tgt] += sign * (ym + (X[:, src] - xm) @ W)
     return Y
-
-
-def part_size(reference: np.ndarray) -> float:
-    """Root mean square distance of a part's reference vertices from their centroid."""
-    P = np.asarray(reference, dtype=float)
-    return float(np.sqrt(np.mean(np.sum((P - P.mean(axis=0)) ** 2, axis=1))))

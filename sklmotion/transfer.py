@@ -30,7 +30,7 @@ from sklearn.utils.validation import check_is_fitted
 from sklmotion._validation import Bool, InstanceOf, Interval, Options, check_params
 from sklmotion.densify import DTWDensifier
 from sklmotion.fingerprint import mesh_fingerprint
-from sklmotion.limbs import part_size, source_prior
+from sklmotion.limbs import apply_limb_priors, fit_limb_priors
 from sklmotion.parts import BodyPartPCA
 from sklmotion.placement import GroundedPlacement
 from sklmotion.procrustes import apply_rigid
@@ -208,6 +208,10 @@ class MotionTransfer(BaseEstimator):
     regressor_ : MotionTransferRegressor
     training_rows_ : ndarray of int
         Rows of ``dense_`` the regressor was fitted on (all of them unless ``max_pairs``).
+    limb_priors_ : dict
+        ``child_placement="joint"`` only: the priors the limb placement blocks are
+        learnt as corrections of (:func:`sklmotion.limbs.fit_limb_priors`; copy the
+        source limb's rotation).
     reconstructor_ : MeshReconstructor
     placement_ : GroundedPlacement or None
         Fitted with ``placement="grounded"``.
@@ -410,8 +414,12 @@ class MotionTransfer(BaseEstimator):
         Y[:, self.target_parts_.blocks_["rigid"]] = rigid_displacements(
             R_t[rows], T_t[rows], rows_per_pair[rows_per_pair > 0])
         if self._child_placement() == "joint":  # limbs as corrections of the source's
-            Y = source_prior(dense.X, Y, self.source_parts_.blocks_,
-                             self.target_parts_.blocks_, -1.0, self._offset_scale())
+            # the copy itself: rotations copied, joint offsets from their mean (a linear
+            # map or copied, size-scaled offsets measured worse on the synthetic set)
+            self.limb_priors_ = fit_limb_priors(
+                dense.X, Y, self.source_parts_.blocks_, self.target_parts_.blocks_,
+                offset_scale=0.0, regularization=None)
+            Y = apply_limb_priors(dense.X, Y, self.limb_priors_, -1.0)
         dense.Y = Y
         self.dense_ = dense
         self.training_rows_ = np.arange(len(dense)) if self.max_pairs is None else \
@@ -445,13 +453,6 @@ class MotionTransfer(BaseEstimator):
         self.source_fingerprint_ = mesh_fingerprint(src[0].faces, src[0].n_vertices)
         return self
 
-    def _offset_scale(self) -> float:
-        """Target / source torso size: the joint offsets' prior is the source's, scaled."""
-        root = self.target_parts_.segmentation_.root
-        source_root = self.source_parts_.segmentation_.root
-        return part_size(self.target_parts_.references_[root]) / part_size(
-            self.source_parts_.references_[source_root])
-
     # ------------------------------------------------------------------ transfer
     def predict_features(self, sequence: MeshSequence, return_std: bool = False):
         """Target features (and per-block posterior std) for every source frame."""
@@ -476,8 +477,7 @@ class MotionTransfer(BaseEstimator):
         out = self.regressor_.predict(X, return_std=return_std)
         if self._child_placement() != "joint":
             return out
-        Y = source_prior(X, out[0] if return_std else out, self.source_parts_.blocks_,
-                         self.target_parts_.blocks_, 1.0, self._offset_scale())
+        Y = apply_limb_priors(X, out[0] if return_std else out, self.limb_priors_, 1.0)
         return (Y, out[1]) if return_std else Y
 
     def transfer(

@@ -7,12 +7,13 @@ from scipy.spatial.transform import Rotation
 from sklmotion.datasets.body import make_subject
 from sklmotion.datasets.motions import make_motion
 from sklmotion.limbs import (
+    apply_limb_priors,
     fit_joint_centre,
+    fit_limb_priors,
     joint_features,
     placement_from_joint_features,
     rotation_from_6d,
     rotation_to_6d,
-    source_prior,
 )
 from sklmotion.parts import BodyPartPCA
 from sklmotion.procrustes import apply_rigid, rigid_align
@@ -55,18 +56,27 @@ def test_joint_centre_is_the_pivot_of_the_frames():
     np.testing.assert_allclose(c1, [7.0, 8.0, 9.0])
 
 
-def test_source_prior_removes_then_restores_the_source_rotation():
+def test_limb_priors_copy_unexplored_directions_and_learn_explored_ones():
     blocks = {"rigid": slice(0, 6), "arm": slice(6, 9), "placement:arm": slice(9, 18)}
     rng = np.random.default_rng(4)
-    X, Y = rng.normal(size=(5, 18)), rng.normal(size=(5, 18))
-    res = source_prior(X, Y, blocks, blocks, -1.0)
-    np.testing.assert_allclose(res[:, 9:15], Y[:, 9:15] - X[:, 9:15])
-    np.testing.assert_array_equal(res[:, :9], Y[:, :9])   # other blocks untouched
-    np.testing.assert_array_equal(res[:, 15:], Y[:, 15:])  # joint offsets untouched
-    np.testing.assert_allclose(source_prior(X, res, blocks, blocks, 1.0), Y)
-    scaled = source_prior(X, Y, blocks, blocks, -1.0, offset_scale=0.5)
-    np.testing.assert_allclose(scaled[:, 15:], Y[:, 15:] - 0.5 * X[:, 15:])
-    np.testing.assert_allclose(source_prior(X, scaled, blocks, blocks, 1.0, 0.5), Y)
+    X = rng.normal(size=(200, 18))
+    X[:, 12] = 0.3  # one rotation column the training frames never vary
+    gain = np.diag([0.5, 1.0, 1.0, 2.0, 1.0, 1.0, 1.0, 1.0, 1.0])
+    Y = rng.normal(size=(200, 18))
+    Y[:, 9:18] = 1.0 + X[:, 9:18] @ gain
+    copy = fit_limb_priors(X, Y, blocks, blocks, offset_scale=0.5, regularization=None)
+    _, _, xm, ym, W = copy["placement:arm"]
+    np.testing.assert_allclose(W, np.diag([1.0] * 6 + [0.5] * 3))
+    learnt = fit_limb_priors(X, Y, blocks, blocks, regularization=1e-3)["placement:arm"][4]
+    explored = [0, 1, 2, 4, 5, 6, 7, 8]
+    np.testing.assert_allclose(learnt[np.ix_(explored, explored)],
+                               gain[np.ix_(explored, explored)], atol=0.01)
+    assert abs(learnt[3, 3] - 1.0) < 1e-6  # unexplored: keeps copying the source
+    # removing then adding a prior is the identity; other blocks are untouched
+    priors = fit_limb_priors(X, Y, blocks, blocks)
+    res = apply_limb_priors(X, Y, priors, -1.0)
+    np.testing.assert_array_equal(res[:, :9], Y[:, :9])
+    np.testing.assert_allclose(apply_limb_priors(X, res, priors, 1.0), Y)
 
 
 @pytest.fixture(scope="module")
