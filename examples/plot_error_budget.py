@@ -18,7 +18,10 @@ transfer with each predicted block replaced by its true value and reports
 The *share* of a row is the part of the corrected output's mean squared shape error that
 goes away with it. The same table is printed by ``sklmotion inspect MODEL SOURCE TRUTH``.
 
-Run ``python examples/plot_error_budget.py --output error_budget.png``.
+Run ``python examples/plot_error_budget.py --output error_budget.png`` (about a minute).
+
+Measured (seed 0, duck): band re-attachment 45.8 mm corrected, floor 7.0 mm, limb
+placement share 92%; joint-centred placement 31.6 mm, floor 3.1 mm, share 82%.
 """
 
 # %%
@@ -107,4 +110,4 @@ def main(argv=None) -> int:
 # ``floor`` says the model is as good as its representation.
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:] if len(sys.argv) > 1 else None))
+    main(sys.argv[1:])

@@ -120,8 +120,8 @@ class MotionTransfer(BaseEstimator):
     n_components : int or dict, default=20
         PCA coefficients per body part (both subjects); see :class:`BodyPartPCA`.
     part_alignment : {"rigid", "none"}, default="rigid"
-        ``"rigid"``: each part aligned to its reference before PCA and re-attached to the
-        torso on its overlap band at stitching time (the paper); ``"none"``: parts kept
+        ``"rigid"``: each part aligned to its reference before PCA, the limbs placed back
+        relative to the torso as ``child_placement`` says (the paper); ``"none"``: parts kept
         in the body frame (an alternative to the paper, more robust on motions unlike
         the training ones).
     child_placement : {"joint", False, True}, default="joint"
@@ -138,10 +138,13 @@ class MotionTransfer(BaseEstimator):
         (the parts then keep their placement in the body frame).
         Why ``"joint"`` is the default: on realistic bodies (two pairs of MakeHuman
         subjects posed by CMU motion capture, both directions, unseen motions, clicked
-        keyposes) the band re-attachment turns small band errors into whole-limb tilts
-        (true limb placements remove 78-96% of its squared error), and the regressed
-        placement extrapolates badly; the joint placement cut the shape error by 10-60%
-        on every unseen motion (``asv_bench/RESULTS.md``). The source and target limbs
+        keyposes) the band re-attachment turns small errors of one-ring bands into
+        whole-limb tilts (true limb placements remove 94-96% of its squared shape
+        error), and the placement regressed from scratch extrapolates badly. The joint
+        placement lowered the shape error on all 20 unseen motion/direction cases (by
+        2-61%) and beat a whole-body ridge on all of them (``asv_bench/RESULTS.md``).
+        On data with wide overlap bands the band re-attachment can be better (three of
+        the five novel motions of ``make_transfer_dataset(0)``). Source and target limbs
         correspond by part name.
     kernel : Kernel, dict or None, default=None
         GP kernel (None: ``ConstantKernel * ArcSine``, the paper's); see

@@ -71,7 +71,8 @@ def test_fit_runs_the_check_first():
         MotionTransferRegressor(n_restarts_optimizer=True).fit(X, X)
     with pytest.raises(InvalidParameterError, match="regularization must be a float > 0"):
         AffineMappingRegressor(regularization=False).fit(X, X)
-    with pytest.raises(InvalidParameterError, match="child_placement must be a bool; got 1"):
+    with pytest.raises(InvalidParameterError,
+                       match="child_placement must be a bool or one of 'joint'; got 1"):
         BodyPartPCA(child_placement=1).fit(X)
     # the error is both a ValueError and a TypeError, like scikit-learn's
     assert issubclass(InvalidParameterError, ValueError)
