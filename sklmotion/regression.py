@@ -265,8 +265,9 @@ def _fit_block_gp(kernel, X, Y, alpha, optimizer, n_restarts, seed):
 
     ``alpha`` is a float (fixed noise variance) or ``(start, (low, high))``: the noise
     variance is then one more log-hyperparameter, searched with the kernel's. Returns the
-    fitted ``GaussianProcessRegressor`` (``optimizer=None``, so its own ``fit`` adds one
-    Cholesky of ``K + alpha I``) and the log marginal likelihood.
+    fitted ``GaussianProcessRegressor`` (``optimizer=None``; its ``fit`` factors
+    ``K + alpha I`` twice, for ``log_marginal_likelihood_value_`` and for ``L_``, which
+    is small next to the search's many likelihood evaluations).
     """
     kernel = clone(kernel)
     learn = not isinstance(alpha, numbers.Real)
