@@ -197,7 +197,8 @@ def block_log_marginal_likelihood(
         K_base = base(X)
     K = K_base * scale if base is not kernel else K_base  # K_base is kept for dK/dlog c
     K[np.diag_indices_from(K)] += alpha
-    n_grad = kernel.n_dims + int(alpha_gradient)
+    n_kernel = kernel.n_dims  # sklearn rebuilds theta from the hyperparameters: ask once
+    n_grad = n_kernel + int(alpha_gradient)
     L = _cholesky(K)
     if L is None:
         return (-np.inf, np.zeros(n_grad)) if eval_gradient else -np.inf
@@ -216,7 +217,7 @@ def block_log_marginal_likelihood(
     # dK/dlog(alpha) = alpha I: grad = alpha/2 tr(a a^T - n_out K^-1), diag(K^-1) = d
     noise_grad = [0.5 * alpha * (np.einsum("ij,ij->", a, a) - n_out * d.sum())] \
         if alpha_gradient else []
-    if kernel.n_dims == 0:
+    if n_kernel == 0:
         return lml, np.array(noise_grad)
     T *= -2.0 * n_out
     M = T
