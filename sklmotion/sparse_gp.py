@@ -251,6 +251,30 @@ def _split_noise(kernel: Kernel):
     return signal_kernel, whites, slots
 
 
+def _bound(kernel, alpha, learn_alpha, X, Y, Z, jitter, eval_gradient=True, move_Z=False):
+    """Bound and gradient over [kernel.theta, log(alpha) if learned, Z if moved].
+
+    The kernel may hold ``WhiteKernel`` summands: their noise levels add to ``alpha``.
+    """
+    signal, whites, slots = _split_noise(kernel)
+    s = alpha + sum(float(w.noise_level) for w, _ in whites)
+    out = sparse_log_marginal_likelihood(
+        signal, X, Y, Z, s, jitter=jitter, eval_gradient=eval_gradient,
+        eval_inducing_gradient=eval_gradient and move_Z,
+    )
+    if not eval_gradient:
+        return out, None
+    grad = np.zeros(kernel.n_dims)
+    grad[slots] = out[1]
+    for white, slot in whites:
+        if slot is not None:  # d/dlog(level) = level * dF/ds = level / s * dF/dlog s
+            grad[slot] = float(white.noise_level) / s * out[2]
+    parts = [grad, [alpha / s * out[2]] if learn_alpha else []]
+    if move_Z:
+        parts.append(out[3].ravel())
+    return out[0], np.concatenate(parts)
+
+
 def _lbfgs(obj_func, initial_theta, bounds):
     res = scipy.optimize.minimize(
         obj_func, initial_theta, method="L-BFGS-B", jac=True, bounds=bounds
@@ -275,7 +299,12 @@ class SparseGaussianProcessRegressor(RegressorMixin, BaseEstimator):
         None is ``ConstantKernel(1.0, (1e-5, 1e5)) * ArcSine(1.0)``. A ``WhiteKernel``
         summand (``k + WhiteKernel()``) is taken as learned noise, added to ``alpha``.
     alpha : float, default=0.1
-        Fixed Gaussian noise variance (> 0).
+        Gaussian noise variance (> 0): fixed, or the starting value when
+        ``alpha_bounds`` are given.
+    alpha_bounds : pair of floats > 0 or "fixed", default="fixed"
+        Bounds of the noise variance, to learn it with the kernel hyperparameters
+        (``alpha`` is then the starting value). The same model as a ``WhiteKernel``
+        summand with these ``noise_level_bounds``, without changing ``kernel_``.
     n_inducing : int, default=200
         Number of inducing points ``m``.
     optimize_inducing : bool, default=False
@@ -300,8 +329,10 @@ class SparseGaussianProcessRegressor(RegressorMixin, BaseEstimator):
         Fitted kernel (with its ``WhiteKernel`` noise, if any).
     inducing_points_ : ndarray of shape (m, n_features)
         The ``m`` inducing inputs (at most ``n_inducing``).
+    alpha_ : float
+        Fitted ``alpha`` (``alpha`` itself unless ``alpha_bounds`` are given).
     noise_variance_ : float
-        Total noise variance (``alpha`` plus learned noise).
+        Total noise variance (``alpha_`` plus any ``WhiteKernel`` noise level).
     log_marginal_likelihood_value_ : float
         The variational lower bound at the fitted parameters.
     n_features_in_ : int
@@ -329,6 +360,7 @@ class SparseGaussianProcessRegressor(RegressorMixin, BaseEstimator):
         kernel=None,
         *,
         alpha: float = 0.1,
+        alpha_bounds="fixed",
         n_inducing: int = 200,
         optimize_inducing: bool = False,
         optimizer="fmin_l_bfgs_b",
@@ -337,6 +369,7 @@ class SparseGaussianProcessRegressor(RegressorMixin, BaseEstimator):
     ):
         self.kernel = kernel
         self.alpha = alpha
+        self.alpha_bounds = alpha_bounds
         self.n_inducing = n_inducing
         self.optimize_inducing = optimize_inducing
         self.optimizer = optimizer
@@ -346,6 +379,7 @@ class SparseGaussianProcessRegressor(RegressorMixin, BaseEstimator):
     _param_rules = {
         "kernel": [None, InstanceOf(Kernel, "a sklearn Kernel")],
         "alpha": [Interval(numbers.Real, 0, None, closed="neither")],
+        "alpha_bounds": [Options("fixed"), InstanceOf((tuple, list, np.ndarray), "a pair")],
         "n_inducing": [Interval(numbers.Integral, 1)],
         "optimize_inducing": [Bool()],
         "optimizer": [Options("fmin_l_bfgs_b"), callable, None],
@@ -388,11 +422,14 @@ class SparseGaussianProcessRegressor(RegressorMixin, BaseEstimator):
         jitter = float(self.jitter) * float(np.mean(signal.diag(Z)))
         move_Z = bool(self.optimize_inducing) and supports_input_gradient(signal)
         n_theta = kernel.n_dims
+        learn_alpha = not (isinstance(self.alpha_bounds, str) and self.alpha_bounds == "fixed")
+        n_head = n_theta + learn_alpha
 
         def unpack(params):
             k = kernel.clone_with_theta(params[:n_theta]) if n_theta else kernel
-            Zp = params[n_theta:].reshape(Z.shape) if move_Z else Z
-            return k, Zp
+            alpha = float(np.exp(params[n_theta])) if learn_alpha else float(self.alpha)
+            Zp = params[n_head:].reshape(Z.shape) if move_Z else Z
+            return k, alpha, Zp
 
         # The optimiser sees the bound per target value: its size then does not grow
         # with n, and L-BFGS-B's gradient tolerance is relative (on the benchmark
@@ -400,48 +437,34 @@ class SparseGaussianProcessRegressor(RegressorMixin, BaseEstimator):
         per_value = 1.0 / Y.size
 
         def obj_func(params, eval_gradient=True):
-            k, Zp = unpack(params)
-            value, grad = self._bound(k, X, Y, Zp, jitter, eval_gradient, move_Z)
+            k, alpha, Zp = unpack(params)
+            value, grad = _bound(k, alpha, learn_alpha, X, Y, Zp, jitter, eval_gradient,
+                                 move_Z)
             if not eval_gradient:
                 return -value * per_value
             return -value * per_value, -grad * per_value
 
-        params = np.concatenate([kernel.theta, Z.ravel() if move_Z else []])
+        head = [kernel.theta, [np.log(self.alpha)] if learn_alpha else []]
+        params = np.concatenate([*head, Z.ravel() if move_Z else []])
         if self.optimizer is not None and params.size:
             optimize = _lbfgs if self.optimizer == "fmin_l_bfgs_b" else self.optimizer
-            bounds = np.vstack([kernel.bounds.reshape(-1, 2),
-                                np.tile([-np.inf, np.inf], (params.size - n_theta, 1))])
-            params, _ = optimize(obj_func, params, bounds=bounds)
+            bounds = [kernel.bounds.reshape(-1, 2)]
+            if learn_alpha:
+                bounds.append(np.log(np.asarray(self.alpha_bounds, dtype=float)).reshape(1, 2))
+            bounds.append(np.tile([-np.inf, np.inf], (params.size - n_head, 1)))
+            params, _ = optimize(obj_func, params, bounds=np.vstack(bounds))
             params = np.asarray(params, dtype=float)
-        kernel, Z = unpack(params)
+        kernel, alpha, Z = unpack(params)
         self.kernel_ = kernel
+        self.alpha_ = alpha
         self.inducing_points_ = np.array(Z)
         self._jitter = jitter
         self._store_posterior(X, Y)
         return self
 
-    def _bound(self, kernel, X, Y, Z, jitter, eval_gradient=True, move_Z=False):
-        """Bound (and gradient over kernel.theta [+ Z]) of a kernel that may hold noise."""
-        signal, whites, slots = _split_noise(kernel)
-        s = float(self.alpha) + sum(float(w.noise_level) for w, _ in whites)
-        out = sparse_log_marginal_likelihood(
-            signal, X, Y, Z, s, jitter=jitter, eval_gradient=eval_gradient,
-            eval_inducing_gradient=eval_gradient and move_Z,
-        )
-        if not eval_gradient:
-            return out, None
-        grad = np.zeros(kernel.n_dims)
-        grad[slots] = out[1]
-        for white, slot in whites:
-            if slot is not None:  # d/dlog(level) = level * dF/ds = level / s * dF/dlog s
-                grad[slot] = float(white.noise_level) / s * out[2]
-        if move_Z:
-            grad = np.concatenate([grad, out[3].ravel()])
-        return out[0], grad
-
     def _store_posterior(self, X, Y):
         signal, whites, _ = _split_noise(self.kernel_)
-        s = float(self.alpha) + sum(float(w.noise_level) for w, _ in whites)
+        s = self.alpha_ + sum(float(w.noise_level) for w, _ in whites)
         Z = self.inducing_points_
         m = Z.shape[0]
         Kuu = signal(Z)

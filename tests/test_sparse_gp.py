@@ -18,7 +18,11 @@ from sklearn.utils.estimator_checks import parametrize_with_checks
 
 from sklmotion.kernels import ArcSine
 from sklmotion.regression import block_log_marginal_likelihood
-from sklmotion.sparse_gp import SparseGaussianProcessRegressor, sparse_log_marginal_likelihood
+from sklmotion.sparse_gp import (
+    SparseGaussianProcessRegressor,
+    _bound,
+    sparse_log_marginal_likelihood,
+)
 
 
 def make_data(n=60, d=3, p=2, seed=0, noise=0.1):
@@ -150,9 +154,17 @@ def test_white_kernel_summand_is_learned_noise():
     assert model.noise_variance_ == pytest.approx(0.04, rel=0.15)
     assert isinstance(model.kernel_.k2, WhiteKernel)
     # the gradient slot of the noise level is mapped correctly: the fit is at a maximum
-    _, grad = model._bound(model.kernel_, X, y[:, None], model.inducing_points_,
-                           model._jitter)
+    _, grad = _bound(model.kernel_, model.alpha_, False, X, y[:, None],
+                     model.inducing_points_, model._jitter)
     assert np.max(np.abs(grad)) < 1e-2 * len(X)
+    # alpha_bounds: the same model with the noise as a parameter of its own
+    learned = SparseGaussianProcessRegressor(ConstantKernel() * ArcSine(), alpha=0.5,
+                                             alpha_bounds=(1e-5, 10.0), n_inducing=30,
+                                             random_state=0).fit(X, y)
+    assert learned.alpha_ == pytest.approx(model.noise_variance_, rel=1e-3)
+    assert learned.noise_variance_ == learned.alpha_
+    assert learned.log_marginal_likelihood_value_ == pytest.approx(
+        model.log_marginal_likelihood_value_, rel=1e-6)
     with pytest.raises(ValueError, match="only as a summand"):
         SparseGaussianProcessRegressor(ConstantKernel() * (ArcSine() + WhiteKernel())).fit(X, y)
     with pytest.raises(ValueError, match="noise_variance, not as a WhiteKernel"):
