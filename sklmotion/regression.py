@@ -28,8 +28,9 @@ from sklearn.utils import check_random_state
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from sklmotion._blocks import block_columns
-from sklmotion._validation import InstanceOf, Interval, Options, check_params
+from sklmotion._validation import Bool, InstanceOf, Interval, Options, check_params
 from sklmotion.kernels import ArcSine
+from sklmotion.sparse_gp import SparseGaussianProcessRegressor
 
 __all__ = [
     "AffineMappingRegressor",
@@ -40,6 +41,9 @@ __all__ = [
 
 WHOLE_BODY = "body"
 _NOISE_START = 0.1  # alpha="learn" starts each block's search at the former fixed noise
+_METHODS = ("exact", "sparse", "auto")
+# method="auto" fits a block by the sparse GP above this many training pairs.
+SPARSE_ABOVE = 3000
 _OPTIMIZERS = ("fmin_l_bfgs_b", "cg")
 
 
@@ -311,6 +315,18 @@ def _fit_block_gp(kernel, X, Y, alpha, optimizer, n_restarts, seed):
             "its lower bound"
         ) from None
     return gp
+
+
+def _fit_block_sparse(kernel, X, Y, alpha, optimizer, n_inducing, optimize_inducing, seed):
+    """Fit one block by the variational inducing-point GP; ``alpha`` as in _fit_block_gp."""
+    learn = not isinstance(alpha, numbers.Real)
+    gp = SparseGaussianProcessRegressor(
+        kernel, alpha=alpha[0] if learn else float(alpha),
+        alpha_bounds=alpha[1] if learn else "fixed", n_inducing=n_inducing,
+        optimize_inducing=optimize_inducing,
+        optimizer=conjugate_gradient if optimizer == "cg" else optimizer, random_state=seed,
+    )
+    return gp.fit(X, Y)
 
 
 def _warn_noise_at_upper_bound(noise, high, names) -> None:
@@ -623,9 +639,22 @@ class MotionTransferRegressor(_BlockwiseRegressor):
         reach the same log marginal likelihood, L-BFGS-B with fewer likelihood
         evaluations (``asv_bench/RESULTS.md``). None keeps the kernel's hyperparameters.
     n_restarts_optimizer : int, default=0
-        Extra optimiser runs per block from log-uniform random starts in the bounds.
+        Extra optimiser runs per block from log-uniform random starts in the bounds
+        (exact GP only).
+    method : {"exact", "sparse", "auto"}, default="auto"
+        ``"exact"``: the full GP, O(n^3) time and O(n^2) memory in the number of pairs.
+        ``"sparse"``: the variational inducing-point GP of
+        :class:`~sklmotion.sparse_gp.SparseGaussianProcessRegressor` (Titsias 2009),
+        O(n m^2) time and O(n m) memory for ``m = n_inducing`` inducing points
+        initialised by k-means, same kernels and block model. ``"auto"``: exact up to
+        ``SPARSE_ABOVE`` (3000) pairs, sparse above.
+    n_inducing : int, default=300
+        Inducing points per block of the sparse GP.
+    optimize_inducing : bool, default=False
+        Also optimise the inducing locations of the sparse GP (analytic kernels only).
     n_jobs : int or None, default=None
-        Blocks fitted in parallel with joblib.
+        Blocks fitted in parallel with joblib (any joblib backend, e.g. dask's:
+        ``with joblib.parallel_backend("dask"): model.fit(X, y)``).
     random_state : int, RandomState or None, default=None
         Seeds the restarts (one derived seed per block, so results do not depend on
         ``n_jobs``).
@@ -636,15 +665,18 @@ class MotionTransferRegressor(_BlockwiseRegressor):
         Block names, in target column order.
     source_slices_, target_slices_ : list of slice or ndarray
         Columns of each block in X and in y (a slice when contiguous, else indices).
-    estimators_ : list of GaussianProcessRegressor
+    estimators_ : list of GaussianProcessRegressor or SparseGaussianProcessRegressor
         The fitted GP of each block, on normalised data (above).
     kernels_ : list of Kernel
         Fitted kernel of each block (``estimators_[b].kernel_``).
     noise_variance_ : ndarray of shape (n_blocks,)
-        Noise variance of each block, normalised units (``estimators_[b].alpha``).
+        Noise variance of each block, normalised units.
+    method_ : {"exact", "sparse"}
+        The GP used (``method`` with ``"auto"`` resolved); with ``"sparse"``
+        ``estimators_`` are :class:`~sklmotion.sparse_gp.SparseGaussianProcessRegressor`.
     log_marginal_likelihood_ : ndarray of shape (n_blocks,)
         Log marginal likelihood of each block (on normalised data) at its kernel and
-        noise.
+        noise; for the sparse GP its variational lower bound.
     x_mean_, x_scale_, y_mean_, y_scale_ : list
         Per-block centring vectors and common scales.
     n_features_in_ : int
@@ -675,6 +707,9 @@ class MotionTransferRegressor(_BlockwiseRegressor):
         target_encoder=None,
         optimizer="fmin_l_bfgs_b",
         n_restarts_optimizer: int = 0,
+        method: str = "auto",
+        n_inducing: int = 300,
+        optimize_inducing: bool = False,
         n_jobs=None,
         random_state=None,
     ):
@@ -686,6 +721,9 @@ class MotionTransferRegressor(_BlockwiseRegressor):
         self.target_encoder = target_encoder
         self.optimizer = optimizer
         self.n_restarts_optimizer = n_restarts_optimizer
+        self.method = method
+        self.n_inducing = n_inducing
+        self.optimize_inducing = optimize_inducing
         self.n_jobs = n_jobs
         self.random_state = random_state
 
@@ -710,6 +748,9 @@ class MotionTransferRegressor(_BlockwiseRegressor):
         "alpha": [Interval(numbers.Real, 0, None, closed="neither"), Options("learn")],
         "optimizer": [Options(*_OPTIMIZERS), callable, None],
         "n_restarts_optimizer": [Interval(numbers.Integral, 0)],
+        "method": [Options(*_METHODS)],
+        "n_inducing": [Interval(numbers.Integral, 1)],
+        "optimize_inducing": [Bool()],
         "n_jobs": [None, Interval(numbers.Integral)],
     }
 
@@ -751,13 +792,21 @@ class MotionTransferRegressor(_BlockwiseRegressor):
         rng = check_random_state(self.random_state)
         seeds = rng.randint(np.iinfo(np.int32).max, size=len(blocks))
         noise = self._noise()
-        self.estimators_ = Parallel(n_jobs=self.n_jobs)(
-            delayed(_fit_block_gp)(self._block_kernel(name), Xb, Yb, noise, self.optimizer,
-                                   self.n_restarts_optimizer, int(seed))
-            for name, seed, (Xb, Yb) in zip(self.block_names_, seeds, blocks, strict=True)
-        )
+        self.method_ = "sparse" if self.method == "sparse" or (
+            self.method == "auto" and X.shape[0] > SPARSE_ABOVE) else "exact"
+        if self.method_ == "sparse":
+            fits = (delayed(_fit_block_sparse)(
+                self._block_kernel(name), Xb, Yb, noise, self.optimizer, int(self.n_inducing),
+                bool(self.optimize_inducing), int(seed))
+                for name, seed, (Xb, Yb) in zip(self.block_names_, seeds, blocks, strict=True))
+        else:
+            fits = (delayed(_fit_block_gp)(self._block_kernel(name), Xb, Yb, noise,
+                                           self.optimizer, self.n_restarts_optimizer, int(seed))
+                    for name, seed, (Xb, Yb) in zip(self.block_names_, seeds, blocks, strict=True))
+        self.estimators_ = Parallel(n_jobs=self.n_jobs)(fits)
         self.kernels_ = [gp.kernel_ for gp in self.estimators_]
-        self.noise_variance_ = np.array([gp.alpha for gp in self.estimators_], dtype=float)
+        self.noise_variance_ = np.array(
+            [getattr(gp, "noise_variance_", gp.alpha) for gp in self.estimators_], dtype=float)
         if self.optimizer is not None:
             for name, kernel in zip(self.block_names_, self.kernels_, strict=True):
                 _warn_at_bounds(kernel, name)

@@ -212,3 +212,37 @@ def test_kernel_subclasses_take_the_generic_path():
               - (np.trace(kernel(X)) - np.trace(Q - 0.2 * np.eye(40))) / 0.2)
     assert reference == pytest.approx(direct, rel=1e-8)
 
+
+# ------------------------------------------------- MotionTransferRegressor(method="sparse")
+def test_regressor_sparse_method_equals_exact_with_inducing_at_every_pair(monkeypatch):
+    from sklmotion import regression
+    from sklmotion.regression import MotionTransferRegressor
+
+    rng = np.random.RandomState(0)
+    X = rng.normal(size=(80, 5))
+    Y = np.column_stack([np.tanh(X[:, :2] @ rng.normal(size=(2, 3))),
+                         np.sin(X[:, 2:] @ rng.normal(size=(3, 2)))])
+    blocks = {"a": slice(0, 2), "b": slice(2, 5)}
+    target = {"a": slice(0, 3), "b": slice(3, 5)}
+    exact = MotionTransferRegressor(source_blocks=blocks, target_blocks=target,
+                                    method="exact").fit(X, Y)
+    sparse = clone(exact).set_params(method="sparse", n_inducing=80).fit(X, Y)
+    assert (exact.method_, sparse.method_) == ("exact", "sparse")
+    X_new = rng.normal(size=(6, 5))
+    mean, std = sparse.predict(X_new, return_std=True)
+    mean_exact, std_exact = exact.predict(X_new, return_std=True)
+    np.testing.assert_allclose(mean, mean_exact, atol=1e-3)
+    np.testing.assert_allclose(std, std_exact, rtol=1e-2, atol=1e-4)
+    np.testing.assert_allclose(sparse.log_marginal_likelihood_,
+                               exact.log_marginal_likelihood_, rtol=1e-4, atol=1e-2)
+    np.testing.assert_allclose(sparse.noise_variance_, exact.noise_variance_, rtol=1e-3)
+    few = clone(sparse).set_params(n_inducing=10).fit(X, Y)
+    assert np.all(few.log_marginal_likelihood_ < exact.log_marginal_likelihood_)
+    # "auto" switches to the sparse GP above the documented size
+    monkeypatch.setattr(regression, "SPARSE_ABOVE", 50)
+    assert clone(exact).set_params(method="auto").fit(X, Y).method_ == "sparse"
+    assert clone(exact).set_params(method="auto").fit(X[:50], Y[:50]).method_ == "exact"
+    for params, message in [({"method": "fitc"}, "method must be one of"),
+                            ({"n_inducing": 0}, "n_inducing must be an int >= 1")]:
+        with pytest.raises(ValueError, match=message):
+            clone(exact).set_params(**params).fit(X, Y)
