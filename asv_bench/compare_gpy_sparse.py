@@ -5,8 +5,9 @@ Two parts (choose with ``--part``):
 ``features``: the paper's block layout of ``benchmarks/bench_regression.py`` (a 6 -> 6
 rigid block and 5 parts with 20 -> 20 PCA-like coefficients, random smooth maps of a
 low-dimensional latent pose), ``n`` training pairs plus 2000 held-out pairs of the same
-maps. For every ``n``: fit time, peak traced memory (numpy allocations, ``tracemalloc``)
-and held-out feature RMSE of ``MotionTransferRegressor(method="sparse")``; of
+maps. For every ``n``: fit time, with ``--memory`` peak traced memory (numpy allocations,
+``tracemalloc``, which slows the fits, so time and memory come from separate runs), and
+held-out feature RMSE of ``MotionTransferRegressor(method="sparse")``; of
 ``method="exact"`` up to ``--exact-max``; and of GPy: one
 ``GPy.models.SparseGPRegression`` per block on the same normalised block, with the same
 model (``GPy.kern.MLP`` without bias = ``ConstantKernel * ArcSine``, noise variance fixed
@@ -39,7 +40,7 @@ from sklmotion.regression import MotionTransferRegressor
 N_TEST = 2000
 
 
-def timed_fit(model, X, Y, trace=True):
+def timed_fit(model, X, Y, trace=False):
     if trace:
         tracemalloc.start()
     start = time.perf_counter()
@@ -80,7 +81,7 @@ def fit_gpy(reference: MotionTransferRegressor, X, Y, X_test, n_inducing):
     return total, np.hstack(parts)
 
 
-def features_part(sizes, n_inducing, exact_max, gpy_max):
+def features_part(sizes, n_inducing, exact_max, gpy_max, memory):
     print(f"features: 6 blocks, {n_inducing} inducing points per block, RMSE on "
           f"{N_TEST} held-out pairs (feature units)")
     print(f"{'n':>6} | {'sparse s':>8} {'RMSE':>7} {'MB':>6} | {'exact s':>8} {'RMSE':>7} "
@@ -90,11 +91,13 @@ def features_part(sizes, n_inducing, exact_max, gpy_max):
         X, X_test, Y, Y_test = X[:n], X[n:], Y[:n], Y[n:]
         params = {"source_blocks": blocks, "target_blocks": blocks, "random_state": 0}
         sparse, t_s, mb_s = timed_fit(
-            MotionTransferRegressor(method="sparse", n_inducing=n_inducing, **params), X, Y)
+            MotionTransferRegressor(method="sparse", n_inducing=n_inducing, **params), X, Y,
+            trace=memory)
         e_s = rmse(sparse.predict(X_test), Y_test)
         t_e = e_e = mb_e = float("nan")
         if n <= exact_max:
-            exact, t_e, mb_e = timed_fit(MotionTransferRegressor(method="exact", **params), X, Y)
+            exact, t_e, mb_e = timed_fit(MotionTransferRegressor(method="exact", **params), X, Y,
+                                         trace=memory)
             e_e = rmse(exact.predict(X_test), Y_test)
         t_g = e_g = float("nan")
         if n <= gpy_max:
@@ -140,8 +143,8 @@ def synthetic_part(sizes, n_inducing):
     params = rows[0].regressor_params()
     truth = None
     print(f"synthetic transfer set: {len(X_all)} pooled training pairs from {n_train_sets} "
-          f"datasets, {len(X_test)} held-out pairs, {n_inducing} inducing points per block")
-    print(f"{'n':>6} | {'exact s':>8} {'vertex RMSE mm':>14} | {'sparse s':>8} "
+          f"datasets, {len(X_test)} held-out pairs")
+    print(f"{'n':>6} | {'exact s':>8} {'vertex RMSE mm':>14} | {'m':>4} {'sparse s':>8} "
           f"{'vertex RMSE mm':>14} | {'sparse/exact RMSE':>17} {'speed-up':>8}")
     rng = np.random.RandomState(0)
     for n in sizes:
@@ -152,24 +155,29 @@ def synthetic_part(sizes, n_inducing):
         if truth is None:
             truth = exact.decode_vertices(Y_test)
         e_e = 1000 * vertex_rmse(truth, exact.predict_vertices(X_test))
-        sparse = MotionTransferRegressor(method="sparse", n_inducing=n_inducing,
-                                         random_state=0, **params)
-        sparse, t_s, _ = timed_fit(sparse, X, Y, trace=False)
-        e_s = 1000 * vertex_rmse(truth, sparse.predict_vertices(X_test))
-        print(f"{n:>6} | {t_e:>8.1f} {e_e:>14.3f} | {t_s:>8.1f} {e_s:>14.3f} | "
-              f"{e_s / e_e:>17.3f} {t_e / t_s:>8.1f}", flush=True)
+        for m in n_inducing:
+            sparse = MotionTransferRegressor(method="sparse", n_inducing=m, random_state=0,
+                                             **params)
+            sparse, t_s, _ = timed_fit(sparse, X, Y, trace=False)
+            e_s = 1000 * vertex_rmse(truth, sparse.predict_vertices(X_test))
+            print(f"{n:>6} | {t_e:>8.1f} {e_e:>14.3f} | {m:>4} {t_s:>8.1f} {e_s:>14.3f} | "
+                  f"{e_s / e_e:>17.3f} {t_e / t_s:>8.1f}", flush=True)
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("sizes", type=int, nargs="*", default=[2000, 5000, 10000, 30000])
     parser.add_argument("--part", choices=["features", "synthetic"], default="features")
-    parser.add_argument("--n-inducing", type=int, default=300)
+    parser.add_argument("--n-inducing", type=int, nargs="+", default=[300],
+                        help="inducing points per block (several for the synthetic part)")
     parser.add_argument("--exact-max", type=int, default=5000)
     parser.add_argument("--gpy-max", type=int, default=30000)
+    parser.add_argument("--memory", action="store_true",
+                        help="trace numpy allocations (peak MB; slows the fits down)")
     args = parser.parse_args(argv)
     if args.part == "features":
-        features_part(args.sizes, args.n_inducing, args.exact_max, args.gpy_max)
+        features_part(args.sizes, args.n_inducing[0], args.exact_max, args.gpy_max,
+                      args.memory)
     else:
         synthetic_part(args.sizes, args.n_inducing)
 
