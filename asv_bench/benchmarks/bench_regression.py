@@ -57,15 +57,15 @@ class TimeMotionTransferRegressor:
         self.X_new = make_features(200, seed=1)[0]
         # predict cost does not depend on the hyperparameter values: skip the optimisation
         self.fixed = MotionTransferRegressor(source_blocks=self.blocks,
-                                             target_blocks=self.blocks,
-                                             optimizer=None).fit(self.X, self.Y)
+                                             target_blocks=self.blocks, optimizer=None,
+                                             method="exact").fit(self.X, self.Y)
         self.Xb = self.fixed._input_block(self.X, 1)
         self.Yb = (self.Y[:, self.fixed.target_slices_[1]] - self.fixed.y_mean_[1]) \
             / self.fixed.y_scale_[1]
 
     def time_fit(self, n_pairs):
-        MotionTransferRegressor(source_blocks=self.blocks,
-                                target_blocks=self.blocks).fit(self.X, self.Y)
+        MotionTransferRegressor(source_blocks=self.blocks, target_blocks=self.blocks,
+                                method="exact").fit(self.X, self.Y)
 
     def time_predict_200(self, n_pairs):
         self.fixed.predict(self.X_new)
@@ -78,4 +78,4 @@ class TimeMotionTransferRegressor:
 
     def peakmem_fit(self, n_pairs):
         MotionTransferRegressor(source_blocks=self.blocks, target_blocks=self.blocks,
-                                optimizer=None).fit(self.X, self.Y)
+                                optimizer=None, method="exact").fit(self.X, self.Y)
