@@ -5,14 +5,16 @@ Two parts (choose with ``--part``):
 ``features``: the paper's block layout of ``benchmarks/bench_regression.py`` (a 6 -> 6
 rigid block and 5 parts with 20 -> 20 PCA-like coefficients, random smooth maps of a
 low-dimensional latent pose), ``n`` training pairs plus 2000 held-out pairs of the same
-maps. For every ``n``: fit time, with ``--memory`` peak traced memory (numpy allocations,
-``tracemalloc``, which slows the fits, so time and memory come from separate runs), and
-held-out feature RMSE of ``MotionTransferRegressor(method="sparse")``; of
-``method="exact"`` up to ``--exact-max``; and of GPy: one
-``GPy.models.SparseGPRegression`` per block on the same normalised block, with the same
-model (``GPy.kern.MLP`` without bias = ``ConstantKernel * ArcSine``, noise variance fixed
-at ``alpha``, the same number of k-means inducing points, fixed), optimised by L-BFGS-B,
-up to ``--gpy-max``. Both sides' times include the k-means initialisation.
+maps (the maps are drawn after the ``n`` latent poses, so they differ between sizes:
+compare rows within one ``n``). For every ``n``: fit CPU time, with ``--memory`` peak
+traced memory (numpy allocations, ``tracemalloc``, which slows the fits, so time and
+memory come from separate runs), and held-out feature RMSE of
+``MotionTransferRegressor(method="sparse")``; of ``method="exact"`` up to
+``--exact-max``; and of GPy: one ``GPy.models.SparseGPRegression`` per block on the
+same normalised block, with the same model (``GPy.kern.MLP`` without bias =
+``ConstantKernel * ArcSine``, noise variance fixed at ``alpha``, the same number of
+k-means inducing points, fixed), optimised by L-BFGS-B, up to ``--gpy-max``. Both
+sides' times include the k-means initialisation.
 
 ``synthetic``: the synthetic transfer set (``sklmotion.datasets.make_transfer_dataset``):
 ground-truth source -> target frame pairs of many takes of the training motions
@@ -41,11 +43,16 @@ N_TEST = 2000
 
 
 def timed_fit(model, X, Y, trace=False):
+    """(fitted model, CPU seconds, peak traced MB or nan).
+
+    CPU time of this process (``time.process_time``; one BLAS thread): on a shared
+    machine wall-clock time mostly measures the other processes.
+    """
     if trace:
         tracemalloc.start()
-    start = time.perf_counter()
+    start = time.process_time()
     model.fit(X, Y)
-    elapsed = time.perf_counter() - start
+    elapsed = time.process_time() - start
     peak = tracemalloc.get_traced_memory()[1] / 2**20 if trace else float("nan")
     if trace:
         tracemalloc.stop()
@@ -66,7 +73,7 @@ def fit_gpy(reference: MotionTransferRegressor, X, Y, X_test, n_inducing):
         xm, xs = reference.x_mean_[b], reference.x_scale_[b]
         ym, ys = reference.y_mean_[b], reference.y_scale_[b]
         Xb, Yb = (X[:, src] - xm) / xs, (Y[:, tgt] - ym) / ys
-        start = time.perf_counter()
+        start = time.process_time()
         Z = KMeans(n_clusters=n_inducing, n_init=1, random_state=0).fit(Xb).cluster_centers_
         kern = GPy.kern.MLP(Xb.shape[1], variance=np.pi / 2, weight_variance=0.5,
                             bias_variance=1e-10)
@@ -76,7 +83,7 @@ def fit_gpy(reference: MotionTransferRegressor, X, Y, X_test, n_inducing):
         gp.Gaussian_noise.variance.fix()
         gp.inducing_inputs.fix()
         gp.optimize("lbfgsb")
-        total += time.perf_counter() - start
+        total += time.process_time() - start
         parts.append(gp.predict((X_test[:, src] - xm) / xs)[0] * ys + ym)
     return total, np.hstack(parts)
 
@@ -84,6 +91,7 @@ def fit_gpy(reference: MotionTransferRegressor, X, Y, X_test, n_inducing):
 def features_part(sizes, n_inducing, exact_max, gpy_max, memory):
     print(f"features: 6 blocks, {n_inducing} inducing points per block, RMSE on "
           f"{N_TEST} held-out pairs (feature units)")
+    print("times: CPU seconds of the fit (one BLAS thread)")
     print(f"{'n':>6} | {'sparse s':>8} {'RMSE':>7} {'MB':>6} | {'exact s':>8} {'RMSE':>7} "
           f"{'MB':>6} | {'GPy s':>8} {'RMSE':>7} | {'GPy/ours':>8} {'exact/ours':>10}")
     for n in sizes:
@@ -144,6 +152,7 @@ def synthetic_part(sizes, n_inducing):
     truth = None
     print(f"synthetic transfer set: {len(X_all)} pooled training pairs from {n_train_sets} "
           f"datasets, {len(X_test)} held-out pairs")
+    print("times: CPU seconds of the fit (one BLAS thread)")
     print(f"{'n':>6} | {'exact s':>8} {'vertex RMSE mm':>14} | {'m':>4} {'sparse s':>8} "
           f"{'vertex RMSE mm':>14} | {'sparse/exact RMSE':>17} {'speed-up':>8}")
     rng = np.random.RandomState(0)
