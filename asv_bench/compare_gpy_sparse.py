@@ -12,7 +12,7 @@ memory come from separate runs), and held-out feature RMSE of
 ``MotionTransferRegressor(method="sparse")``; of ``method="exact"`` up to
 ``--exact-max``; and of GPy: one ``GPy.models.SparseGPRegression`` per block on the
 same normalised block, with the same model (``GPy.kern.MLP`` without bias =
-``ConstantKernel * ArcSine``, noise variance fixed at ``alpha``, the same number of
+``ConstantKernel * ArcSine``, noise variance fixed at 0.1 as ours, the same number of
 k-means inducing points, fixed), optimised by L-BFGS-B, up to ``--gpy-max``. Both
 sides' times include the k-means initialisation.
 
@@ -40,6 +40,7 @@ from sklmotion.metrics import vertex_rmse
 from sklmotion.regression import MotionTransferRegressor
 
 N_TEST = 2000
+ALPHA = 0.1  # fixed noise variance (normalised units) of every model, ours and GPy's
 
 
 def timed_fit(model, X, Y, trace=False):
@@ -97,7 +98,8 @@ def features_part(sizes, n_inducing, exact_max, gpy_max, memory):
     for n in sizes:
         X, Y, blocks = make_features(n + N_TEST)
         X, X_test, Y, Y_test = X[:n], X[n:], Y[:n], Y[n:]
-        params = {"source_blocks": blocks, "target_blocks": blocks, "random_state": 0}
+        params = {"source_blocks": blocks, "target_blocks": blocks, "alpha": ALPHA,
+                  "random_state": 0}
         sparse, t_s, mb_s = timed_fit(
             MotionTransferRegressor(method="sparse", n_inducing=n_inducing, **params), X, Y,
             trace=memory)
@@ -148,7 +150,7 @@ def synthetic_part(sizes, n_inducing):
     Y_all = np.vstack([r.Y for r in rows[:-2]])
     X_test = np.vstack([r.X for r in rows[-2:]])
     Y_test = np.vstack([r.Y for r in rows[-2:]])
-    params = rows[0].regressor_params()
+    params = {**rows[0].regressor_params(), "alpha": ALPHA}
     truth = None
     print(f"synthetic transfer set: {len(X_all)} pooled training pairs from {n_train_sets} "
           f"datasets, {len(X_test)} held-out pairs")
