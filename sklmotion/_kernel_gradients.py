@@ -95,21 +95,20 @@ class _ArcSineCross(_Cross):
         self.K = np.arcsin(u)
 
     def _weighted(self, G):
-        """H = G * darcsin(u)/du, and H * u."""
-        g = np.multiply(self.u, self.u)
-        np.subtract(1.0, g, out=g)
-        np.maximum(g, _MIN_ONE_MINUS_U2, out=g)
-        np.sqrt(g, out=g)
-        np.divide(G, g, out=g)
-        return g, g * self.u
+        """H = G * darcsin(u)/du, and the row and column sums of H * u."""
+        H = np.multiply(self.u, self.u)
+        np.subtract(1.0, H, out=H)
+        np.maximum(H, _MIN_ONE_MINUS_U2, out=H)
+        np.sqrt(H, out=H)
+        np.divide(G, H, out=H)
+        return H, np.einsum("ij,ij->i", H, self.u), np.einsum("ij,ij->j", H, self.u)
 
     def contract(self, G):
         kernel = self.kernel
         free_l, free_b = _free(kernel, "length_scale"), _free(kernel, "sigma0")
         if not (free_l or free_b):
             return np.zeros(0)
-        H, Hu = self._weighted(G)
-        row_hu, col_hu = Hu.sum(axis=1), Hu.sum(axis=0)
+        H, row_hu, col_hu = self._weighted(G)
         sHt = self.s @ H @ self.t
         parts = []
         if free_l:
@@ -133,9 +132,9 @@ class _ArcSineCross(_Cross):
 
     def input_gradient(self, G):
         # du/dz = w * (x s t - u z / a_z)
-        H, Hu = self._weighted(G)
+        H, row_hu, _ = self._weighted(G)
         term = self.s[:, None] * (H @ (self.X * self.t[:, None]))
-        term -= (Hu.sum(axis=1) / self.a_z)[:, None] * self.Z
+        term -= (row_hu / self.a_z)[:, None] * self.Z
         return term * self.w
 
 
@@ -212,10 +211,22 @@ class _ProductCross(_Cross):
         self.K = self.c1.K * self.c2.K
 
     def contract(self, G):
-        return np.concatenate([self.c1.contract(G * self.c2.K), self.c2.contract(G * self.c1.K)])
+        return np.concatenate([_contract_times(self.c1, G, self.c2.K),
+                               _contract_times(self.c2, G, self.c1.K)])
 
     def input_gradient(self, G):
         return self.c1.input_gradient(G * self.c2.K) + self.c2.input_gradient(G * self.c1.K)
+
+
+def _contract_times(cross: _Cross, G, W):
+    """cross.contract(G * W) without an (m, n) temporary where W or cross is a constant."""
+    if np.ndim(W) == 0:  # contract is linear in G
+        return cross.contract(G) * float(W)
+    if isinstance(cross, _ConstantCross):
+        if not _free(cross.kernel, "constant_value"):
+            return np.zeros(0)
+        return np.array([cross.K * np.einsum("ij,ij->", G, W)])
+    return cross.contract(G * W)
 
 
 class _GenericCross(_Cross):

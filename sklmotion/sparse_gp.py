@@ -30,7 +30,7 @@ import numbers
 
 import numpy as np
 import scipy.optimize
-from scipy.linalg import LinAlgError, cho_solve, cholesky, solve_triangular
+from scipy.linalg import LinAlgError, blas, cho_solve, cholesky, solve_triangular
 from sklearn.base import BaseEstimator, RegressorMixin, clone
 from sklearn.cluster import KMeans, MiniBatchKMeans
 from sklearn.gaussian_process.kernels import ConstantKernel, Kernel, Sum, WhiteKernel
@@ -197,7 +197,8 @@ def sparse_log_marginal_likelihood(
     # dF/dKuf = E A + alpha Y^T / s^2, with E A = (E Luu^-1 / sigma) Kuf
     E_Linv = solve_triangular(Luu, E.T, lower=True, trans="T", check_finite=False).T
     dF_dU = (E_Linv / sigma) @ U
-    dF_dU += (alpha / s**2) @ Y.T
+    # += (alpha / s^2) Y^T, accumulated by BLAS into the (Fortran) transpose: no temporary
+    blas.dgemm(1.0, Y, alpha / s**2, beta=1.0, c=dF_dU.T, trans_b=True, overwrite_c=True)
     inner = 0.5 * p * (eye - AAT - B_inv)
     left = solve_triangular(Luu, inner, lower=True, trans="T", check_finite=False)
     dF_dKuu = solve_triangular(Luu, left.T, lower=True, trans="T", check_finite=False)
