@@ -42,7 +42,8 @@ def fit_ours(X, Y, blocks, optimizer="fmin_l_bfgs_b", alpha="learn"):
     try:
         start = time.perf_counter()
         model = MotionTransferRegressor(source_blocks=blocks, target_blocks=blocks,
-                                        optimizer=optimizer, alpha=alpha).fit(X, Y)
+                                        optimizer=optimizer, alpha=alpha,
+                                        method="exact").fit(X, Y)
         elapsed = time.perf_counter() - start
     finally:
         reg.block_log_marginal_likelihood = original
