@@ -17,9 +17,10 @@ always one the model has not seen in any take. The segmentations are data, not
 settings: they pass through the search as fit parameters.
 
 Small subjects (900 and 1400 vertices) and four motion kinds keep this example fast
-(about 45 s of CPU). Measured (seed 0): regressing the limb placements beats
-re-attaching them on the bands on held-out kinds here (26.9 vs 45.1 mm at 4
-components), and 4 components per part are enough for these small meshes.
+(about a minute of CPU). Measured (seed 0): regressing the limb placements, about the
+joints (31.6 mm at 4 components) or as 6-number blocks (26.4 mm), beats re-attaching them
+on the bands (42.9 mm) on held-out kinds of these small meshes; the PCA size barely
+matters.
 """
 
 import time
@@ -51,8 +52,9 @@ print("motion pairs:", ", ".join(f"{p.kind} ({p.source.n_frames} frames)" for p 
 
 # %%
 # The search: the PCA size per body part and how the limbs are placed on the torso
-# (re-attached on their overlap bands, or regressed as their own 6-number blocks).
-grid = {"n_components": [4, 8], "child_placement": [False, True]}
+# (re-attached on their overlap bands, regressed as their own 6-number blocks, or
+# regressed about their joints as corrections of the source limb's rotation).
+grid = {"n_components": [4, 8], "child_placement": [False, True, "joint"]}
 search = GridSearchCV(MotionTransfer(random_state=0), grid, cv=GroupKFold(n_splits=4))
 search.fit(pairs, groups=kinds, source_segmentation=data.source.segmentation,
            target_segmentation=data.target.segmentation)
@@ -70,8 +72,8 @@ walk = data.test[0]
 out = search.best_estimator_.transfer(walk.source)
 print(f"transferred {walk.kind}: {out.n_frames} frames of the {out.n_vertices}-vertex target")
 
-labels = [f"k={p['n_components']}\n{'regressed' if p['child_placement'] else 'bands'}"
-          for p in results["params"]]
+names = {False: "bands", True: "regressed", "joint": "joint"}
+labels = [f"k={p['n_components']}\n{names[p['child_placement']]}" for p in results["params"]]
 fig, ax = plt.subplots(figsize=(5, 3))
 ax.bar(range(len(labels)), -results["mean_test_score"] * 1e3,
        yerr=results["std_test_score"] * 1e3, color="C0")
