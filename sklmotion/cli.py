@@ -352,8 +352,9 @@ def _load_segmentation(spec, base: Path, n_vertices: int, faces, who: str):
                       for c, (a, b) in spec["curves"].items()}
             return segment_from_curves(n_vertices, faces, spec["parents"], curves)
         if "labels" in spec:
+            width = {"band_width": spec["band_width"]} if "band_width" in spec else {}
             return segment_from_labels(n_vertices, faces, spec["labels"], spec["parents"],
-                                       band_width=spec.get("band_width", 1))
+                                       **width)
     except ValueError as exc:
         raise ValueError(f"{who}_segmentation: {exc}") from None
     raise UsageError(f"{who}_segmentation needs 'curves' or 'labels' besides 'parents'")

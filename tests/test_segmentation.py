@@ -267,14 +267,16 @@ def test_labels_per_vertex_and_by_name(long_tube):
     names = np.array(list(THREE_PARTS))
     z = vertices[:, 2]
     vertex_lab = np.where(z > 0.5, 1, np.where(z < -0.6, 2, 0))
-    by_index = segment_from_labels(len(vertices), faces, vertex_lab, THREE_PARTS)
-    by_name = segment_from_labels(len(vertices), faces, names[vertex_lab], THREE_PARTS)
+    by_index = segment_from_labels(len(vertices), faces, vertex_lab, THREE_PARTS,
+                                   band_width=1)
+    by_name = segment_from_labels(len(vertices), faces, names[vertex_lab], THREE_PARTS,
+                                  band_width=1)
     for name in THREE_PARTS:
         np.testing.assert_array_equal(by_index.parts[name], by_name.parts[name])
     # the same split painted per face (majority of corners) gives the same segmentation
     face_lab = np.sort(vertex_lab[faces], axis=1)[:, 1]
     by_face = segment_from_labels(len(vertices), faces, face_lab, THREE_PARTS,
-                                  labels_on="faces")
+                                  band_width=1, labels_on="faces")
     for name in THREE_PARTS:
         np.testing.assert_array_equal(by_index.parts[name], by_face.parts[name])
 
@@ -405,6 +407,8 @@ def test_labels_on_body_with_touching_thighs_give_wide_bands_that_stitch(close_t
     for name in seg.names[1:]:
         assert len(seg.bands[name]) > 1.4 * len(one.bands[name])  # wider almost everywhere
     assert not np.intersect1d(seg.bands["left_leg"], seg.bands["right_leg"]).size
+    default = segment_from_labels(n, faces, labels, subject.segmentation.parents)  # 3 rings
+    assert all(len(default.bands[c]) > len(seg.bands[c]) for c in seg.names[1:])
     # the hand-curve path accepts the two hip loops however close they come
     assert _edge_gap(faces, n, seg.loops["left_leg"][0], seg.loops["right_leg"][0]) <= 2
 
