@@ -613,8 +613,8 @@ class MotionTransferRegressor(_BlockwiseRegressor):
     noise_bounds : pair of float, default=(1e-3, 10.0)
         Bounds of the learned noise variance (normalised units) with ``alpha="learn"``.
         The lower bound matters: with a few dozen pairs the likelihood can drive the
-        noise of a block to ~1e-5, where the GP all but interpolates its training pairs
-        and predicts held-out poses worse; 1e-3 (0.1% of the block's mean coefficient
+        noise of a block so low that the GP all but interpolates its training pairs and
+        predicts held-out poses worse; 1e-3 (0.1% of the block's mean coefficient
         variance) measured best on clean pairs. Densified pairs (DTW) need a higher
         floor: see :class:`~sklmotion.transfer.MotionTransfer`.
     source_blocks : dict, fitted encoder or None, default=None

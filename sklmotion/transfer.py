@@ -154,14 +154,15 @@ class MotionTransfer(BaseEstimator):
         each block's likelihood, within ``noise_bounds`` (see
         :class:`MotionTransferRegressor`).
     noise_bounds : pair of float, default=(0.1, 10.0)
-        Bounds of the learned noise variance. The floor is 0.1, a hundred times the
-        regressor's own: the dense pairs come from the DTW, and consecutive pairs are
-        near-duplicates whose correspondence errors run along the path together. The
-        likelihood counts them as independent, reads the shared error as signal and
-        drives the noise of the part blocks to 1e-4 to 1e-2, and the GP then
-        extrapolates worse to novel motions (the synthetic demo's novel motions lose
-        19% to 108% in shape RMSE). Floored at 0.1, a block whose pairs are noisier
-        still gets a higher noise; the others keep the paper's 0.1.
+        Bounds of the learned noise variance. The floor is the paper's 0.1, a hundred
+        times the regressor's own: the dense pairs come from the DTW, and consecutive
+        pairs are near-duplicates whose correspondence errors run along the path
+        together. The likelihood counts them as independent, reads the shared error as
+        signal and drives the noise of the part blocks far below 0.1, and the GP then
+        extrapolates worse to novel motions, on the synthetic demo and on realistic
+        bodies alike (``asv_bench/RESULTS.md``). With the floor, a block whose pairs are
+        noisier still gets a higher noise (the rigid block of a 60 fps source, say);
+        the others keep 0.1.
     optimizer : str or callable, default="fmin_l_bfgs_b"
         Likelihood maximiser (``"cg"`` for the paper's conjugate gradients).
     max_run : int, default=3
