@@ -628,6 +628,17 @@ def _write_atomic_many(items: list, overwrite: bool) -> None:
         raise
 
 
+def _check_parent_writable(target: Path) -> None:
+    """Raise unless the folder that would hold ``target`` exists and is writable."""
+    parent = target.parent
+    if not parent.exists():
+        raise FileNotFoundError(f"folder {parent} does not exist (writing {target})")
+    if not parent.is_dir():
+        raise NotADirectoryError(f"{parent} is a file, not a folder (writing {target})")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise PermissionError(f"folder {parent} is not writable (writing {target})")
+
+
 def check_file_target(path: str | os.PathLike, overwrite: bool = False) -> Path:
     """Raise the error that writing the file ``path`` would raise, before any work.
 
@@ -645,13 +656,7 @@ def check_file_target(path: str | os.PathLike, overwrite: bool = False) -> Path:
         ``path`` exists and ``overwrite`` is False.
     """
     target = Path(path)
-    parent = target.parent
-    if not parent.exists():
-        raise FileNotFoundError(f"folder {parent} does not exist (writing {target})")
-    if not parent.is_dir():
-        raise NotADirectoryError(f"{parent} is a file, not a folder (writing {target})")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise PermissionError(f"folder {parent} is not writable (writing {target})")
+    _check_parent_writable(target)
     if target.is_dir():
         raise IsADirectoryError(f"{target} is a folder; refusing to replace it with a file")
     if target.exists() and not overwrite:
@@ -741,13 +746,7 @@ def _owned_entries(folder: Path) -> tuple[list[Path], list[Path]]:
 def _check_folder_target(folder: Path, overwrite: bool) -> bool:
     """Raise what saving a sequence folder at ``folder`` would raise; True if it holds
     a previous sequence to replace."""
-    parent = folder.parent
-    if not parent.exists():
-        raise FileNotFoundError(f"folder {parent} does not exist (writing {folder})")
-    if not parent.is_dir():
-        raise NotADirectoryError(f"{parent} is a file, not a folder (writing {folder})")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise PermissionError(f"folder {parent} is not writable (writing {folder})")
+    _check_parent_writable(folder)
     if folder.exists() and not folder.is_dir():
         raise FileExistsError(f"{folder} exists and is not a folder")
     existing = folder.is_dir() and any(folder.iterdir())

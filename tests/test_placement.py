@@ -2,10 +2,9 @@
 
 import numpy as np
 import pytest
+from _datasets import small_transfer_dataset
 from scipy.spatial.transform import Rotation
 
-from sklmotion.datasets.body import make_subject
-from sklmotion.datasets.transfer import make_transfer_dataset
 from sklmotion.metrics import floor_error, foot_skating
 from sklmotion.placement import (
     GroundedPlacement,
@@ -20,10 +19,7 @@ from sklmotion.sequence import stack_sequences
 
 @pytest.fixture(scope="module")
 def data():
-    source = make_subject(900, {"height": 1.65, "girth": 1.15}, name="source", random_state=1)
-    target = make_subject(1400, {"height": 1.85, "girth": 0.9}, name="target", random_state=2)
-    return make_transfer_dataset(0, subjects=(source, target),
-                                 train_kinds=("walk", "jog", "jump"), test_kinds=("walk",))
+    return small_transfer_dataset()
 
 
 def _fit(data, turn=None, **kw):

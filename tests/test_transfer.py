@@ -5,9 +5,8 @@ import io
 import joblib
 import numpy as np
 import pytest
+from _datasets import small_transfer_dataset
 
-from sklmotion.datasets.body import make_subject
-from sklmotion.datasets.transfer import make_transfer_dataset
 from sklmotion.metrics import shape_rmse
 from sklmotion.sequence import MeshSequence
 from sklmotion.transfer import MotionTransfer
@@ -15,10 +14,7 @@ from sklmotion.transfer import MotionTransfer
 
 @pytest.fixture(scope="module")
 def data():
-    source = make_subject(900, {"height": 1.65, "girth": 1.15}, name="source", random_state=1)
-    target = make_subject(1400, {"height": 1.85, "girth": 0.9}, name="target", random_state=2)
-    return make_transfer_dataset(0, subjects=(source, target),
-                                 train_kinds=("walk", "jog", "jump"), test_kinds=("walk",))
+    return small_transfer_dataset()
 
 
 def _fit(data, **kw):
