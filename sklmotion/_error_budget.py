@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sklmotion.metrics import shape_rmse, vertex_rmse
+from sklmotion.metrics import floor_error, foot_skating, shape_rmse, vertex_rmse
 from sklmotion.procrustes import apply_rigid, rigid_align
 from sklmotion.sequence import MeshSequence
 
@@ -31,6 +31,13 @@ class ErrorBudget:
         does not define a placement), in the data's units.
     parts, children : list of str
         The target subject's parts and its non-root parts (the limbs).
+    placement : dict
+        The corrected output's placement in the world (``MotionTransfer(placement=
+        "grounded")``; empty otherwise): ``foot_skating``
+        (:func:`~sklmotion.metrics.foot_skating` over the source's contact frames, mesh
+        units per second), ``floor_error`` (:func:`~sklmotion.metrics.floor_error`
+        against the ground under the true target, its lowest vertex, in those frames)
+        and ``contact_share`` (fraction of frames with a foot in contact).
 
     Notes
     -----
@@ -44,6 +51,7 @@ class ErrorBudget:
     rows: list = field(default_factory=list)
     parts: list = field(default_factory=list)
     children: list = field(default_factory=list)
+    placement: dict = field(default_factory=dict)
 
     def __getitem__(self, name: str) -> dict:
         for row in self.rows:
@@ -73,6 +81,11 @@ class ErrorBudget:
                 f"{100 * self.share(row['name']):.0f}%"
             lines.append(f"{row['name']:<24}{scale * row['shape']:>14.4g}{placed:>14}"
                          f"{share:>8}  {row['what']}")
+        if self.placement:
+            p = self.placement
+            lines.append(f"placement: feet skating {scale * p['foot_skating']:.4g}{unit}/s, "
+                         f"floor error {scale * p['floor_error']:.4g}{unit} "
+                         f"({100 * p['contact_share']:.0f}% contact frames)")
         return "\n".join(lines)
 
     def __str__(self) -> str:
@@ -180,7 +193,8 @@ def error_budget(model, source_sequence: MeshSequence, target_truth: MeshSequenc
     Z_true = model.target_rigid_.transform(truth.reshape(n, -1))
     Y_true = enc.transform(Z_true)
     R_true, T_true = model.target_rigid_.placements(truth.reshape(n, -1))
-    out = model.transfer(source_sequence).vertices
+    out_sequence = model.transfer(source_sequence)
+    out = out_sequence.vertices
     raw_out = model.transfer(source_sequence, raw=True).vertices
 
     def aligned(Y, limbs=()):
@@ -229,4 +243,18 @@ def error_budget(model, source_sequence: MeshSequence, target_truth: MeshSequenc
             apply_rigid(mesh, R_out, t_out))
     elif children:
         rows.append({**rows[-1], "name": "placements"})
-    return ErrorBudget(rows, list(seg.names), children)
+    return ErrorBudget(rows, list(seg.names), children,
+                       _placement_metrics(model, out_sequence, truth))
+
+
+def _placement_metrics(model, out: MeshSequence, truth: np.ndarray) -> dict:
+    gp = getattr(model, "placement_", None)
+    if gp is None or "contacts" not in out.metadata:
+        return {}
+    contacts = out.metadata["contacts"]
+    up = gp.target_up_
+    return {"foot_skating": foot_skating(out.vertices, gp.target_feet_, out.fps,
+                                         contacts=contacts, up_axis=up, floor=gp.target_floor_),
+            "floor_error": floor_error(out.vertices, contacts.any(axis=1), up_axis=up,
+                                       floor=(truth @ up).min(axis=1)),
+            "contact_share": float(contacts.any(axis=1).mean())}

@@ -58,6 +58,10 @@ def test_budget_of_the_output_itself_is_zero(source, model, output):
     scale = np.ptp(output.vertices[0], axis=0).max()
     assert budget["corrected"]["shape"] < 1e-9 * scale
     assert budget["corrected"]["placed"] < 1e-9 * scale
+    # placement metrics of the output: on the ground it stands on, planted feet
+    assert budget.placement["floor_error"] < 1e-9 * scale
+    assert 0 <= budget.placement["foot_skating"] < 0.05
+    assert "feet skating" in budget.to_table(1000, "mm")
     assert budget["raw"]["shape"] > 1e-6 * scale  # the stitching does change it
     for limb in budget.children:  # a limb already where the truth has it stays there
         assert budget[f"placement {limb}"]["shape"] < 1e-4 * scale
