@@ -41,6 +41,8 @@ The up axis and floor of each subject come from its training frames
 
 from __future__ import annotations
 
+import numbers
+
 import numpy as np
 import scipy.sparse as sp
 from scipy.ndimage import uniform_filter1d
@@ -50,6 +52,7 @@ from scipy.spatial.transform import Rotation
 from sklearn.base import BaseEstimator
 from sklearn.utils.validation import check_is_fitted
 
+from sklmotion._validation import Interval, check_params
 from sklmotion.procrustes import rigid_align
 
 __all__ = [
@@ -368,17 +371,16 @@ class GroundedPlacement(BaseEstimator):
         self.travel_weight = travel_weight
         self.travel_span = travel_span
 
+    _param_rules = {
+        **{name: [Interval(numbers.Real, 0, None)]
+           for name in ("plant_weight", "prior_weight", "speed_tol", "height_tol",
+                        "turn_weight", "travel_weight", "travel_span")},
+        "contact_fraction": [Interval(numbers.Real, 0, 1, closed="neither")],
+    }
+
     def _check_params(self):
         check_up_axis(self.up_axis)
-        for name in ("plant_weight", "prior_weight", "speed_tol", "height_tol",
-                     "contact_fraction", "turn_weight", "travel_weight", "travel_span"):
-            v = getattr(self, name)
-            if not (isinstance(v, int | float | np.integer | np.floating) and np.isfinite(v)
-                    and v >= 0) or isinstance(v, bool):
-                raise ValueError(f"{name} must be a finite number >= 0; got {v!r}")
-        if not 0 < self.contact_fraction < 1:
-            raise ValueError(f"contact_fraction must lie in (0, 1); got "
-                             f"{self.contact_fraction!r}")
+        check_params(self)
         floors = self.floor if isinstance(self.floor, tuple | list) else (self.floor,) * 2
         if len(floors) != 2:
             raise ValueError(f"floor must be a number or (source, target); got {self.floor!r}")
