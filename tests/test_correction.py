@@ -4,6 +4,7 @@ import igl
 import joblib
 import numpy as np
 import pytest
+from _tube import tube_mesh
 from scipy.linalg import polar
 from scipy.spatial.transform import Rotation
 from sklearn.base import clone
@@ -270,6 +271,27 @@ def test_degenerate_triangles_finite_output_one_warning(leg_data):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         quiet.correct(preds)
+
+
+def test_sharp_tip_of_the_template_is_not_a_fold():
+    # A needle tip (valence-3 apex): its three triangles pass the fold test on the
+    # template itself. Correcting a training mesh regularises nothing and stays silent;
+    # a real flip of one of them is still seen.
+    V, F = tube_mesh(n_rings=6, n_around=3)
+    V[-1, 2] += 3.0
+    rng = np.random.default_rng(0)
+    train = np.stack([V @ Rotation.random(random_state=k).as_matrix().T
+                      + 0.002 * rng.normal(size=V.shape) for k in range(6)])
+    pc = PartCorrector(n_neighbors=2).fit(train, F)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        out, n_bad = pc.correct(train[1], return_n_degenerate=True)
+    assert n_bad == 0
+    assert np.abs(out[0] - train[1]).max() < 0.05
+    flipped = train[1].copy()
+    flipped[-1] = 2 * flipped[-2] - flipped[-1]  # the apex pushed through the tip
+    with pytest.warns(DegenerateTriangleWarning):
+        pc.correct(flipped)
 
 
 def test_persistence_and_clone(leg_data, tmp_path):

@@ -50,7 +50,8 @@ Two options the paper does not have (both off by default):
 
 Robustness: a predicted triangle that is degenerate (area below ``degenerate_tol`` times
 its template area) or folded over (its normal opposes the area-weighted normals of the
-triangles sharing its vertices), and a degenerate neighbour triangle, have no meaningful
+triangles sharing its vertices, where on the template it does not: the sides of a sharp
+tip pass that test at rest), and a degenerate neighbour triangle, have no meaningful
 rotation; there the neighbour's global rigid rotation onto the prediction is used. One
 :class:`DegenerateTriangleWarning` with the count is emitted per
 :meth:`PartCorrector.correct` call. The Poisson matrix comes from the template, so a bad
@@ -309,6 +310,10 @@ class PartCorrector(BaseEstimator):
         self._screen_sqnorm = np.einsum("tvi,tvi->t", sub_c, sub_c)
         # faces sharing a vertex (weighted by the count), self excluded: fold detection
         self._face_adjacency = face_adjacency(F, shared="vertex", n_vertices=n_v)
+        # a triangle folded by that test on the template itself (the sides of a sharp
+        # tip, a valence-3 vertex) is the mesh's shape, not a failed prediction
+        rest_cross = np.cross(ref[F[:, 1]] - ref[F[:, 0]], ref[F[:, 2]] - ref[F[:, 0]])
+        self._folded_at_rest = self._folded(rest_cross.T[None])[0]
         return self
 
     def _check_fixed(self, fixed, n_v: int) -> np.ndarray:
@@ -465,7 +470,8 @@ class PartCorrector(BaseEstimator):
         cos, sin = _in_plane_rotation(lp, ln)  # (b, k, f)
 
         tol = self.degenerate_tol * self._ref_double_area
-        bad_p = ~(lp["double_area"] > tol) | self._folded(lp["cross"])
+        bad_p = ~(lp["double_area"] > tol) | (self._folded(lp["cross"])
+                                               & ~self._folded_at_rest)
         bad = bad_p[:, None] | ~(ln["double_area"] > tol)
         beta = float(self.prediction_weight)
         keep = np.where(bad_p, 0.0, beta) if beta else None  # (b, f) prediction's share
