@@ -8,6 +8,7 @@ from scipy.spatial.transform import Rotation
 
 from sklmotion.datasets.body import PART_PARENTS, make_subject, make_subject_pair
 from sklmotion.datasets.skeleton import forward_kinematics, linear_blend_skinning
+from sklmotion.reconstruct.stitching import cut_open_band
 from sklmotion.segmentation import mesh_edges
 
 LIMBS = [name for name, parent in PART_PARENTS.items() if parent is not None]
@@ -196,6 +197,23 @@ def test_band_width(subject):
         outer, inner = seg.loops[limb]
         gap = np.linalg.norm(subject.vertices[outer].mean(0) - subject.vertices[inner].mean(0))
         assert 0.04 < gap < 0.15, (limb, gap)
+
+
+def _check_room_for_a_seam(subject):
+    # the stitcher's seams must fit strictly inside each band: no band is one triangle
+    # strip wide anywhere (an edge running from one loop straight to the other)
+    for limb in LIMBS:
+        cut_open_band(subject.segmentation, limb, subject.vertices, strictly_inside=True)
+
+
+def test_a_seam_fits_strictly_inside_every_band(subject):
+    _check_room_for_a_seam(subject)
+
+
+def test_a_seam_fits_inside_the_bands_of_a_coarse_mesh():
+    # 900 vertices: the fixed band width is about one edge long here
+    _check_room_for_a_seam(make_subject(900, {"height": 1.65, "girth": 1.15},
+                                        random_state=1))
 
 
 # -- skinning -------------------------------------------------------------------------------

@@ -10,7 +10,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import spsolve
 
-from sklmotion._mesh import boundary_half_edges, face_adjacency, order_loop
+from sklmotion._mesh import boundary_half_edges, face_adjacency, mesh_edges, order_loop
 from sklmotion.datasets._implicit import BodyModel, Ellipsoid, RoundCone, mesh_body
 from sklmotion.datasets.skeleton import DEFAULT_PROPORTIONS, Skeleton, make_skeleton
 from sklmotion.segmentation import Segmentation, segment_from_curves
@@ -316,8 +316,9 @@ def limb_loops(vertices: np.ndarray, faces: np.ndarray, model: BodyModel,
     first bone (at distance ``d`` and ``d + band width`` from the joint: about 0.11 m
     down the upper arm and 0.14 m down the thigh, below the armpit and the crotch, band
     width 0.065 m, both scaled with height). Each disc is made hole- and pinch-free
-    (:func:`_disc`), so its boundary is one simple loop; if the two loops share a vertex
-    both planes move down the limb.
+    (:func:`_disc`), so its boundary is one simple loop; if the two loops share a vertex,
+    or an edge joins them (the band would be one triangle strip wide there, with no room
+    for a seam strictly inside it), both planes move down the limb and apart.
 
     Both loops of a limb run with the limb side on their left, seen from outside the
     body (the order of the boundary half-edges of the limb-side disc).
@@ -327,6 +328,7 @@ def limb_loops(vertices: np.ndarray, faces: np.ndarray, model: BodyModel,
     d = np.stack([p.distance(vertices) for p in prims], axis=1)
     nearest_group = groups[np.argmin(d, axis=1)]
     adj = face_adjacency(faces)
+    edges, _ = mesh_edges(faces)
     edge_len = float(np.mean(np.linalg.norm(
         vertices[faces[:, 0]] - vertices[faces[:, 1]], axis=1)))
     rest = skeleton.rest_positions
@@ -352,7 +354,7 @@ def limb_loops(vertices: np.ndarray, faces: np.ndarray, model: BodyModel,
                                 distal, proximal)
             outer = _order_loop(boundary_half_edges(faces, parent_disc))
             inner = _order_loop(boundary_half_edges(faces, child_disc))
-            if not np.intersect1d(outer, inner).size:
+            if not np.intersect1d(outer, inner).size and not _loops_joined(edges, outer, inner):
                 loops[part] = (outer, inner)
                 break
         else:
@@ -360,6 +362,12 @@ def limb_loops(vertices: np.ndarray, faces: np.ndarray, model: BodyModel,
                 f"could not place two disjoint loops around {part!r}: the limb probably "
                 "touches another part; change the proportions")
     return loops
+
+
+def _loops_joined(edges: np.ndarray, outer: np.ndarray, inner: np.ndarray) -> bool:
+    """Whether a mesh edge runs from one loop straight to the other."""
+    on_outer, on_inner = np.isin(edges, outer), np.isin(edges, inner)
+    return bool(np.any((on_outer[:, 0] & on_inner[:, 1]) | (on_inner[:, 0] & on_outer[:, 1])))
 
 
 def _check_limbs_apart(vertices: np.ndarray, model: BodyModel, tol: float) -> None:
