@@ -45,6 +45,9 @@ _METHODS = ("exact", "sparse", "auto")
 # method="auto" fits a block by the sparse GP above this many training pairs.
 SPARSE_ABOVE = 3000
 _OPTIMIZERS = ("fmin_l_bfgs_b", "cg")
+# A fitted hyperparameter on a bound is reported when moving the bound outwards would raise
+# the log marginal likelihood by more than this many nats per unit of log-hyperparameter.
+_BINDING_GAIN = 0.1
 
 
 # ----------------------------------------------------------------------------- optimizers
@@ -340,14 +343,28 @@ def _warn_noise_at_upper_bound(noise, high, names) -> None:
                 stacklevel=3)
 
 
-def _warn_at_bounds(kernel: Kernel, block: str) -> None:
-    """Warn (naming the block) for fitted hyperparameters that ended on a bound."""
+def _warn_at_bounds(kernel: Kernel, block: str, gradient=None) -> None:
+    """Warn (naming the block) for fitted hyperparameters that ended on a bound.
+
+    ``gradient``: None, or a callable returning the log marginal likelihood's gradient at
+    the fit (``kernel.theta`` order first), called only if a bound is reached. With it, a
+    bound is reported only if it holds the fit back: pushing it outwards would raise the
+    likelihood by more than ``_BINDING_GAIN`` nats per unit of log-hyperparameter. A
+    hyperparameter that drifts along a flat direction of the likelihood is not: a bias
+    variance on centred data running to zero, or the signal variance of an arcsine kernel
+    at the top while its length scale grows so long that the kernel is linear and only
+    their ratio matters.
+    """
     free = [h for h in kernel.hyperparameters if not h.fixed]
     if not free:
         return
     theta, bounds = kernel.theta, kernel.bounds
     at_low = np.isclose(theta, bounds[:, 0], rtol=0, atol=1e-5)
     at_high = np.isclose(theta, bounds[:, 1], rtol=0, atol=1e-5)
+    if gradient is not None and (at_low | at_high).any():
+        grad = gradient()[:len(theta)]
+        at_low &= grad < -_BINDING_GAIN
+        at_high &= grad > _BINDING_GAIN
     names = [h.name for h in free for _ in range(h.n_elements)]
     for k in np.flatnonzero(at_low | at_high):
         side = "lower" if at_low[k] else "upper"
@@ -808,8 +825,14 @@ class MotionTransferRegressor(_BlockwiseRegressor):
         self.noise_variance_ = np.array(
             [getattr(gp, "noise_variance_", gp.alpha) for gp in self.estimators_], dtype=float)
         if self.optimizer is not None:
-            for name, kernel in zip(self.block_names_, self.kernels_, strict=True):
-                _warn_at_bounds(kernel, name)
+            for b, (name, kernel) in enumerate(zip(self.block_names_, self.kernels_,
+                                                   strict=True)):
+                def gradient(b=b, kernel=kernel):
+                    return block_log_marginal_likelihood(
+                        kernel, *blocks[b], self.noise_variance_[b])[1]
+
+                # the sparse bound's gradient is not at hand: every bound reached is told
+                _warn_at_bounds(kernel, name, gradient if self.method_ == "exact" else None)
             if self.alpha == "learn":
                 _warn_noise_at_upper_bound(self.noise_variance_, self.noise_bounds[1],
                                            self.block_names_)

@@ -1,6 +1,7 @@
 """MotionTransferRegressor, AffineMappingRegressor and the block GP likelihood."""
 
 import io
+import warnings
 
 import joblib
 import numpy as np
@@ -445,6 +446,24 @@ def test_ordering_on_synthetic_dataset(ground_truth_pairs):
         clone(models["affine"]).fit(X_tr[:, :100], Y_tr)
     with pytest.raises(ValueError, match="target_blocks\\['right_leg'\\] spans columns 86:106"):
         clone(models["affine"]).fit(X_tr, Y_tr[:, :100])
+
+
+def test_bound_reached_along_a_flat_direction_is_not_reported():
+    # Centred linear data: DotProduct's bias variance only adds variance the data do not
+    # have, so it runs to its lower bound. At 1e-2 that bound still costs likelihood (it
+    # is reported); at 1e-3 the likelihood has all but stopped depending on it (it is not).
+    rng = np.random.RandomState(0)
+    X = rng.normal(size=(60, 3))
+    Y = X @ rng.normal(size=(3, 2)) + 0.1 * rng.normal(size=(60, 2))
+    from sklearn.exceptions import ConvergenceWarning
+
+    with pytest.warns(ConvergenceWarning, match="sigma_0 = 0.01 is at its lower bound"):
+        MotionTransferRegressor(DotProduct(1.0, (1e-2, 1e2))).fit(X, Y)
+    model = MotionTransferRegressor(DotProduct(1.0, (1e-3, 1e2)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        model.fit(X, Y)
+    np.testing.assert_allclose(model.kernels_[0].theta, np.log(1e-3))  # on its bound
 
 
 def test_hyperparameter_at_bound_warns_with_block_name():
