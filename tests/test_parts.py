@@ -84,9 +84,11 @@ def test_whole_body_mode_equals_plain_pca(tube):
 
 def test_n_components_capped_with_warning_naming_the_part(tube):
     seg, frames = tube
-    with pytest.warns(UserWarning, match=r"part 'top': n_components=50 capped to 9 "
-                                         r"\(n_frames - 1 = 9\)"):
+    with pytest.warns(UserWarning) as caught:
         est = BodyPartPCA(seg, n_components=50, rigid_columns=0).fit(flat(frames[:10]))
+    assert sorted(str(w.message) for w in caught) == [  # one warning per part
+        f"BodyPartPCA: part {name!r}: n_components=50 capped to 9 (n_frames - 1 = 9)"
+        for name in ("bottom", "top", "torso")]
     assert est.n_components_ == {"torso": 9, "top": 9, "bottom": 9}
     small = Segmentation.whole_body(2)
     with pytest.warns(UserWarning, match=r"part 'body'.*dimension 3 \* n_vertices = 6"):
