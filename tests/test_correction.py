@@ -301,7 +301,11 @@ def test_persistence_and_clone(leg_data, tmp_path):
     joblib.dump(pc, path)
     loaded = joblib.load(path)
     pred = 0.92 * truth
-    np.testing.assert_allclose(loaded.correct(pred), pc.correct(pred), atol=1e-12)
+    np.testing.assert_array_equal(loaded.correct(pred), pc.correct(pred))
+    # the file holds the training meshes once: the arrays derived from them are rebuilt
+    state = pc.__getstate__()
+    assert "training_vertices_" in state and "_train_centred_t" not in state
+    np.testing.assert_array_equal(loaded._train_centred_t, pc._train_centred_t)
     assert clone(pc).get_params() == pc.get_params()
 
 

@@ -287,13 +287,26 @@ class PartCorrector(BaseEstimator):
             solver = PoissonSolver(ref, F, fixed=fixed_idx).factorize()
         except ValueError as exc:
             raise ValueError(f"{self._label}: cannot build the Poisson system: {exc}") from exc
-        ref_frames = triangle_frames(ref, F)
-        self.training_vertices_ = train
+        self.training_vertices_ = np.ascontiguousarray(train)
         self.faces_ = F.astype(np.int64)
-        self.reference_vertices_ = ref
+        self.reference_vertices_ = np.ascontiguousarray(ref)
         self.solver_ = solver
         self.fixed_ = fixed_idx
         self.n_vertices_ = n_v
+        self._build_caches()
+        return self
+
+    # Everything _build_caches derives from the fitted attributes: left out of pickles and
+    # skops files (about half of a model file) and rebuilt, identically, on load.
+    _CACHES = ("_scale", "_ref_double_area", "_train_centroids", "_train_sqnorm",
+               "_train_centred_t", "_screen_vertices", "_screen_centred_t", "_screen_sqnorm",
+               "_face_adjacency", "_folded_at_rest")
+
+    def _build_caches(self) -> None:
+        """Arrays derived from the training meshes and the template, for fast queries."""
+        train, ref, F, n_v = (self.training_vertices_, self.reference_vertices_, self.faces_,
+                              self.n_vertices_)
+        ref_frames = triangle_frames(ref, F)
         self._scale = float(np.linalg.norm(np.ptp(ref, axis=0)))
         self._ref_double_area = np.einsum("fi,fi->f", ref_frames[..., 2], ref_frames[..., 2])
         self._train_centroids = train.mean(axis=1)
@@ -314,7 +327,17 @@ class PartCorrector(BaseEstimator):
         # tip, a valence-3 vertex) is the mesh's shape, not a failed prediction
         rest_cross = np.cross(ref[F[:, 1]] - ref[F[:, 0]], ref[F[:, 2]] - ref[F[:, 0]])
         self._folded_at_rest = self._folded(rest_cross.T[None])[0]
-        return self
+
+    def __getstate__(self) -> dict:
+        state = dict(super().__getstate__())
+        for name in self._CACHES:
+            state.pop(name, None)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        super().__setstate__(state)
+        if "training_vertices_" in state and any(n not in state for n in self._CACHES):
+            self._build_caches()
 
     def _check_fixed(self, fixed, n_v: int) -> np.ndarray:
         if fixed is None:
