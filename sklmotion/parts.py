@@ -192,6 +192,9 @@ class BodyPartPCA(TransformerMixin, BaseEstimator):
             pca = PCA(n_components=k, svd_solver=self.svd_solver,
                       random_state=self.random_state)
             self.pcas_[name] = pca.fit(part.reshape(n_frames, -1))
+            # a strided view of the SVD's factor; a saved and loaded model holds it
+            # contiguous, and the products (rounding) must be the same in both
+            pca.components_ = np.ascontiguousarray(pca.components_)
             self.n_components_[name] = k
         if self.child_placement == "joint":
             self.joint_centres_ = self._fit_joint_centres(seg, alignments)

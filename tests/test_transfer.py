@@ -8,6 +8,7 @@ import pytest
 from _datasets import small_transfer_dataset
 
 from sklmotion.metrics import shape_rmse
+from sklmotion.persistence import load_model, save_model
 from sklmotion.sequence import MeshSequence
 from sklmotion.transfer import MotionTransfer
 
@@ -78,15 +79,17 @@ def test_transfer_travels_like_the_target(data, paper_model):
     assert np.linalg.norm(out[0].mean(0) - truth[0].mean(0)) < 0.05
 
 
-def test_persistence_and_determinism(data, model):
+def test_persistence_and_determinism(data, model, tmp_path):
     pair = data.test[0]
     expected = model.transfer(pair.source).vertices
     buf = io.BytesIO()
     joblib.dump(model, buf)
     buf.seek(0)
-    # factorisations are rebuilt after loading: equal to rounding, not bit for bit
-    np.testing.assert_allclose(joblib.load(buf).transfer(pair.source).vertices, expected,
-                               rtol=0, atol=1e-10)
+    # factorisations and the correctors' caches are rebuilt after loading, the same
+    # arrays in the same memory layout: the output is the same bit for bit
+    np.testing.assert_array_equal(joblib.load(buf).transfer(pair.source).vertices, expected)
+    path = save_model(model, tmp_path / "model.skops")
+    np.testing.assert_array_equal(load_model(path).transfer(pair.source).vertices, expected)
     again = _fit(data)
     np.testing.assert_allclose(again.transfer(pair.source).vertices, expected, atol=1e-9)
 
