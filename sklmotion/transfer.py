@@ -68,13 +68,18 @@ def _check_subject_sequences(sequences, role: str) -> list[MeshSequence]:
                              "a training motion needs at least 2")
         _check_finite_sequence(s, f"{role}_sequences[{k}]")
     first = seqs[0]
+    first_fp = mesh_fingerprint(first.faces, first.n_vertices)
     for k, s in enumerate(seqs[1:], start=1):
-        if s.n_vertices != first.n_vertices or not np.array_equal(s.faces, first.faces):
+        if s.n_vertices == first.n_vertices and np.array_equal(s.faces, first.faces):
+            continue
+        # the same triangles listed in another order, rotated or flipped are the same mesh
+        diffs = first_fp.differences(mesh_fingerprint(s.faces, s.n_vertices),
+                                     this=f"{role}_sequences[0]", that="this one")
+        if diffs:
             raise ValueError(
                 f"{role}_sequences[{k}] ({s.name!r}) does not share the mesh topology of "
-                f"{role}_sequences[0] ({first.name!r}): {s.n_vertices} vs "
-                f"{first.n_vertices} vertices, or different faces. All motions of one "
-                "subject must use one temporally consistent mesh.")
+                f"{role}_sequences[0] ({first.name!r}): {'; '.join(diffs)}. All motions of "
+                "one subject must use one temporally consistent mesh.")
     return seqs
 
 
@@ -356,7 +361,9 @@ class MotionTransfer(BaseEstimator):
         ----------
         source_sequences, target_sequences : list of MeshSequence
             Training motions of each subject; ``source_sequences[k]`` and
-            ``target_sequences[k]`` are the same kind of motion. Or, with
+            ``target_sequences[k]`` are the same kind of motion. The motions of one
+            subject are on one mesh (its triangles may be listed in any order, rotated
+            or flipped; the first motion's faces are kept). Or, with
             ``target_sequences`` and ``keyposes`` None, a list of motion pairs (the
             ``X`` of the class docstring's model-selection layout).
         keyposes : list of array-like of shape (n_keyposes, 2)

@@ -1,5 +1,6 @@
 """End-to-end tests of the MotionTransfer façade on small synthetic subjects."""
 
+import dataclasses
 import io
 
 import joblib
@@ -115,6 +116,36 @@ def test_bad_inputs_are_named(data, model):
         MotionTransfer().fit(src[0], tgt, keys)
     with pytest.raises(ValueError, match="vertices"):
         model.transfer(data.test[0].target)
+
+
+def _reordered_faces(faces, seed):
+    """The same triangles, listed in another order, some rotated, some flipped."""
+    rng = np.random.default_rng(seed)
+    out = np.roll(faces[rng.permutation(len(faces))], 1, axis=1)
+    flip = rng.random(len(out)) < 0.3
+    out[flip] = out[flip, ::-1]
+    return out
+
+
+def test_fit_accepts_one_mesh_with_its_faces_reordered(data, model):
+    # Motions exported separately may list the same mesh's triangles differently: the
+    # same model as with identical face arrays. Another connectivity is refused, named.
+    src = [p.source for p in data.train]
+    tgt = [p.target for p in data.train]
+    keys = [p.keyposes for p in data.train]
+    src[1] = dataclasses.replace(src[1], faces=_reordered_faces(src[1].faces, 0))
+    tgt[2] = dataclasses.replace(tgt[2], faces=_reordered_faces(tgt[2].faces, 1))
+    refit = MotionTransfer(n_components=8, random_state=0).fit(
+        src, tgt, keys, source_segmentation=data.source.segmentation,
+        target_segmentation=data.target.segmentation)
+    seq = data.test[0].source
+    np.testing.assert_array_equal(refit.predict_features(seq), model.predict_features(seq))
+    np.testing.assert_array_equal(refit.target_faces_, model.target_faces_)
+    relabel = np.arange(src[1].n_vertices)
+    relabel[[0, 500]] = relabel[[500, 0]]  # two vertices swap numbers
+    src[1] = dataclasses.replace(src[1], faces=relabel[src[1].faces])
+    with pytest.raises(ValueError, match=r"source_sequences\[1\] .*different connectivity"):
+        MotionTransfer().fit(src, tgt, keys)
 
 
 def test_correction_variants_reach_the_reconstructor(data, model):
