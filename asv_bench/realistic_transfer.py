@@ -16,7 +16,8 @@ person clicked (``A_frame``, ``B_frame``), and the unseen test motions.
 
 Protocol, what a user would do: each subject's training motions as
 :class:`~sklmotion.MeshSequence`, a segmentation from the painted labels
-(:func:`~sklmotion.segmentation.segment_from_labels`, ``--band-width`` rings), the clicked
+(:func:`~sklmotion.segmentation.segment_from_labels`, ``--band-width`` rings, by default
+its own), the clicked
 keyposes, ``MotionTransfer(random_state=0, **params).fit(...)``, then ``transfer`` of every
 unseen motion. Scores per unseen motion, in millimetres:
 
@@ -38,6 +39,7 @@ sklmotion's shape RMSE meets it.
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
 import sys
 import time
@@ -49,6 +51,15 @@ import numpy as np
 PARENTS = {"torso": None, "left_arm": "torso", "right_arm": "torso",
            "left_leg": "torso", "right_leg": "torso"}
 N_PEER_COMPONENTS = 20
+
+
+def _package_band_width() -> float:
+    from sklmotion.segmentation import segment_from_labels
+
+    return inspect.signature(segment_from_labels).parameters["band_width"].default
+
+
+DEFAULT_BAND_WIDTH = _package_band_width()
 
 
 def kabsch(P: np.ndarray, G: np.ndarray) -> np.ndarray:
@@ -253,7 +264,10 @@ def main(argv=None) -> int:
                     help="comma-separated unseen motions to score (default: all)")
     ap.add_argument("--keyposes", default="clicked", help="clicked, dense or a number")
     ap.add_argument("--params", default="{}", help="MotionTransfer parameters as JSON")
-    ap.add_argument("--band-width", type=float, default=1.0)
+    ap.add_argument("--band-width", type=float, default=DEFAULT_BAND_WIDTH,
+                    help="overlap band width of the segmentations, in edge rings (default: "
+                         f"segment_from_labels' own, {DEFAULT_BAND_WIDTH:g}); the development "
+                         "set's scoring protocol (score.py) uses 1")
     ap.add_argument("--no-peers", action="store_true", help="skip the ridge and the floor")
     ap.add_argument("--budget", action="store_true",
                     help="also print sklmotion.evaluation.error_budget per motion")
