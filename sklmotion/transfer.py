@@ -170,6 +170,12 @@ class MotionTransfer(BaseEstimator):
         the others keep 0.1.
     optimizer : str or callable, default="fmin_l_bfgs_b"
         Likelihood maximiser (``"cg"`` for the paper's conjugate gradients).
+    method : {"exact", "sparse", "auto"}, default="auto"
+        Gaussian process of each block (see :class:`MotionTransferRegressor`): the full
+        GP, the variational inducing-point GP (O(n m^2) time for ``m = n_inducing``), or
+        exact up to 3000 training pairs and sparse above.
+    n_inducing : int, default=300
+        Inducing points per block of the sparse GP.
     max_run : int, default=3
         DTW run limit (consecutive horizontal or vertical steps).
     keypose_tolerance : int, default=2
@@ -285,6 +291,8 @@ class MotionTransfer(BaseEstimator):
         "prediction_weight": [Interval(numbers.Real, 0, 1, closed="left")],
         "n_jobs": [None, Interval(numbers.Integral)],
         "placement": [Options("grounded", "integrated")],
+        "method": [Options("exact", "sparse", "auto")],
+        "n_inducing": [Interval(numbers.Integral, 1)],
     }
 
     def __init__(
@@ -309,6 +317,8 @@ class MotionTransfer(BaseEstimator):
         n_jobs: int | None = None,
         random_state=None,
         keypose_tolerance: int = 2,
+        method: str = "auto",
+        n_inducing: int = 300,
     ):
         self.n_components = n_components
         self.part_alignment = part_alignment
@@ -330,6 +340,8 @@ class MotionTransfer(BaseEstimator):
         self.n_jobs = n_jobs
         self.random_state = random_state
         self.keypose_tolerance = keypose_tolerance
+        self.method = method
+        self.n_inducing = n_inducing
 
     # ------------------------------------------------------------------ fit
     def _child_placement(self):
@@ -450,6 +462,7 @@ class MotionTransfer(BaseEstimator):
             kernel=self.kernel, alpha=self.alpha, noise_bounds=self.noise_bounds,
             source_blocks=self.source_parts_.blocks_, target_blocks=self.target_parts_.blocks_,
             target_encoder=FrozenEstimator(self.target_parts_), optimizer=self.optimizer,
+            method=self.method, n_inducing=self.n_inducing,
             n_jobs=self.n_jobs, random_state=self.random_state,
         ).fit(dense.X[self.training_rows_], Y[self.training_rows_])
         self.reconstructor_ = MeshReconstructor(

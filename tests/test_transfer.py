@@ -148,6 +148,29 @@ def test_fit_accepts_one_mesh_with_its_faces_reordered(data, model):
         MotionTransfer().fit(src, tgt, keys)
 
 
+def test_sparse_gp_method_reaches_the_regressor(data, model):
+    from sklearn.base import clone
+    from sklearn.gaussian_process import GaussianProcessRegressor
+
+    from sklmotion.sparse_gp import SparseGaussianProcessRegressor
+
+    assert model.regressor_.method_ == "exact"  # "auto" with a few hundred pairs
+    assert all(isinstance(gp, GaussianProcessRegressor) for gp in model.regressor_.estimators_)
+    sparse = _fit(data, method="sparse", n_inducing=40)
+    assert clone(sparse).get_params()["method"] == "sparse"
+    assert sparse.regressor_.method == "sparse" and sparse.regressor_.n_inducing == 40
+    assert sparse.regressor_.method_ == "sparse"
+    for gp in sparse.regressor_.estimators_:
+        assert isinstance(gp, SparseGaussianProcessRegressor)
+        assert gp.inducing_points_.shape[0] == 40
+    pair = data.test[0]
+    truth = pair.target.vertices[pair.correspondence]
+    err = shape_rmse(truth, sparse.transfer(pair.source).vertices)
+    assert err < 1.5 * shape_rmse(truth, model.transfer(pair.source).vertices), err
+    with pytest.raises(ValueError, match="method"):
+        _fit(data, method="fast")
+
+
 def test_correction_variants_reach_the_reconstructor(data, model):
     variant = _fit(data, keep_bands=True, prediction_weight=0.5)
     assert variant.reconstructor_.keep_bands
