@@ -30,7 +30,11 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 from sklmotion._blocks import block_columns
 from sklmotion._validation import Bool, InstanceOf, Interval, Options, check_params
 from sklmotion.kernels import ArcSine
-from sklmotion.sparse_gp import SparseGaussianProcessRegressor
+from sklmotion.sparse_gp import (
+    FixedInducingPointsWarning,
+    SparseGaussianProcessRegressor,
+    inducing_locations_movable,
+)
 
 __all__ = [
     "AffineMappingRegressor",
@@ -668,7 +672,9 @@ class MotionTransferRegressor(_BlockwiseRegressor):
     n_inducing : int, default=300
         Inducing points per block of the sparse GP.
     optimize_inducing : bool, default=False
-        Also optimise the inducing locations of the sparse GP (analytic kernels only).
+        Also optimise the inducing locations of the sparse GP (analytic kernels only;
+        blocks with another kernel keep theirs, with one
+        :class:`~sklmotion.sparse_gp.FixedInducingPointsWarning` naming them).
     n_jobs : int or None, default=None
         Blocks fitted in parallel with joblib (any joblib backend, e.g. dask's:
         ``with joblib.parallel_backend("dask"): model.fit(X, y)``).
@@ -812,10 +818,20 @@ class MotionTransferRegressor(_BlockwiseRegressor):
         self.method_ = "sparse" if self.method == "sparse" or (
             self.method == "auto" and X.shape[0] > SPARSE_ABOVE) else "exact"
         if self.method_ == "sparse":
+            kernels = [self._block_kernel(name) for name in self.block_names_]
+            move = [bool(self.optimize_inducing) and inducing_locations_movable(k)
+                    for k in kernels]
+            fixed = [n for n, m in zip(self.block_names_, move, strict=True) if not m]
+            if self.optimize_inducing and fixed and self.optimizer is not None:
+                # once here, not per block (nor lost in a joblib worker process)
+                warnings.warn(
+                    f"optimize_inducing=True, but the kernel of blocks {fixed} has no "
+                    "gradient with respect to the inducing locations (see "
+                    "sklmotion.sparse_gp.inducing_locations_movable): their inducing points "
+                    "stay at the k-means centres", FixedInducingPointsWarning, stacklevel=2)
             fits = (delayed(_fit_block_sparse)(
-                self._block_kernel(name), Xb, Yb, noise, self.optimizer, int(self.n_inducing),
-                bool(self.optimize_inducing), int(seed))
-                for name, seed, (Xb, Yb) in zip(self.block_names_, seeds, blocks, strict=True))
+                kernel, Xb, Yb, noise, self.optimizer, int(self.n_inducing), m, int(seed))
+                for kernel, m, seed, (Xb, Yb) in zip(kernels, move, seeds, blocks, strict=True))
         else:
             fits = (delayed(_fit_block_gp)(self._block_kernel(name), Xb, Yb, noise,
                                            self.optimizer, self.n_restarts_optimizer, int(seed))

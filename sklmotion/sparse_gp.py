@@ -21,12 +21,13 @@ is the scikit-learn estimator on top. Kernels are scikit-learn ``Kernel`` object
 gradient is analytic for :class:`~sklmotion.kernels.ArcSine`, ``ConstantKernel``, ``RBF``,
 ``DotProduct`` and their sums and products, and goes through scikit-learn's own kernel
 gradient for any other kernel (then the inducing locations stay at their k-means
-initialisation).
+initialisation, with a :class:`FixedInducingPointsWarning` if they were to be optimised).
 """
 
 from __future__ import annotations
 
 import numbers
+import warnings
 
 import numpy as np
 import scipy.optimize
@@ -46,11 +47,37 @@ from sklmotion._kernel_gradients import (
 from sklmotion._validation import Bool, InstanceOf, Interval, Options, check_params
 from sklmotion.kernels import ArcSine
 
-__all__ = ["SparseGaussianProcessRegressor", "sparse_log_marginal_likelihood"]
+__all__ = ["SparseGaussianProcessRegressor", "sparse_log_marginal_likelihood",
+           "inducing_locations_movable", "FixedInducingPointsWarning"]
 
 # Above this many rows, inducing points are initialised by MiniBatchKMeans (KMeans's
 # full passes dominate the fit there and the centres serve only as a starting point).
 _MINIBATCH_ABOVE = 20_000
+
+
+class FixedInducingPointsWarning(UserWarning):
+    """``optimize_inducing=True`` with a kernel that has no inducing-location gradient.
+
+    The inducing points then stay at their k-means initialisation (the kernel
+    hyperparameters and the noise are still optimised).
+    """
+
+
+def inducing_locations_movable(kernel: Kernel) -> bool:
+    """Whether ``optimize_inducing=True`` can move the inducing points for ``kernel``.
+
+    True when the kernel's signal part (``WhiteKernel`` summands, taken as noise, set
+    aside) is built from :class:`~sklmotion.kernels.ArcSine`, ``ConstantKernel``,
+    ``RBF`` and ``DotProduct`` by sums and products: the bound's gradient with respect
+    to the inducing locations is analytic for those only.
+
+    Examples
+    --------
+    >>> from sklearn.gaussian_process.kernels import RBF, Matern, WhiteKernel
+    >>> inducing_locations_movable(RBF() + WhiteKernel()), inducing_locations_movable(Matern())
+    (True, False)
+    """
+    return supports_input_gradient(_split_noise(kernel)[0])
 
 
 def _cholesky_lower(K):
@@ -224,6 +251,13 @@ def sparse_log_marginal_likelihood(
     return (*out, grad_Z)
 
 
+def _fixed_inducing_message(what: str) -> str:
+    return (f"optimize_inducing=True, but {what} has no gradient with respect to the "
+            "inducing locations (analytic only for ArcSine, ConstantKernel, RBF, "
+            "DotProduct and their sums and products): the inducing points stay at their "
+            "k-means centres")
+
+
 def _sum_terms(kernel, offset=0):
     """Top-level summands of a kernel with the offset of their slots in ``kernel.theta``."""
     if isinstance(kernel, Sum):
@@ -311,7 +345,8 @@ class SparseGaussianProcessRegressor(RegressorMixin, BaseEstimator):
     optimize_inducing : bool, default=False
         Also optimise the inducing locations (``m * n_features`` more parameters).
         Needs an analytic kernel (ArcSine, ConstantKernel, RBF, DotProduct, sums and
-        products of them); for others the locations stay at the k-means centres.
+        products of them, see :func:`inducing_locations_movable`); for others the
+        locations stay at the k-means centres, with a :class:`FixedInducingPointsWarning`.
     optimizer : "fmin_l_bfgs_b", callable or None, default="fmin_l_bfgs_b"
         As in ``GaussianProcessRegressor``: ``optimizer(obj_func, initial_theta,
         bounds=bounds) -> (theta_opt, func_min)``; None keeps the initial parameters.
@@ -422,6 +457,9 @@ class SparseGaussianProcessRegressor(RegressorMixin, BaseEstimator):
         Z = self._initial_inducing(X)
         jitter = float(self.jitter) * float(np.mean(signal.diag(Z)))
         move_Z = bool(self.optimize_inducing) and supports_input_gradient(signal)
+        if self.optimize_inducing and not move_Z and self.optimizer is not None:
+            warnings.warn(_fixed_inducing_message(f"the kernel {signal!r}"),
+                          FixedInducingPointsWarning, stacklevel=2)
         n_theta = kernel.n_dims
         learn_alpha = not (isinstance(self.alpha_bounds, str) and self.alpha_bounds == "fixed")
         n_head = n_theta + learn_alpha

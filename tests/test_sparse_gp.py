@@ -1,6 +1,7 @@
 """Sparse (variational inducing-point) GP: bound, gradients, exact limit, GPy, estimator."""
 
 import io
+import warnings
 
 import joblib
 import numpy as np
@@ -142,6 +143,37 @@ def test_few_inducing_points_approximate_the_exact_gp_on_a_smooth_map():
     # posterior std: small near the data, large far from it
     _, std = sparse.predict(np.vstack([X[:5], 10 * X[:5]]), return_std=True)
     assert std.shape == (10, 2) and np.all(std[:5, 0] < 0.5 * std[5:, 0].min())
+
+
+def test_inducing_locations_that_cannot_move_are_told_once():
+    # Matern has no analytic inducing-location gradient: optimize_inducing=True keeps the
+    # k-means centres, and says so, once per fit (the regressor: once, naming the blocks).
+    from sklearn.gaussian_process.kernels import Matern
+
+    from sklmotion.regression import MotionTransferRegressor
+    from sklmotion.sparse_gp import FixedInducingPointsWarning, inducing_locations_movable
+
+    rng = np.random.RandomState(3)
+    X = rng.uniform(-2, 2, size=(120, 2))
+    Y = np.column_stack([np.tanh(X[:, 0]), np.sin(X[:, 1])])
+    assert inducing_locations_movable(RBF(1.0) + WhiteKernel())
+    assert not inducing_locations_movable(Matern(1.0) + WhiteKernel())
+    kept = SparseGaussianProcessRegressor(Matern(1.0), alpha=1e-2, n_inducing=10,
+                                          random_state=0).fit(X, Y)
+    with pytest.warns(FixedInducingPointsWarning, match="Matern") as caught:
+        moved = clone(kept).set_params(optimize_inducing=True).fit(X, Y)
+    assert len([w for w in caught if w.category is FixedInducingPointsWarning]) == 1
+    np.testing.assert_array_equal(moved.inducing_points_, kept.inducing_points_)
+    blocks = {"a": [0], "b": [1]}
+    model = MotionTransferRegressor({"a": Matern(1.0), "b": RBF(1.0)}, source_blocks=blocks,
+                                    target_blocks=blocks, method="sparse", n_inducing=10,
+                                    optimize_inducing=True, random_state=0)
+    with pytest.warns(FixedInducingPointsWarning, match=r"blocks \['a'\]") as caught:
+        model.fit(X, Y)
+    assert len([w for w in caught if w.category is FixedInducingPointsWarning]) == 1
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", FixedInducingPointsWarning)
+        clone(kept).fit(X, Y)  # not asked to move them: nothing to say
 
 
 def test_white_kernel_summand_is_learned_noise():
