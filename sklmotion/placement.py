@@ -7,8 +7,10 @@ placement as its own problem and splits it into what is absolute and what is int
 
 - **absolute, from the source's own values** (nothing accumulates):
 
-  - *tilt* (pitch and roll relative to gravity): the swing part of the source frame's
-    rotation about the up axis (:func:`swing_twist`), copied;
+  - *tilt* (pitch and roll relative to gravity): the swing part (:func:`swing_twist`)
+    of the source root's rotation, turned by the constant ``orientation_offset_`` the
+    training pairs show between the two subjects holding the same pose (their
+    reference frames face differently; one leans forward more);
   - *height*: the target's lowest vertex is placed ``height_scale_`` times as high above
     its floor as the source's lowest vertex is above the source's floor (feet on the
     ground when the source stands, the scaled clearance in a jump, the scaled rise of a
@@ -17,7 +19,9 @@ placement as its own problem and splits it into what is absolute and what is int
 - **integrated, "zero in, zero out"** (a still source gives a still target):
 
   - *heading*: the source's heading changes times ``heading_scale_``;
-  - *horizontal travel*: the source centroid's displacement in its heading frame, times
+  - *horizontal travel*: the displacement of the source's *root point* (its pelvis:
+    between the limbs attached low on the root part, carried with the root part's
+    vertices around it) in its heading frame, times
     a ratio that depends on the source's speed (:meth:`GroundedPlacement.travel_ratio`),
     re-expressed in the target's heading frame;
 
@@ -299,6 +303,15 @@ def _heading(angle, up) -> np.ndarray:
     return Rotation.from_rotvec(np.asarray(angle)[:, None] * up).as_matrix()
 
 
+def _root_point(reference, root, attachments, up) -> np.ndarray:
+    """The root point on ``reference``: mean of the attachment centres below the root
+    part's centroid, else that centroid."""
+    centre = reference[root].mean(axis=0)
+    low = [reference[np.asarray(a)].mean(axis=0) for a in attachments or ()
+           if len(a) and (reference[np.asarray(a)].mean(axis=0) - centre) @ up < 0]
+    return np.mean(low, axis=0) if low else centre
+
+
 def _shrunk_scale(a, b, prior: float, weight: float) -> float:
     """Least-squares ``s`` in ``a ~ s b`` shrunk towards ``prior``."""
     a, b = np.ravel(a), np.ravel(b)
@@ -333,6 +346,10 @@ class GroundedPlacement(BaseEstimator):
         Weight of "over every ``travel_span`` seconds, travel as far as the scaled
         source": planted feet alone make the body travel as far as the predicted legs
         step, and predicted steps are often too short or too long.
+    anchor_radius : float, default=0.2
+        The root point (see :meth:`fit`) moves with the root part's vertices within
+        about this many body heights of it (Gaussian weights): with the pelvis, not
+        with a bending spine.
     contact_fraction : float, default=0.01
         Soles: vertices within this many body heights of the lowest one (feet are found
         as the regions that touch the floor most often, :func:`find_feet`; a planted
@@ -352,14 +369,24 @@ class GroundedPlacement(BaseEstimator):
         on half-second steps of the training pairs (:meth:`travel_ratio`).
     heading_scale_, height_scale_ : float
     start_offset_ : ndarray of shape (3,)
-        Mean horizontal offset of the target's centroid from the source's at the start
-        of the training motions, in the source's heading frame.
+        Mean horizontal offset of the target's root point from the source's at the
+        start of the training motions, in the source's heading frame.
+    source_anchor_, target_anchor_ : ndarray of shape (3,)
+        Each subject's root point on its reference (see ``source_attachments`` in
+        :meth:`fit`): the point whose path is followed.
+    orientation_offset_ : ndarray of shape (3, 3)
+        Constant rotation from the source root's orientation (relative to its
+        reference) to the target's in the same pose: the rotation closest to the
+        mean of ``Q_source.T @ Q_target`` over the training pairs. Without it a
+        target whose reference frame leans otherwise than the source's is placed
+        tilted by that difference in every frame (5 degrees on a captured pair).
     """
 
     def __init__(self, up_axis=None, floor=None, plant_weight: float = 10.0,
                  prior_weight: float = 0.1, speed_tol: float = 0.05, height_tol: float = 0.02,
                  contact_fraction: float = 0.01, turn_weight: float = 1.0,
-                 travel_weight: float = 1.0, travel_span: float = 1.0):
+                 travel_weight: float = 1.0, travel_span: float = 1.0,
+                 anchor_radius: float = 0.2):
         self.up_axis = up_axis
         self.floor = floor
         self.plant_weight = plant_weight
@@ -370,11 +397,13 @@ class GroundedPlacement(BaseEstimator):
         self.turn_weight = turn_weight
         self.travel_weight = travel_weight
         self.travel_span = travel_span
+        self.anchor_radius = anchor_radius
 
     _param_rules = {
         **{name: [Interval(numbers.Real, 0, None)]
            for name in ("plant_weight", "prior_weight", "speed_tol", "height_tol",
                         "turn_weight", "travel_weight", "travel_span")},
+        "anchor_radius": [Interval(numbers.Real, 0, None, closed="neither")],
         "contact_fraction": [Interval(numbers.Real, 0, 1, closed="neither")],
     }
 
@@ -388,7 +417,8 @@ class GroundedPlacement(BaseEstimator):
 
     def fit(self, source_frames, target_frames, *, source_faces, target_faces,
             source_reference, target_reference, source_rows, target_rows, groups,
-            fps: float, source_root=None, target_root=None):
+            fps: float, source_root=None, target_root=None, source_attachments=None,
+            target_attachments=None):
         """Find up axes, floors and feet; fit the travel, heading and height scales.
 
         Parameters
@@ -406,6 +436,12 @@ class GroundedPlacement(BaseEstimator):
         source_root, target_root : array-like of int, optional
             Vertices of each subject's root part (the torso): its orientation is the
             body's orientation. Default: all vertices.
+        source_attachments, target_attachments : list of array-like of int, optional
+            Where the limbs attach to the root part (e.g. each limb's overlap band). The
+            body's *root point*, whose path is followed and scaled, is the mean of the
+            attachments below the root part's centre on the reference (a person's hips:
+            the pelvis, as in skeleton retargeting), carried rigidly with the root part.
+            Without attachments below the centre: the root part's centroid.
 
         Returns
         -------
@@ -428,7 +464,11 @@ class GroundedPlacement(BaseEstimator):
         n_s, n_t = len(ref_s), len(ref_t)
         self.source_root_ = np.arange(n_s) if source_root is None else np.asarray(source_root)
         self.target_root_ = np.arange(n_t) if target_root is None else np.asarray(target_root)
-        Q_s, Q_t = self._root_rotation(Vs, "source"), self._root_rotation(Vt, "target")
+        self.source_anchor_ = _root_point(ref_s, self.source_root_, source_attachments,
+                                          self.source_up_)
+        self.target_anchor_ = _root_point(ref_t, self.target_root_, target_attachments,
+                                          self.target_up_)
+        (Q_s, Ts), (Q_t, Tt) = self._root_pose(Vs, "source"), self._root_pose(Vt, "target")
 
         def mean_foot(V, Q, feet):  # each foot's mean place in the body (root) frame
             c = V.mean(axis=1, keepdims=True)
@@ -446,8 +486,14 @@ class GroundedPlacement(BaseEstimator):
         prior = self.target_height_ / self.source_height_
         rs, rt = np.asarray(source_rows), np.asarray(target_rows)
         g = np.asarray(groups)
-        Ts, Tt = Vs.mean(axis=1), Vt.mean(axis=1)
-        yaw_s = swing_twist(Q_s, self.source_up_)[0]
+        # the same pose held by both: the target's root turned by a constant from the
+        # source's (the references' own orientations differ; a style's lean)
+        M = np.einsum("nab,nac->bc", Q_s[rs], Q_t[rt])
+        U, _, Wt = np.linalg.svd(M)
+        self.orientation_offset_ = U @ np.diag([1, 1, np.linalg.det(U @ Wt)]) @ Wt
+        # the source's heading as the target's would be (offset included): source travel
+        # in this frame, re-expressed in the target's, keeps its world direction
+        yaw_s = swing_twist(np.matmul(Q_s, self.orientation_offset_), self.source_up_)[0]
         yaw_t = swing_twist(Q_t, self.target_up_)[0]
 
         def local(yaw, up, a, vec):  # horizontal part of vec in the heading frame at a
@@ -500,11 +546,20 @@ class GroundedPlacement(BaseEstimator):
         ratio = self.travel_scale_ + self.travel_speed_slope_ * np.asarray(speed, dtype=float)
         return np.clip(ratio, prior / 4, 4 * prior)
 
-    def _root_rotation(self, frames, who: str) -> np.ndarray:
-        """Rotation of the root part of each frame relative to the subject's reference."""
+    def _root_pose(self, frames, who: str) -> tuple[np.ndarray, np.ndarray]:
+        """Rotation of the root part of each frame relative to the subject's reference,
+        and where its root point is (carried by the root part's vertices near it, so a
+        bending spine does not move a pelvis)."""
         root = getattr(self, f"{who}_root_")
         ref = getattr(self, f"{who}_reference_")
-        return rigid_align(ref[root], np.asarray(frames, dtype=float)[:, root])[0]
+        anchor = getattr(self, f"{who}_anchor_")
+        V = np.asarray(frames, dtype=float)[:, root]
+        R = rigid_align(ref[root], V)[0]
+        height = getattr(self, f"{who}_height_")
+        near = np.exp(-np.sum((ref[root] - anchor) ** 2, axis=1)
+                      / (self.anchor_radius * height) ** 2)
+        Rn, tn = rigid_align(ref[root], V, weights=near)
+        return R, Rn @ anchor + tn
 
     def place(self, source_frames, aligned, fps: float, initial_rotation=None,
               initial_translation=None):
@@ -522,8 +577,8 @@ class GroundedPlacement(BaseEstimator):
             Its heading sets the first frame's heading (default: the source's); the tilt
             always comes from the source frame.
         initial_translation : array-like of shape (3,), optional
-            Its horizontal part sets the first frame's centroid (default: the source's
-            first centroid shifted by ``start_offset_``); the height always comes from
+            Its horizontal part sets the first frame's root point (default: the
+            source's first root point shifted by ``start_offset_``); the height always comes from
             the floor rule.
 
         Returns
@@ -541,19 +596,22 @@ class GroundedPlacement(BaseEstimator):
         if len(Vs) != n:
             raise ValueError(f"source_frames ({len(Vs)}) and aligned ({n}) must have one "
                              "entry per frame")
-        Ts = Vs.mean(axis=1)
+        Q_s, Ts = self._root_pose(Vs, "source")
         up_s, up_t = self.source_up_, self.target_up_
-        yaw_s, swing = swing_twist(self._root_rotation(Vs, "source"), up_s)
-        turn = np.unwrap(yaw_s) - np.unwrap(yaw_s)[0]
-        yaw0 = yaw_s[0] if initial_rotation is None else swing_twist(
+        Q_p = np.matmul(Q_s, self.orientation_offset_)  # the target's root, as held
+        yaw_s = swing_twist(Q_p, up_s)[0]
+        yaw_p, swing = swing_twist(Q_p, up_t)
+        turn = np.unwrap(yaw_p) - np.unwrap(yaw_p)[0]
+        yaw0 = yaw_p[0] if initial_rotation is None else swing_twist(
             np.asarray(initial_rotation, dtype=float)[None], up_t)[0][0]
         yaw_t = yaw0 + self.heading_scale_ * turn
         H_t = _heading(yaw_t, up_t)
         # turn each aligned frame so that its root has the wanted world orientation
-        R = np.matmul(np.matmul(H_t, swing), self._root_rotation(A, "target").transpose(0, 2, 1))
+        Q_a, anchor = self._root_pose(A, "target")
+        R = np.matmul(np.matmul(H_t, swing), Q_a.transpose(0, 2, 1))
         W = np.matmul(A, R.transpose(0, 2, 1))  # rotated, not yet translated
-        centre = W.mean(axis=1)
-        W -= centre[:, None]  # placed centroid = T + centre
+        centre = np.einsum("nab,nb->na", R, anchor)  # the root point, rotated
+        W -= centre[:, None]  # placed root point = T + centre
 
         # height: the lowest vertex as high above the floor as the source's, scaled
         lift = (Vs @ up_s).min(axis=1) - self.source_floor_
@@ -563,7 +621,7 @@ class GroundedPlacement(BaseEstimator):
         H_s = _heading(yaw_s, up_s)
         d = np.einsum("nba,nb->na", H_s[:-1], np.diff(Ts, axis=0))
         d -= np.outer(d @ up_s, up_s)
-        # smoothed over half a second: the centroid's sway within a step is the
+        # smoothed over half a second: the root's sway within a step is the
         # target's own (its planted feet decide it); the prior only carries the travel
         d = uniform_filter1d(d, size=max(1, int(round(fps / 2))), axis=0, mode="nearest")
         velocity = np.einsum("nab,nb->na", H_t[:-1], d) * self.travel_ratio(
@@ -592,7 +650,7 @@ class GroundedPlacement(BaseEstimator):
 
         Follow ``velocity`` from ``start``; while a foot stays in contact from frame
         ``i - 1`` to ``i``, its touching vertices (``cur``: their mean at ``i``, ``prev``:
-        the same vertices' mean at ``i - 1``, relative to the centroid) must not move,
+        the same vertices' mean at ``i - 1``, relative to the root point) must not move,
         allowing a small turn of the body about the up axis (two planted feet can only
         both stay put if the body may turn a little); the turns are kept small and
         smooth (weighted by ``lever``, a typical foot distance).

@@ -456,7 +456,9 @@ class MotionTransfer(BaseEstimator):
                 target_reference=self.target_rigid_.reference_,
                 source_rows=np.concatenate([[0], np.cumsum(ls)[:-1]])[dense.pair]
                 + dense.source_frame, target_rows=rows, groups=dense.pair, fps=src[0].fps,
-                source_root=seg_s.parts[seg_s.root], target_root=seg_t.parts[seg_t.root])
+                source_root=seg_s.parts[seg_s.root], target_root=seg_t.parts[seg_t.root],
+                source_attachments=[seg_s.bands[c] for c in seg_s.children(seg_s.root)],
+                target_attachments=[seg_t.bands[c] for c in seg_t.children(seg_t.root)])
 
         self.regressor_ = MotionTransferRegressor(
             kernel=self.kernel, alpha=self.alpha, noise_bounds=self.noise_bounds,

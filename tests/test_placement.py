@@ -22,7 +22,7 @@ def data():
     return small_transfer_dataset()
 
 
-def _fit(data, turn=None, **kw):
+def _fit(data, turn=None, target_frames=None, target_reference=None, **kw):
     """Fitted on the exact frame correspondences (no DTW, no regression)."""
     pairs = data.train
     Xs, ls = stack_sequences([p.source for p in pairs])
@@ -34,12 +34,17 @@ def _fit(data, turn=None, **kw):
     rt = np.concatenate([o + p.correspondence for o, p in zip(offs_t, pairs, strict=True)])
     g = np.concatenate([np.full(p.source.n_frames, k) for k, p in enumerate(pairs)])
     Vs, Vt = Xs.reshape(len(Xs), -1, 3), Xt.reshape(len(Xt), -1, 3)
+    ref_t = Vt[0] - Vt[0].mean(0) if target_reference is None else target_reference
+    if target_frames is not None:
+        Vt = target_frames
     seg_s, seg_t = data.source.segmentation, data.target.segmentation
     return GroundedPlacement(**kw).fit(
         Vs, Vt, source_faces=data.source.faces, target_faces=data.target.faces,
-        source_reference=Vs[0] - Vs[0].mean(0), target_reference=Vt[0] - Vt[0].mean(0),
+        source_reference=Vs[0] - Vs[0].mean(0), target_reference=ref_t,
         source_rows=rs, target_rows=rt, groups=g, fps=pairs[0].source.fps,
-        source_root=seg_s.parts[seg_s.root], target_root=seg_t.parts[seg_t.root])
+        source_root=seg_s.parts[seg_s.root], target_root=seg_t.parts[seg_t.root],
+        source_attachments=[seg_s.bands[c] for c in seg_s.children(seg_s.root)],
+        target_attachments=[seg_t.bands[c] for c in seg_t.children(seg_t.root)])
 
 
 @pytest.fixture(scope="module")
@@ -114,6 +119,56 @@ def test_planted_feet_stay_planted_and_walk_travels_the_true_distance(data, plac
     # without planting the same shapes slide
     free, _, _ = _place_truth(_fit(data, plant_weight=0.0), data.test[0])
     assert foot_skating(free, gp.target_feet_, 25.0, contacts=contacts, **kw) > 0.05
+
+
+def test_root_point_is_the_pelvis_between_the_hips(data, placement):
+    # the mean of the limb attachments below the torso's centre: the two hip bands
+    seg = data.target.segmentation
+    ref = placement.target_reference_
+    torso = ref[seg.parts[seg.root]].mean(0)
+    hips = [ref[seg.bands[c]].mean(0) for c in seg.children(seg.root)
+            if ref[seg.bands[c]].mean(0)[2] < torso[2]]
+    assert len(hips) == 2
+    np.testing.assert_allclose(placement.target_anchor_, np.mean(hips, axis=0), atol=1e-12)
+    assert abs(placement.target_anchor_[0] - torso[0]) < 0.02  # between the legs
+
+
+def _torso_tilt(frames, seg, up=(0, 0, 1.0)):
+    """Angle (deg) of each frame's torso axis (torso centre to shoulders) to up."""
+    torso = frames[:, seg.parts[seg.root]].mean(1)
+    shoulders = np.mean([frames[:, seg.bands[c]].mean(1) for c in seg.children(seg.root)
+                         if frames[0, seg.bands[c]].mean(0)[2] > torso[0, 2]], axis=0)
+    axis = shoulders - torso
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    return np.degrees(np.arccos(axis @ np.asarray(up)))
+
+
+def test_a_target_that_holds_itself_otherwise_than_its_reference_keeps_its_lean(data):
+    # every target frame leans 8 deg forward about its pelvis, but its reference does
+    # not: the training pairs say the target holds its torso turned from the source's
+    seg = data.target.segmentation
+    lean = Rotation.from_rotvec([0, np.radians(8.0), 0]).as_matrix()
+
+    def leaned(V):
+        p = V[:, seg.parts[seg.root]].mean(1, keepdims=True)
+        return (V - p) @ lean.T + p
+
+    Xt, _ = stack_sequences([p.target for p in data.train])
+    Vt = Xt.reshape(len(Xt), -1, 3)
+    fitted = _fit(data, target_frames=leaned(Vt), target_reference=Vt[0] - Vt[0].mean(0))
+    angle = np.degrees(Rotation.from_matrix(fitted.orientation_offset_).magnitude())
+    assert 6.0 < angle < 10.0
+    pair = data.test[0]
+    truth = leaned(pair.target.vertices[pair.correspondence])
+    Rp, Tp, _ = fitted.place(pair.source.vertices, truth, pair.source.fps)
+    out = apply_rigid(truth, Rp, Tp)
+    err = np.abs(_torso_tilt(out, seg) - _torso_tilt(truth, seg))
+    assert err.mean() < 1.5, err.mean()
+    # the same without the offset: the lean is lost
+    fitted.orientation_offset_ = np.eye(3)
+    Rp, Tp, _ = fitted.place(pair.source.vertices, truth, pair.source.fps)
+    lost = np.abs(_torso_tilt(apply_rigid(truth, Rp, Tp), seg) - _torso_tilt(truth, seg))
+    assert lost.mean() > 5.0, lost.mean()
 
 
 def test_bad_parameters_are_named(data):
