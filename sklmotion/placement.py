@@ -346,6 +346,9 @@ class GroundedPlacement(BaseEstimator):
         Weight of "over every ``travel_span`` seconds, travel as far as the scaled
         source": planted feet alone make the body travel as far as the predicted legs
         step, and predicted steps are often too short or too long.
+    travel_smoothing : float, default=0.2
+        The source's travel is averaged over this many seconds before it is scaled
+        (0: frame by frame).
     anchor_radius : float, default=0.2
         The root point (see :meth:`fit`) moves with the root part's vertices within
         about this many body heights of it (Gaussian weights): with the pelvis, not
@@ -376,8 +379,9 @@ class GroundedPlacement(BaseEstimator):
         :meth:`fit`): the point whose path is followed.
     orientation_offset_ : ndarray of shape (3, 3)
         Constant rotation from the source root's orientation (relative to its
-        reference) to the target's in the same pose: the rotation closest to the
-        mean of ``Q_source.T @ Q_target`` over the training pairs. Without it a
+        reference) to the target's in the same pose: the tilt of the rotation closest
+        to the mean of ``Q_source.T @ Q_target`` over the training pairs, and the mean
+        heading difference at their first frames. Without it a
         target whose reference frame leans otherwise than the source's is placed
         tilted by that difference in every frame (5 degrees on a captured pair).
     """
@@ -386,7 +390,7 @@ class GroundedPlacement(BaseEstimator):
                  prior_weight: float = 0.1, speed_tol: float = 0.05, height_tol: float = 0.02,
                  contact_fraction: float = 0.01, turn_weight: float = 1.0,
                  travel_weight: float = 1.0, travel_span: float = 1.0,
-                 anchor_radius: float = 0.2):
+                 anchor_radius: float = 0.2, travel_smoothing: float = 0.2):
         self.up_axis = up_axis
         self.floor = floor
         self.plant_weight = plant_weight
@@ -398,11 +402,12 @@ class GroundedPlacement(BaseEstimator):
         self.travel_weight = travel_weight
         self.travel_span = travel_span
         self.anchor_radius = anchor_radius
+        self.travel_smoothing = travel_smoothing
 
     _param_rules = {
         **{name: [Interval(numbers.Real, 0, None)]
            for name in ("plant_weight", "prior_weight", "speed_tol", "height_tol",
-                        "turn_weight", "travel_weight", "travel_span")},
+                        "turn_weight", "travel_weight", "travel_span", "travel_smoothing")},
         "anchor_radius": [Interval(numbers.Real, 0, None, closed="neither")],
         "contact_fraction": [Interval(numbers.Real, 0, 1, closed="neither")],
     }
@@ -487,10 +492,18 @@ class GroundedPlacement(BaseEstimator):
         rs, rt = np.asarray(source_rows), np.asarray(target_rows)
         g = np.asarray(groups)
         # the same pose held by both: the target's root turned by a constant from the
-        # source's (the references' own orientations differ; a style's lean)
+        # source's (the references' own orientations differ; a style's lean). Its tilt
+        # holds in every matched frame; its heading only at the starts (a target that
+        # turns less than the source drifts apart in heading during a motion)
+        first = np.flatnonzero(np.r_[True, g[1:] != g[:-1]])
         M = np.einsum("nab,nac->bc", Q_s[rs], Q_t[rt])
         U, _, Wt = np.linalg.svd(M)
-        self.orientation_offset_ = U @ np.diag([1, 1, np.linalg.det(U @ Wt)]) @ Wt
+        tilt = swing_twist((U @ np.diag([1, 1, np.linalg.det(U @ Wt)]) @ Wt)[None],
+                           self.target_up_)[1][0]
+        turn0 = (swing_twist(Q_t[rt[first]], self.target_up_)[0]
+                 - swing_twist(np.matmul(Q_s[rs[first]], tilt), self.target_up_)[0])
+        turn0 = np.arctan2(np.sin(turn0).mean(), np.cos(turn0).mean())
+        self.orientation_offset_ = _heading(np.array([turn0]), self.target_up_)[0] @ tilt
         # the source's heading as the target's would be (offset included): source travel
         # in this frame, re-expressed in the target's, keeps its world direction
         yaw_s = swing_twist(np.matmul(Q_s, self.orientation_offset_), self.source_up_)[0]
@@ -501,7 +514,6 @@ class GroundedPlacement(BaseEstimator):
             return d - np.outer(d @ up, up)
 
         # where the target starts relative to the source (first match of each pair)
-        first = np.flatnonzero(np.r_[True, g[1:] != g[:-1]])
         self.start_offset_ = local(yaw_s, self.source_up_, rs[first],
                                    Tt[rt[first]] - Ts[rs[first]]).mean(axis=0)
         # scales from the lengths of the paths over half-second steps: per frame, the
@@ -621,11 +633,15 @@ class GroundedPlacement(BaseEstimator):
         H_s = _heading(yaw_s, up_s)
         d = np.einsum("nba,nb->na", H_s[:-1], np.diff(Ts, axis=0))
         d -= np.outer(d @ up_s, up_s)
-        # smoothed over half a second: the root's sway within a step is the
-        # target's own (its planted feet decide it); the prior only carries the travel
-        d = uniform_filter1d(d, size=max(1, int(round(fps / 2))), axis=0, mode="nearest")
+        # smoothed a little: the sway within a step is the target's own (its planted
+        # feet decide it); smoothed over a whole step (0.5 s), the prior loses the
+        # speed-up of a push-off that the frames between two detected contacts need
+        # the ratio's speed over half-second steps, as it was fitted
+        step = uniform_filter1d(d, size=max(1, int(round(fps / 2))), axis=0, mode="nearest")
+        d = uniform_filter1d(d, size=max(1, int(round(fps * self.travel_smoothing))), axis=0,
+                             mode="nearest")
         velocity = np.einsum("nab,nb->na", H_t[:-1], d) * self.travel_ratio(
-            np.linalg.norm(d, axis=1) * fps / self.source_height_)[:, None]
+            np.linalg.norm(step, axis=1) * fps / self.source_height_)[:, None]
         if initial_translation is None:
             start = Ts[0] + H_t[0] @ self.start_offset_
         else:
