@@ -19,9 +19,9 @@ placement as its own problem and splits it into what is absolute and what is int
 - **integrated, "zero in, zero out"** (a still source gives a still target):
 
   - *heading*: the source's heading changes times ``heading_scale_``;
-  - *horizontal travel*: the displacement of the source's *root point* (its pelvis:
-    between the limbs attached low on the root part, carried with the root part's
-    vertices around it) in its heading frame, times
+  - *horizontal travel*: the displacement of the source's *root point* (its pelvis or
+    its torso's centroid, whichever transfers better on the training pairs,
+    ``root_point``) in its heading frame, times
     a ratio that depends on the source's speed (:meth:`GroundedPlacement.travel_ratio`),
     re-expressed in the target's heading frame;
 
@@ -56,7 +56,7 @@ from scipy.spatial.transform import Rotation
 from sklearn.base import BaseEstimator
 from sklearn.utils.validation import check_is_fitted
 
-from sklmotion._validation import Interval, check_params
+from sklmotion._validation import Interval, Options, check_params
 from sklmotion.procrustes import rigid_align
 
 __all__ = [
@@ -303,13 +303,39 @@ def _heading(angle, up) -> np.ndarray:
     return Rotation.from_rotvec(np.asarray(angle)[:, None] * up).as_matrix()
 
 
-def _root_point(reference, root, attachments, up) -> np.ndarray:
-    """The root point on ``reference``: mean of the attachment centres below the root
-    part's centroid, else that centroid."""
+def _root_points(reference, root, attachments, up) -> dict:
+    """Candidate root points on ``reference``: ``"torso"``, the root part's centroid, and
+    ``"pelvis"``, the mean of the attachment centres below it (when there are any)."""
     centre = reference[root].mean(axis=0)
     low = [reference[np.asarray(a)].mean(axis=0) for a in attachments or ()
            if len(a) and (reference[np.asarray(a)].mean(axis=0) - centre) @ up < 0]
-    return np.mean(low, axis=0) if low else centre
+    return {"torso": centre, **({"pelvis": np.mean(low, axis=0)} if low else {})}
+
+
+def _root_path(reference, frames, anchor, radius: float | None):
+    """Rotation of ``frames`` (root vertices) from ``reference`` and where ``anchor`` goes:
+    carried by all vertices (``radius=None``) or by those near it (Gaussian weights of
+    width ``radius``)."""
+    R, t = rigid_align(reference, frames)
+    if radius is None:
+        return R, R @ anchor + t
+    near = np.exp(-np.sum((reference - anchor) ** 2, axis=1) / radius ** 2)
+    Rn, tn = rigid_align(reference, frames, weights=near)
+    return R, Rn @ anchor + tn
+
+
+def _path_mismatch(P, Q, groups) -> float:
+    """RMS over all frames of ``Q - (s R P + t)`` with one 2-D similarity per group: how
+    far one subject's root path is from a scaled, turned, moved copy of the other's."""
+    squared = 0.0
+    for k in np.unique(groups):
+        p, q = P[groups == k], Q[groups == k]
+        p, q = p - p.mean(axis=0), q - q.mean(axis=0)
+        U, S, Vt = np.linalg.svd(p.T @ q)
+        D = np.diag([1.0, np.sign(np.linalg.det(U @ Vt))])
+        scale = float((S * np.diag(D)).sum() / max(float((p ** 2).sum()), 1e-300))
+        squared += float(np.sum((scale * p @ (U @ D @ Vt) - q) ** 2))
+    return float(np.sqrt(squared / len(P)))
 
 
 def _shrunk_scale(a, b, prior: float, weight: float) -> float:
@@ -349,10 +375,23 @@ class GroundedPlacement(BaseEstimator):
     travel_smoothing : float, default=0.2
         The source's travel is averaged over this many seconds before it is scaled
         (0: frame by frame).
+    root_point : {"auto", "pelvis", "torso"}, default="auto"
+        The point of the body whose path is followed, scaled, and started where the
+        training pairs say:
+
+        - ``"pelvis"``: the mean of the limb attachments below the root part's centre
+          (a person's hips, the root of skeleton retargeting), carried by the root
+          part's vertices within about ``anchor_radius`` body heights of it, so that a
+          bending spine does not move it;
+        - ``"torso"``: the root part's centroid, carried by the whole root part;
+        - ``"auto"``: the one whose paths differ least between the two subjects on the
+          training pairs, after one scale, turn and shift per pair
+          (``root_point_mismatch_``). How a body's skin follows its pelvis depends on
+          the body and its rig: on one captured pair the pelvis path transfers 2-5x
+          better than the torso centroid's (a crouch moves the centroid), on another
+          the centroid's does (the pelvis skin follows the thighs).
     anchor_radius : float, default=0.2
-        The root point (see :meth:`fit`) moves with the root part's vertices within
-        about this many body heights of it (Gaussian weights): with the pelvis, not
-        with a bending spine.
+        See ``root_point="pelvis"``.
     contact_fraction : float, default=0.01
         Soles: vertices within this many body heights of the lowest one (feet are found
         as the regions that touch the floor most often, :func:`find_feet`; a planted
@@ -374,9 +413,13 @@ class GroundedPlacement(BaseEstimator):
     start_offset_ : ndarray of shape (3,)
         Mean horizontal offset of the target's root point from the source's at the
         start of the training motions, in the source's heading frame.
+    root_point_ : str
+        The root point used (``root_point``, or the one ``"auto"`` chose).
+    root_point_mismatch_ : dict
+        With ``root_point="auto"`` and a choice: each candidate's path mismatch on the
+        training pairs, in target body heights (RMS).
     source_anchor_, target_anchor_ : ndarray of shape (3,)
-        Each subject's root point on its reference (see ``source_attachments`` in
-        :meth:`fit`): the point whose path is followed.
+        Each subject's root point on its reference: the point whose path is followed.
     orientation_offset_ : ndarray of shape (3, 3)
         Constant rotation from the source root's orientation (relative to its
         reference) to the target's in the same pose: the tilt of the rotation closest
@@ -390,7 +433,8 @@ class GroundedPlacement(BaseEstimator):
                  prior_weight: float = 0.1, speed_tol: float = 0.05, height_tol: float = 0.02,
                  contact_fraction: float = 0.01, turn_weight: float = 1.0,
                  travel_weight: float = 1.0, travel_span: float = 1.0,
-                 anchor_radius: float = 0.2, travel_smoothing: float = 0.2):
+                 anchor_radius: float = 0.2, travel_smoothing: float = 0.2,
+                 root_point: str = "auto"):
         self.up_axis = up_axis
         self.floor = floor
         self.plant_weight = plant_weight
@@ -403,12 +447,14 @@ class GroundedPlacement(BaseEstimator):
         self.travel_span = travel_span
         self.anchor_radius = anchor_radius
         self.travel_smoothing = travel_smoothing
+        self.root_point = root_point
 
     _param_rules = {
         **{name: [Interval(numbers.Real, 0, None)]
            for name in ("plant_weight", "prior_weight", "speed_tol", "height_tol",
                         "turn_weight", "travel_weight", "travel_span", "travel_smoothing")},
         "anchor_radius": [Interval(numbers.Real, 0, None, closed="neither")],
+        "root_point": [Options("auto", "pelvis", "torso")],
         "contact_fraction": [Interval(numbers.Real, 0, 1, closed="neither")],
     }
 
@@ -442,11 +488,10 @@ class GroundedPlacement(BaseEstimator):
             Vertices of each subject's root part (the torso): its orientation is the
             body's orientation. Default: all vertices.
         source_attachments, target_attachments : list of array-like of int, optional
-            Where the limbs attach to the root part (e.g. each limb's overlap band). The
-            body's *root point*, whose path is followed and scaled, is the mean of the
-            attachments below the root part's centre on the reference (a person's hips:
-            the pelvis, as in skeleton retargeting), carried rigidly with the root part.
-            Without attachments below the centre: the root part's centroid.
+            Where the limbs attach to the root part (e.g. each limb's overlap band):
+            the ones below the root part's centre on the reference (a person's hips)
+            make the ``"pelvis"`` root point. Without them the root point is the root
+            part's centroid.
 
         Returns
         -------
@@ -469,10 +514,9 @@ class GroundedPlacement(BaseEstimator):
         n_s, n_t = len(ref_s), len(ref_t)
         self.source_root_ = np.arange(n_s) if source_root is None else np.asarray(source_root)
         self.target_root_ = np.arange(n_t) if target_root is None else np.asarray(target_root)
-        self.source_anchor_ = _root_point(ref_s, self.source_root_, source_attachments,
-                                          self.source_up_)
-        self.target_anchor_ = _root_point(ref_t, self.target_root_, target_attachments,
-                                          self.target_up_)
+        rs, rt = np.asarray(source_rows), np.asarray(target_rows)
+        g = np.asarray(groups)
+        self._choose_root_point(Vs, Vt, rs, rt, g, source_attachments, target_attachments)
         (Q_s, Ts), (Q_t, Tt) = self._root_pose(Vs, "source"), self._root_pose(Vt, "target")
 
         def mean_foot(V, Q, feet):  # each foot's mean place in the body (root) frame
@@ -489,8 +533,6 @@ class GroundedPlacement(BaseEstimator):
         self.source_reference_, self.target_reference_ = ref_s, ref_t
 
         prior = self.target_height_ / self.source_height_
-        rs, rt = np.asarray(source_rows), np.asarray(target_rows)
-        g = np.asarray(groups)
         # the same pose held by both: the target's root turned by a constant from the
         # source's (the references' own orientations differ; a style's lean). Its tilt
         # holds in every matched frame; its heading only at the starts (a target that
@@ -558,20 +600,45 @@ class GroundedPlacement(BaseEstimator):
         ratio = self.travel_scale_ + self.travel_speed_slope_ * np.asarray(speed, dtype=float)
         return np.clip(ratio, prior / 4, 4 * prior)
 
+    def _choose_root_point(self, Vs, Vt, rs, rt, groups, source_attachments,
+                           target_attachments):
+        """Set ``root_point_`` and the two anchors (see ``root_point``)."""
+        cand_s = _root_points(self.source_reference_, self.source_root_, source_attachments,
+                              self.source_up_)
+        cand_t = _root_points(self.target_reference_, self.target_root_, target_attachments,
+                              self.target_up_)
+        names = [n for n in cand_s if n in cand_t]
+        if self.root_point != "auto" and self.root_point not in names:
+            raise ValueError(f"root_point={self.root_point!r} needs limbs attached below the "
+                             f"root part's centre on both subjects (the hips); these "
+                             f"subjects allow {names}")
+        self.root_point_mismatch_ = {}
+        if self.root_point == "auto" and len(names) > 1:
+            basis_s = _horizontal_basis(self.source_up_)
+            basis_t = _horizontal_basis(self.target_up_)
+            for name in names:
+                self.root_point_, self.source_anchor_ = name, cand_s[name]
+                self.target_anchor_ = cand_t[name]
+                Ps = self._root_pose(Vs[rs], "source")[1] @ basis_s.T
+                Pt = self._root_pose(Vt[rt], "target")[1] @ basis_t.T
+                self.root_point_mismatch_[name] = _path_mismatch(
+                    Ps, Pt, groups) / self.target_height_
+            name = min(self.root_point_mismatch_, key=self.root_point_mismatch_.get)
+        else:
+            name = names[-1] if self.root_point == "auto" else self.root_point
+        self.root_point_ = name
+        self.source_anchor_, self.target_anchor_ = cand_s[name], cand_t[name]
+
     def _root_pose(self, frames, who: str) -> tuple[np.ndarray, np.ndarray]:
         """Rotation of the root part of each frame relative to the subject's reference,
-        and where its root point is (carried by the root part's vertices near it, so a
-        bending spine does not move a pelvis)."""
+        and where its root point is (a pelvis carried by the root part's vertices near
+        it, so a bending spine does not move it)."""
         root = getattr(self, f"{who}_root_")
-        ref = getattr(self, f"{who}_reference_")
-        anchor = getattr(self, f"{who}_anchor_")
-        V = np.asarray(frames, dtype=float)[:, root]
-        R = rigid_align(ref[root], V)[0]
-        height = getattr(self, f"{who}_height_")
-        near = np.exp(-np.sum((ref[root] - anchor) ** 2, axis=1)
-                      / (self.anchor_radius * height) ** 2)
-        Rn, tn = rigid_align(ref[root], V, weights=near)
-        return R, Rn @ anchor + tn
+        radius = None if self.root_point_ == "torso" else \
+            self.anchor_radius * getattr(self, f"{who}_height_")
+        return _root_path(getattr(self, f"{who}_reference_")[root],
+                          np.asarray(frames, dtype=float)[:, root],
+                          getattr(self, f"{who}_anchor_"), radius)
 
     def place(self, source_frames, aligned, fps: float, initial_rotation=None,
               initial_translation=None):

@@ -121,8 +121,9 @@ def test_planted_feet_stay_planted_and_walk_travels_the_true_distance(data, plac
     assert foot_skating(free, gp.target_feet_, 25.0, contacts=contacts, **kw) > 0.05
 
 
-def test_root_point_is_the_pelvis_between_the_hips(data, placement):
+def test_root_point_is_the_pelvis_between_the_hips(data):
     # the mean of the limb attachments below the torso's centre: the two hip bands
+    placement = _fit(data, root_point="pelvis")
     seg = data.target.segmentation
     ref = placement.target_reference_
     torso = ref[seg.parts[seg.root]].mean(0)
@@ -131,6 +132,33 @@ def test_root_point_is_the_pelvis_between_the_hips(data, placement):
     assert len(hips) == 2
     np.testing.assert_allclose(placement.target_anchor_, np.mean(hips, axis=0), atol=1e-12)
     assert abs(placement.target_anchor_[0] - torso[0]) < 0.02  # between the legs
+    torso_point = _fit(data, root_point="torso")
+    np.testing.assert_allclose(torso_point.target_anchor_, torso, atol=1e-12)
+    with pytest.raises(ValueError, match="root_point='pelvis' needs limbs"):
+        GroundedPlacement(root_point="pelvis").fit(
+            data.train[0].source.vertices, data.train[0].target.vertices[:5],
+            source_faces=data.source.faces, target_faces=data.target.faces,
+            source_reference=data.source.vertices, target_reference=data.target.vertices,
+            source_rows=np.arange(5), target_rows=np.arange(5), groups=np.zeros(5), fps=25.0)
+
+
+def test_auto_root_point_picks_the_path_that_transfers(data):
+    # the target's chest sways sideways on its own: its torso centroid no longer
+    # follows the source's, its pelvis still does
+    seg = data.target.segmentation
+    Xt, _ = stack_sequences([p.target for p in data.train])
+    Vt = Xt.reshape(len(Xt), -1, 3).copy()
+    ref = Vt[0] - Vt[0].mean(0)
+    torso = seg.parts[seg.root]
+    chest = torso[ref[torso, 2] > ref[torso, 2].mean() + 0.15]
+    sway = 0.2 * np.sin(np.arange(len(Vt)) * 0.7)
+    Vt[:, chest, 0] += sway[:, None]
+    auto = _fit(data, target_frames=Vt)
+    mismatch = auto.root_point_mismatch_
+    assert auto.root_point_ == "pelvis" and mismatch["torso"] > 1.3 * mismatch["pelvis"]
+    plain = _fit(data).root_point_mismatch_
+    assert mismatch["torso"] > 1.3 * plain["torso"]
+    assert mismatch["pelvis"] == pytest.approx(plain["pelvis"], rel=0.02)
 
 
 def _torso_tilt(frames, seg, up=(0, 0, 1.0)):
