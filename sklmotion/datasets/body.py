@@ -316,9 +316,10 @@ def limb_loops(vertices: np.ndarray, faces: np.ndarray, model: BodyModel,
     first bone (at distance ``d`` and ``d + band width`` from the joint: about 0.11 m
     down the upper arm and 0.14 m down the thigh, below the armpit and the crotch, band
     width 0.065 m, both scaled with height). Each disc is made hole- and pinch-free
-    (:func:`_disc`), so its boundary is one simple loop; if the two loops share a vertex,
-    or an edge joins them (the band would be one triangle strip wide there, with no room
-    for a seam strictly inside it), both planes move down the limb and apart.
+    (:func:`_disc`), so its boundary is one simple loop; if the two loops share a vertex
+    both planes move down the limb and apart, and if an edge joins them (the band would
+    be one triangle strip wide there, with no room for a seam strictly inside it) the
+    child-side plane moves further down.
 
     Both loops of a limb run with the limb side on their left, seen from outside the
     body (the order of the boundary half-edges of the limb-side disc).
@@ -346,15 +347,20 @@ def limb_loops(vertices: np.ndarray, faces: np.ndarray, model: BodyModel,
         distal = int(np.argmax(np.where(face_ok, s[faces].mean(axis=1), -np.inf)))
         start = (0.14 if part.endswith("leg") else 0.11) * scale
         width = _BAND_WIDTH * scale
-        for attempt in range(8):
-            d1 = start + 0.5 * edge_len * attempt
-            d2 = d1 + width + 0.5 * edge_len * attempt
+        shift = widen = 0
+        for _ in range(16):
+            d1 = start + 0.5 * edge_len * shift
+            d2 = d1 + width + 0.5 * edge_len * (shift + widen)
             child_disc = _disc(faces, adj, face_ok & (face_s > d2), distal, proximal)
             parent_disc = _disc(faces, adj, (face_ok & (face_s > d1)) | child_disc,
                                 distal, proximal)
             outer = _order_loop(boundary_half_edges(faces, parent_disc))
             inner = _order_loop(boundary_half_edges(faces, child_disc))
-            if not np.intersect1d(outer, inner).size and not _loops_joined(edges, outer, inner):
+            if np.intersect1d(outer, inner).size:
+                shift += 1
+            elif _loops_joined(edges, outer, inner):
+                widen += 1  # the parent-side loop stays; the child-side one moves down
+            else:
                 loops[part] = (outer, inner)
                 break
         else:
