@@ -22,7 +22,12 @@ keyposes, ``MotionTransfer(random_state=0, **params).fit(...)``, then ``transfer
 unseen motion. Scores per unseen motion, in millimetres:
 
 - ``shape``: vertex RMSE after rigidly aligning each transferred frame onto its true frame;
-- ``placed``: vertex RMSE as placed in the world (start offset and travel included).
+- ``placed``: vertex RMSE as placed in the world (start offset and travel included), and
+  ``pl/sh`` its ratio to ``shape``;
+- ``skate``: mean horizontal speed of the target's feet over the source's contact frames
+  (:func:`~sklmotion.metrics.foot_skating`, m/s); ``floor``: the lowest transferred
+  vertex's height against the lowest true vertex's, in the compared contact frames
+  (:func:`~sklmotion.metrics.floor_error`).
 
 Direction AB: for target frame ``j`` the source frame is ``round(a_frame_of_b[j])``, and
 the transferred frame of that source frame is compared with ``B[j]``. Direction BA: the
@@ -195,11 +200,30 @@ def score_sklmotion(data, model, direction: str, motions) -> dict:
         t0 = time.perf_counter()
         out = model.transfer(data.sequence(S, m))
         seconds = time.perf_counter() - t0
-        P = out.vertices[data.source_frame_of_output(m, forward)]
+        rows = data.source_frame_of_output(m, forward)
+        P = out.vertices[rows]
         G = data.truth(m, forward)
         scores[m] = {"shape_mm": 1000 * shape_rmse(P, G), "placed_mm": 1000 * rmse(P, G),
-                     "frames_per_s": out.n_frames / seconds}
+                     "frames_per_s": out.n_frames / seconds,
+                     **placement_scores(model, out, rows, G)}
     return scores
+
+
+def placement_scores(model, out, rows, G) -> dict:
+    """Feet skating (m/s) over the source's contacts, and the floor error (mm): the
+    lowest transferred vertex against the lowest true one in the compared contact frames."""
+    from sklmotion.metrics import floor_error, foot_skating
+
+    gp = getattr(model, "placement_", None)
+    if gp is None or "contacts" not in out.metadata:
+        return {}
+    contacts = out.metadata["contacts"]
+    up = gp.target_up_
+    skating = foot_skating(out.vertices, gp.target_feet_, out.fps, contacts=contacts,
+                           up_axis=up, floor=gp.target_floor_)
+    floor = floor_error(out.vertices[rows], contacts[rows].any(axis=1), up_axis=up,
+                        floor=(G @ up).min(axis=1))
+    return {"skating_m_s": float(skating), "floor_mm": 1000 * float(floor)}
 
 
 def score_peers(data: RealisticPair, direction: str, motions) -> dict:
@@ -236,13 +260,18 @@ def score_peers(data: RealisticPair, direction: str, motions) -> dict:
 
 
 def print_table(direction: str, motions, ours: dict, peers: dict | None, out=sys.stdout):
-    cols = ["shape", "placed"] + (["ridge", "floor", "goal", "ok"] if peers else [])
-    print(f"\n{direction}  (mm)", file=out)
+    cols = ["shape", "placed", "pl/sh", "skate", "floor"] + \
+        (["ridge", "floor", "goal", "ok"] if peers else [])
+    print(f"\n{direction}  (mm; skate: feet skating in m/s; floor: lowest vertex against "
+          f"the true one in contact frames; then the peers: ridge, PCA floor)", file=out)
     print(f"{'motion':<14}" + "".join(f"{c:>9}" for c in cols), file=out)
-    n_ok = 0
+    n_ok = n_placed = 0
     for m in motions:
         s = ours[m]
-        cells = [f"{s['shape_mm']:9.1f}", f"{s['placed_mm']:9.1f}"]
+        ratio = s["placed_mm"] / s["shape_mm"]
+        n_placed += ratio <= 2
+        cells = [f"{s['shape_mm']:9.1f}", f"{s['placed_mm']:9.1f}", f"{ratio:9.2f}",
+                 f"{s.get('skating_m_s', np.nan):9.3f}", f"{s.get('floor_mm', np.nan):9.1f}"]
         if peers:
             p = peers[m]
             goal = min(0.7 * p["ridge_mm"], 1.3 * p["floor_mm"])
@@ -253,6 +282,7 @@ def print_table(direction: str, motions, ours: dict, peers: dict | None, out=sys
         print(f"{m:<14}" + "".join(cells), file=out)
     if peers:
         print(f"goal met on {n_ok} of {len(motions)} motions", file=out)
+    print(f"placed within 2x shape on {n_placed} of {len(motions)} motions", file=out)
 
 
 def main(argv=None) -> int:
