@@ -23,7 +23,7 @@ import numbers
 from collections.abc import Mapping, Sequence
 
 import numpy as np
-from sklearn.base import BaseEstimator
+from sklearn.base import BaseEstimator, clone
 from sklearn.frozen import FrozenEstimator
 from sklearn.utils.validation import check_is_fitted
 
@@ -196,17 +196,20 @@ class MotionTransfer(BaseEstimator):
         highly redundant in time: every keypose row is kept and the rest are spread
         uniformly in time over each training motion
         (:func:`~sklmotion.subsampling.subsample_by_time`). None fits on every pair.
-    placement : {"grounded", "integrated"}, default="grounded"
+    placement : {"grounded", "integrated"} or GroundedPlacement, default="grounded"
         Where each transferred frame is placed in the world. ``"grounded"``
-        (:class:`~sklmotion.placement.GroundedPlacement`): tilt and height above the
-        floor taken from the source frame itself, heading changes and travel integrated
-        from the source's own (scaled: a still source gives a still target), contact
-        feet kept planted. ``"integrated"``: the paper's, integrating the regressed
-        rigid displacements (errors accumulate: drift, hovering).
+        (:class:`~sklmotion.placement.GroundedPlacement` with its defaults): tilt and
+        height above the floor taken from the source frame itself, heading changes and
+        travel integrated from the source's own (scaled: a still source gives a still
+        target), contact feet kept planted. A ``GroundedPlacement`` instance: the same
+        with its parameters (it is cloned at fit; searchable as
+        ``placement__root_point`` and so on). ``"integrated"``: the paper's,
+        integrating the regressed rigid displacements (errors accumulate: drift,
+        hovering).
     up_axis, floor : default=None
-        Up direction and floor height for ``placement="grounded"``
-        (see :class:`~sklmotion.placement.GroundedPlacement`); None finds them from the
-        training frames.
+        Up direction and floor height for the grounded placement (see
+        :class:`~sklmotion.placement.GroundedPlacement`); None finds them from the
+        training frames (or keeps a given ``GroundedPlacement``'s own).
     n_jobs : int or None, default=None
         Parallel GP block fits and reconstruction chunks.
     random_state : int or None, default=None
@@ -290,7 +293,8 @@ class MotionTransfer(BaseEstimator):
         "n_neighbors": [Interval(numbers.Integral, 1)],
         "prediction_weight": [Interval(numbers.Real, 0, 1, closed="left")],
         "n_jobs": [None, Interval(numbers.Integral)],
-        "placement": [Options("grounded", "integrated")],
+        "placement": [Options("grounded", "integrated"),
+                      InstanceOf(GroundedPlacement, "a GroundedPlacement")],
         "method": [Options("exact", "sparse", "auto")],
         "n_inducing": [Interval(numbers.Integral, 1)],
     }
@@ -448,8 +452,12 @@ class MotionTransfer(BaseEstimator):
         self.training_rows_ = np.arange(len(dense)) if self.max_pairs is None else \
             subsample_by_time(dense.pair, dense.is_keypose, self.max_pairs)
         self.placement_ = None
-        if self.placement == "grounded":
-            self.placement_ = GroundedPlacement(up_axis=self.up_axis, floor=self.floor).fit(
+        if self.placement != "integrated":
+            placer = GroundedPlacement() if self.placement == "grounded" else \
+                clone(self.placement)
+            placer.set_params(**{k: v for k, v in (("up_axis", self.up_axis),
+                                                   ("floor", self.floor)) if v is not None})
+            self.placement_ = placer.fit(
                 Xs.reshape(len(Xs), -1, 3), Xt.reshape(len(Xt), -1, 3),
                 source_faces=src[0].faces, target_faces=tgt[0].faces,
                 source_reference=self.source_rigid_.reference_,

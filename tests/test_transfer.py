@@ -278,3 +278,27 @@ def test_paper_placement_integrates_the_regressed_displacements(data, paper_mode
                                atol=1e-10)
     with pytest.raises(ValueError, match="placement"):
         _fit(data, placement="floating")
+
+
+def test_a_grounded_placement_instance_is_cloned_with_its_parameters(data, model):
+    from sklearn.base import clone
+
+    from sklmotion.placement import GroundedPlacement
+
+    given = GroundedPlacement(root_point="torso", plant_weight=3.0)
+    custom = _fit(data, placement=given, up_axis="z")
+    assert not hasattr(given, "root_point_")  # the user's instance is not fitted
+    fitted = custom.placement_
+    assert fitted is not given and fitted.root_point_ == "torso"
+    assert fitted.plant_weight == 3.0 and fitted.up_axis == "z"
+    params = custom.get_params()
+    assert params["placement__root_point"] == "torso"
+    assert clone(custom).set_params(placement__root_point="pelvis").placement.root_point == \
+        "pelvis"
+    pair = data.test[0]
+    out = custom.transfer(pair.source)
+    # the same shapes as the default model, placed with other settings
+    default = model.transfer(pair.source)
+    assert np.abs(out.vertices - default.vertices).max() > 1e-4
+    with pytest.raises(ValueError, match="placement"):
+        _fit(data, placement="floating")
