@@ -192,7 +192,6 @@ def error_budget(model, source_sequence: MeshSequence, target_truth: MeshSequenc
     Y_pred = model.predict_features(source_sequence)
     Z_true = model.target_rigid_.transform(truth.reshape(n, -1))
     Y_true = enc.transform(Z_true)
-    R_true, T_true = model.target_rigid_.placements(truth.reshape(n, -1))
     out_sequence = model.transfer(source_sequence)
     out = out_sequence.vertices
     raw_out = model.transfer(source_sequence, raw=True).vertices
@@ -217,6 +216,9 @@ def error_budget(model, source_sequence: MeshSequence, target_truth: MeshSequenc
     add("raw", "prediction, no correction or stitching", raw_out, raw_out)
     add("corrected", "prediction, as transfer() returns it", out, out)
     floor = aligned(Y_true)
+    # the true world placement of a frame in the reconstruction's aligned coordinates:
+    # where the truth's own aligned reconstruction has to go to lie on the truth
+    R_true, T_true = rigid_align(floor, truth)
     add("floor", "every block true: the representation's best",
         floor, apply_rigid(floor, R_true, T_true))
     add("rigid", "true global displacement", out, apply_rigid(pred_aligned, R_true, T_true))

@@ -62,6 +62,10 @@ def test_budget_of_the_output_itself_is_zero(source, model, output):
     assert budget.placement["floor_error"] < 1e-9 * scale
     assert 0 <= budget.placement["foot_skating"] < 0.05
     assert "feet skating" in budget.to_table(1000, "mm")
+    # the output's own world placement is the true one: placed as the truth, the
+    # output's aligned shapes are the output again
+    assert budget["rigid"]["placed"] < 1e-3 * scale
+    assert budget["floor"]["placed"] == pytest.approx(budget["floor"]["shape"], rel=1e-6)
     assert budget["raw"]["shape"] > 1e-6 * scale  # the stitching does change it
     for limb in budget.children:  # a limb already where the truth has it stays there
         assert budget[f"placement {limb}"]["shape"] < 1e-4 * scale
