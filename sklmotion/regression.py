@@ -34,6 +34,7 @@ from sklmotion.sparse_gp import (
     FixedInducingPointsWarning,
     SparseGaussianProcessRegressor,
     inducing_locations_movable,
+    sparse_log_marginal_likelihood,
 )
 
 __all__ = [
@@ -347,11 +348,31 @@ def _warn_noise_at_upper_bound(noise, high, names) -> None:
                 stacklevel=3)
 
 
+def _objective_gradient(gp, X, Y, noise: float):
+    """Gradient over ``gp.kernel_.theta`` of what the block's fit maximised, or None.
+
+    The log marginal likelihood for the exact GP, the variational bound for the sparse
+    one (None when its kernel holds ``WhiteKernel`` noise, which the bound takes apart).
+    """
+    kernel = gp.kernel_
+    if not isinstance(gp, SparseGaussianProcessRegressor):
+        return block_log_marginal_likelihood(kernel, X, Y, noise)[1]
+    Z = gp.inducing_points_
+    try:
+        bound, grad, _ = sparse_log_marginal_likelihood(
+            kernel, X, Y, Z, noise, jitter=gp.jitter * float(np.mean(kernel.diag(Z))),
+            eval_gradient=True)
+    except ValueError:
+        return None
+    return grad if np.isfinite(bound) else None
+
+
 def _warn_at_bounds(kernel: Kernel, block: str, gradient=None) -> None:
     """Warn (naming the block) for fitted hyperparameters that ended on a bound.
 
-    ``gradient``: None, or a callable returning the log marginal likelihood's gradient at
-    the fit (``kernel.theta`` order first), called only if a bound is reached. With it, a
+    ``gradient``: None, or a callable returning the gradient of the fit's objective (log
+    marginal likelihood or its sparse bound) over ``kernel.theta``, or None when it is not
+    available; called only if a bound is reached. With it, a
     bound is reported only if it holds the fit back: pushing it outwards would raise the
     likelihood by more than ``_BINDING_GAIN`` nats per unit of log-hyperparameter. A
     hyperparameter that drifts along a flat direction of the likelihood is not: a bias
@@ -365,10 +386,10 @@ def _warn_at_bounds(kernel: Kernel, block: str, gradient=None) -> None:
     theta, bounds = kernel.theta, kernel.bounds
     at_low = np.isclose(theta, bounds[:, 0], rtol=0, atol=1e-5)
     at_high = np.isclose(theta, bounds[:, 1], rtol=0, atol=1e-5)
-    if gradient is not None and (at_low | at_high).any():
-        grad = gradient()[:len(theta)]
-        at_low &= grad < -_BINDING_GAIN
-        at_high &= grad > _BINDING_GAIN
+    grad = gradient() if gradient is not None and (at_low | at_high).any() else None
+    if grad is not None:
+        at_low &= grad[:len(theta)] < -_BINDING_GAIN
+        at_high &= grad[:len(theta)] > _BINDING_GAIN
     names = [h.name for h in free for _ in range(h.n_elements)]
     for k in np.flatnonzero(at_low | at_high):
         side = "lower" if at_low[k] else "upper"
@@ -841,14 +862,10 @@ class MotionTransferRegressor(_BlockwiseRegressor):
         self.noise_variance_ = np.array(
             [getattr(gp, "noise_variance_", gp.alpha) for gp in self.estimators_], dtype=float)
         if self.optimizer is not None:
-            for b, (name, kernel) in enumerate(zip(self.block_names_, self.kernels_,
-                                                   strict=True)):
-                def gradient(b=b, kernel=kernel):
-                    return block_log_marginal_likelihood(
-                        kernel, *blocks[b], self.noise_variance_[b])[1]
-
-                # the sparse bound's gradient is not at hand: every bound reached is told
-                _warn_at_bounds(kernel, name, gradient if self.method_ == "exact" else None)
+            for b, (name, gp) in enumerate(zip(self.block_names_, self.estimators_,
+                                               strict=True)):
+                _warn_at_bounds(gp.kernel_, name, lambda b=b, gp=gp: _objective_gradient(
+                    gp, *blocks[b], self.noise_variance_[b]))
             if self.alpha == "learn":
                 _warn_noise_at_upper_bound(self.noise_variance_, self.noise_bounds[1],
                                            self.block_names_)

@@ -448,7 +448,8 @@ def test_ordering_on_synthetic_dataset(ground_truth_pairs):
         clone(models["affine"]).fit(X_tr, Y_tr[:, :100])
 
 
-def test_bound_reached_along_a_flat_direction_is_not_reported():
+@pytest.mark.parametrize("method", ["exact", "sparse"])
+def test_bound_reached_along_a_flat_direction_is_not_reported(method):
     # Centred linear data: DotProduct's bias variance only adds variance the data do not
     # have, so it runs to its lower bound. At 1e-2 that bound still costs likelihood (it
     # is reported); at 1e-3 the likelihood has all but stopped depending on it (it is not).
@@ -457,9 +458,10 @@ def test_bound_reached_along_a_flat_direction_is_not_reported():
     Y = X @ rng.normal(size=(3, 2)) + 0.1 * rng.normal(size=(60, 2))
     from sklearn.exceptions import ConvergenceWarning
 
+    gp = {"method": method, "n_inducing": 20}  # the sparse GP: its bound's gradient
     with pytest.warns(ConvergenceWarning, match="sigma_0 = 0.01 is at its lower bound"):
-        MotionTransferRegressor(DotProduct(1.0, (1e-2, 1e2))).fit(X, Y)
-    model = MotionTransferRegressor(DotProduct(1.0, (1e-3, 1e2)))
+        MotionTransferRegressor(DotProduct(1.0, (1e-2, 1e2)), **gp).fit(X, Y)
+    model = MotionTransferRegressor(DotProduct(1.0, (1e-3, 1e2)), **gp)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         model.fit(X, Y)
