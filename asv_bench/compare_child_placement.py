@@ -3,7 +3,7 @@
 Run: ``python asv_bench/compare_child_placement.py`` (about a minute on one core).
 
 One synthetic subject; BodyPartPCA (20 coefficients per part) fitted on the training motion
-kinds, evaluated on training frames and on the novel kinds. Three ways to get a whole mesh
+kinds, evaluated on training frames and on the novel kinds. Four ways to get a whole mesh
 back from the coefficients:
 
 - ``paper``: parts aligned independently (``part_alignment="rigid"``); each child is then
@@ -11,6 +11,8 @@ back from the coefficients:
   the paper's stitching, before the Poisson merge), overlaps averaged.
 - ``placement``: ``child_placement=True``: each child's 6 placement numbers relative to the
   root are their own block and place it directly.
+- ``joint``: ``child_placement="joint"``: each child's 9 joint features (rotation in 6-D
+  form and joint offset about the fitted pivot, :mod:`sklmotion.limbs`) place it directly.
 - ``body frame``: ``part_alignment="none"``: parts kept in the body frame, merged.
 
 Each reconstruction is rigidly aligned to the true (encoder-aligned) frame before the
@@ -82,6 +84,8 @@ def main(model: str) -> None:
         "paper": BodyPartPCA(seg, n_components=20, random_state=0),
         "placement": BodyPartPCA(seg, n_components=20, child_placement=True,
                                  random_state=0),
+        "joint": BodyPartPCA(seg, n_components=20, child_placement="joint",
+                             random_state=0),
         "body frame": BodyPartPCA(seg, n_components=20, part_alignment="none",
                                   random_state=0),
     }

@@ -24,11 +24,31 @@ target swinging its arms less) is learnt and extrapolates, and directions the tr
 poses never explored keep copying the source. A regressor fitted on the residuals
 falls back, far from the training poses, to its training mean: the prior plus the mean
 correction, instead of a mean limb pose.
+
+The placement regressor of a limb reads the source limb's shape coefficients besides its
+joint features (:func:`placement_inputs`): the placement is the rigid fit of the whole
+limb, which depends on how the limb is bent.
+
+A second estimate of the same placement comes from the predicted shapes themselves: the
+limb's overlap band aligned onto the torso's (the paper's re-attachment,
+:func:`band_placements`). The two err differently: the band estimate follows the
+predicted torso and limb shapes but turns their errors on a thin band into limb tilts;
+the joint estimate is its own regression. :func:`blend_placements` mixes them per limb
+and frame: :func:`fit_band_weights` chooses each limb's weight on training motions held
+out one at a time (:func:`held_out_predictions`), so the data decide how far to trust
+the band, and :func:`gated_band_weight` cuts that weight on frames where the predicted
+child and torso bands fit each other worse than they did there: the shapes are then
+predicted far from the training poses and the band estimate is the one that can be far
+off, while the joint one falls back to copying the source limb.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
+from sklearn.gaussian_process import GaussianProcessRegressor
+
+from sklmotion.procrustes import rigid_align
 
 __all__ = [
     "rotation_to_6d",
@@ -38,12 +58,22 @@ __all__ = [
     "placement_from_joint_features",
     "fit_limb_priors",
     "apply_limb_priors",
+    "band_placements",
+    "placement_inputs",
+    "blend_placements",
+    "fit_band_weights",
+    "gated_band_weight",
+    "held_out_predictions",
+    "fit_limb_band_weights",
+    "apply_band_weights",
     "N_JOINT_FEATURES",
 ]
 
 #: Numbers per limb: 6 for the rotation, 3 for the joint offset.
 N_JOINT_FEATURES = 9
 _ROTATION = slice(0, 6)
+_PLACEMENT_PREFIX = "placement:"
+_GATE_POWER = 2
 
 
 def rotation_to_6d(R: np.ndarray) -> np.ndarray:
@@ -217,4 +247,354 @@ def apply_limb_priors(X: np.ndarray, Y: np.ndarray, priors: dict, sign: float) -
     Y = np.array(Y, dtype=float, copy=True)
     for src, tgt, xm, ym, W in priors.values():
         Y[:, tgt] += sign * (ym + (X[:, src] - xm) @ W)
+    return Y
+
+
+def placement_inputs(source_blocks: dict) -> dict:
+    """Source blocks with each limb placement block reading the limb's shape too.
+
+    A limb's placement is the rigid fit of the whole limb, so it depends on how the
+    limb is bent (a crouching leg's best-fit rotation lies between thigh and shin), and
+    the source's bend differs from the target's by the style being learnt. The GP of
+    ``"placement:<limb>"`` therefore reads the source limb's shape coefficients (block
+    ``<limb>``) besides its joint features.
+
+    Parameters
+    ----------
+    source_blocks : dict
+        Block name -> slice (``BodyPartPCA.blocks_``).
+
+    Returns
+    -------
+    dict
+        The same blocks; ``"placement:<limb>"`` as column indices, its own then the limb's.
+
+    Examples
+    --------
+    >>> blocks = {"arm": slice(0, 3), "placement:arm": slice(3, 12)}
+    >>> placement_inputs(blocks)["placement:arm"].tolist()
+    [3, 4, 5, 6, 7, 8, 9, 10, 11, 0, 1, 2]
+    """
+    out = dict(source_blocks)
+    for name, block in source_blocks.items():
+        limb = name[len(_PLACEMENT_PREFIX):]
+        if name.startswith(_PLACEMENT_PREFIX) and limb in source_blocks:
+            out[name] = np.concatenate([_columns(block), _columns(source_blocks[limb])])
+    return out
+
+
+def _reference_parts(encoder, Y: np.ndarray, names) -> dict:
+    """The listed parts decoded from ``Y``, each in its own reference coordinates."""
+    n = len(Y)
+    out = {}
+    for name in names:
+        pca = encoder.pcas_[name]
+        out[name] = (Y[:, encoder.blocks_[name]] @ pca.components_ + pca.mean_).reshape(n, -1, 3)
+    return out
+
+
+def band_placements(encoder, Y: np.ndarray, return_residuals: bool = False):
+    """Joint features of each limb as its predicted overlap band implies them.
+
+    Every part is decoded from its shape coefficients in ``Y`` in its own reference
+    coordinates; each child's band vertices are then aligned rigidly (Procrustes) onto
+    the same vertices of its parent, parents first, the root staying in its reference
+    placement (the paper's re-attachment). The resulting maps, limb -> root reference
+    coordinates, are written as :func:`joint_features` about the encoder's joint centres.
+
+    Parameters
+    ----------
+    encoder : BodyPartPCA
+        Fitted with ``child_placement="joint"``.
+    Y : ndarray of shape (n_frames, n_features)
+        Target features in ``encoder.blocks_`` layout (the placement blocks are not read).
+    return_residuals : bool, default=False
+        Also return, per child and frame, the RMS distance left between the aligned
+        bands: how badly the predicted child and parent shapes agree where they meet.
+
+    Returns
+    -------
+    features : dict
+        Child name -> ndarray of shape (n_frames, 9).
+    residuals : dict
+        Only with ``return_residuals``: child name -> ndarray of shape (n_frames,).
+    """
+    seg = encoder.segmentation_
+    parts = _reference_parts(encoder, np.asarray(Y, float), seg.names)
+    n = len(Y)
+    placed = {seg.root: (np.tile(np.eye(3), (n, 1, 1)), np.zeros((n, 3)))}
+    features, residuals = {}, {}
+    for child in seg.names:
+        parent = seg.parents[child]
+        if parent is None:
+            continue
+        band = seg.bands[child]
+        src = parts[child][:, np.searchsorted(seg.parts[child], band)]
+        Rp, tp = placed[parent]
+        dst = np.einsum("fab,fvb->fva", Rp, parts[parent][:, np.searchsorted(seg.parts[parent],
+                                                                            band)]) + tp[:, None]
+        R, t = rigid_align(src, dst)
+        placed[child] = (R, t)
+        features[child] = joint_features(R, t, *encoder.joint_centres_[child])
+        fitted = np.einsum("fab,fvb->fva", R, src) + t[:, None]
+        residuals[child] = np.sqrt(np.mean(np.sum((fitted - dst) ** 2, axis=-1), axis=1))
+    return (features, residuals) if return_residuals else features
+
+
+def blend_placements(F_joint: np.ndarray, F_band: np.ndarray, weight) -> np.ndarray:
+    """Joint features between two estimates: rotation by slerp, offset linearly.
+
+    ``weight=0`` gives ``F_joint`` (re-orthonormalised), ``1`` gives ``F_band``; the
+    rotation moves along the shortest arc between the two by that fraction.
+
+    Parameters
+    ----------
+    F_joint, F_band : ndarray of shape (n_frames, 9)
+    weight : float or ndarray of shape (n_frames,)
+
+    Returns
+    -------
+    ndarray of shape (n_frames, 9)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from scipy.spatial.transform import Rotation
+    >>> R = Rotation.from_rotvec([[0.0, 0.0, 0.8]]).as_matrix()
+    >>> a = np.hstack([rotation_to_6d(np.eye(3)[None]), [[0.0, 0.0, 0.0]]])
+    >>> b = np.hstack([rotation_to_6d(R), [[1.0, 0.0, 0.0]]])
+    >>> half = blend_placements(a, b, 0.5)
+    >>> Rotation.from_matrix(rotation_from_6d(half[:, :6])).as_rotvec().round(3), half[0, 6]
+    (array([[0. , 0. , 0.4]]), np.float64(0.5))
+    """
+    w = np.asarray(weight, dtype=float).reshape(-1, 1)
+    Rj = Rotation.from_matrix(rotation_from_6d(np.asarray(F_joint, float)[:, _ROTATION]))
+    Rb = Rotation.from_matrix(rotation_from_6d(np.asarray(F_band, float)[:, _ROTATION]))
+    R = (Rj * Rotation.from_rotvec(w * (Rj.inv() * Rb).as_rotvec())).as_matrix()
+    if R.ndim == 2:
+        R = R[None]
+    d = (1.0 - w) * F_joint[:, 6:9] + w * F_band[:, 6:9]
+    return np.hstack([rotation_to_6d(R), d])
+
+
+def _placed(F: np.ndarray, points: np.ndarray, centres) -> np.ndarray:
+    R, t = placement_from_joint_features(F, *centres)
+    return np.einsum("fab,vb->fva", R, points) + t[:, None]
+
+
+def _limb_points(encoder, limb: str, max_points: int = 300) -> np.ndarray:
+    mean = encoder.pcas_[limb].mean_.reshape(-1, 3)
+    return mean[np.linspace(0, len(mean) - 1, min(max_points, len(mean))).astype(int)]
+
+
+def gated_band_weight(weight: float, scale: float, residual: np.ndarray) -> np.ndarray:
+    """Per-frame band weight: ``weight``, cut by ``(scale / r)**2`` where ``r > scale``.
+
+    ``r`` is how far apart the predicted child and parent bands stay once aligned
+    (:func:`band_placements` ``return_residuals``), ``scale`` the same on held-out
+    training motions (:func:`fit_band_weights`). Bands that fit each other worse than
+    there come from shapes predicted far from the training poses, which can be wrong
+    by any amount, and so can the band estimate; the joint estimate falls back to
+    copying the source limb.
+
+    Parameters
+    ----------
+    weight, scale : float
+    residual : ndarray of shape (n_frames,)
+
+    Returns
+    -------
+    ndarray of shape (n_frames,)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> gated_band_weight(0.8, 0.01, np.array([0.005, 0.01, 0.02]))
+    array([0.8, 0.8, 0.2])
+    """
+    r = np.asarray(residual, float)
+    gate = np.where(r > scale, (scale / np.where(r > 0, r, 1.0)) ** _GATE_POWER, 1.0)
+    return weight * gate
+
+
+def fit_band_weights(F_joint: dict, F_band: dict, F_true: dict, residuals: dict,
+                     points: dict, centres: dict, n_steps: int = 21) -> dict:
+    """Per limb, the gated band weight that places its vertices best on held-out frames.
+
+    The gate's ``scale`` is the RMS of the band residuals over the frames; the
+    ``weight``, on a grid of ``n_steps`` values in [0, 1], minimises the mean squared
+    distance between the limb's ``points`` placed by
+    ``blend_placements(F_joint, F_band, gated_band_weight(weight, scale, r))`` and placed
+    by ``F_true``.
+
+    Parameters
+    ----------
+    F_joint, F_band, F_true : dict
+        Limb name -> ndarray of shape (n_frames, 9): the joint estimate, the band
+        estimate (:func:`band_placements`) and the true joint features, on frames the
+        estimates were not fitted on.
+    residuals : dict
+        Limb name -> ndarray of shape (n_frames,), the band residuals of those frames
+        (:func:`band_placements`).
+    points : dict
+        Limb name -> ndarray of shape (n_points, 3), the limb's vertices in its
+        reference coordinates (e.g. its PCA mean shape).
+    centres : dict
+        Limb name -> ``(c_limb, c_torso)``.
+    n_steps : int, default=21
+
+    Returns
+    -------
+    dict
+        Limb name -> ``{"weight": w, "scale": s}`` (:func:`gated_band_weight`).
+    """
+    grid = np.linspace(0.0, 1.0, n_steps)
+    models = {}
+    for limb, Fj in F_joint.items():
+        P = np.asarray(points[limb], float)
+        truth = _placed(F_true[limb], P, centres[limb])
+        d = np.asarray(residuals[limb], float)
+        scale = float(np.sqrt(np.mean(d ** 2)))
+        errors = []
+        for w in grid:
+            F = blend_placements(Fj, F_band[limb], gated_band_weight(w, scale, d))
+            errors.append(np.mean((_placed(F, P, centres[limb]) - truth) ** 2))
+        models[limb] = {"weight": float(grid[int(np.argmin(errors))]), "scale": scale}
+    return models
+
+
+def held_out_predictions(regressor, X: np.ndarray, Y: np.ndarray, groups: np.ndarray,
+                         blocks) -> tuple[np.ndarray, np.ndarray]:
+    """Each group's rows predicted by GPs conditioned on the other groups' rows.
+
+    For every block in ``blocks`` an exact Gaussian process with that block's fitted
+    kernel and noise variance (``regressor.kernels_`` / ``noise_variance_``: no new
+    hyperparameter search) and its normalisation is conditioned on the rows of all
+    groups but one and predicts that group's rows: the leave-one-group-out posterior
+    (e.g. one group per training motion). Cost: one exact GP per block and group, cubic
+    in the rows given; pass a subsample for many rows.
+
+    Parameters
+    ----------
+    regressor : MotionTransferRegressor
+        Fitted.
+    X, Y : ndarray of shape (n_rows, n_source_features), (n_rows, n_targets)
+        Training rows (inputs and targets in the regressor's layouts).
+    groups : ndarray of shape (n_rows,)
+    blocks : list of str
+        Block names to predict.
+
+    Returns
+    -------
+    mean : ndarray of shape (n_rows, n_targets)
+        The held-out posterior means in the blocks' columns, zero elsewhere; rows of a
+        group that is the only one are zero.
+    std : ndarray of shape (n_rows, len(blocks))
+        Their latent posterior standard deviations in target units, as
+        ``regressor.predict(X, return_std=True)`` gives them.
+    """
+    X, Y, groups = np.asarray(X, float), np.asarray(Y, float), np.asarray(groups)
+    out = np.zeros((len(X), regressor.n_targets_))
+    std = np.zeros((len(X), len(blocks)))
+    names = list(regressor.block_names_)
+    for k, name in enumerate(blocks):
+        b = names.index(name)
+        cols = _columns(regressor.target_slices_[b])
+        Xb = (X[:, regressor.source_slices_[b]] - regressor.x_mean_[b]) / regressor.x_scale_[b]
+        Yb = (Y[:, cols] - regressor.y_mean_[b]) / regressor.y_scale_[b]
+        for g in np.unique(groups):
+            held = groups == g
+            if held.all():
+                continue
+            gp = GaussianProcessRegressor(regressor.kernels_[b],
+                                          alpha=float(regressor.noise_variance_[b]),
+                                          optimizer=None, normalize_y=False)
+            mean, sd = gp.fit(Xb[~held], Yb[~held]).predict(Xb[held], return_std=True)
+            out[np.ix_(held, cols)] = mean.reshape(int(held.sum()), -1) * \
+                regressor.y_scale_[b] + regressor.y_mean_[b]
+            std[held, k] = (sd[:, 0] if sd.ndim == 2 else sd) * regressor.y_scale_[b]
+    return out, std
+
+
+def _columns(sl) -> np.ndarray:
+    return np.arange(sl.start, sl.stop) if isinstance(sl, slice) else np.asarray(sl)
+
+
+def fit_limb_band_weights(regressor, encoder, X: np.ndarray, Y: np.ndarray,
+                          groups: np.ndarray, priors: dict) -> dict:
+    """Each limb's gated band weight, chosen on training motions held out one at a time.
+
+    The regressor's root, limb and limb placement blocks are re-conditioned without
+    each group (:func:`held_out_predictions`); on the held-out rows the joint estimate
+    (prediction plus the limb prior, :func:`apply_limb_priors`) and the band estimate
+    (:func:`band_placements` of the predicted shapes) are compared with the true joint
+    features by :func:`fit_band_weights`, on vertices of the limb's mean shape.
+
+    Parameters
+    ----------
+    regressor : MotionTransferRegressor
+        Fitted on the residuals ``apply_limb_priors(X, Y, priors, -1)``.
+    encoder : BodyPartPCA
+        The target encoder, fitted with ``child_placement="joint"``.
+    X, Y : ndarray
+        Source features and true target features (not residuals) of the training rows.
+    groups : ndarray of shape (n_rows,)
+        Training motion of each row. With one group there is nothing to hold out and
+        every weight is 0 (the joint estimate).
+    priors : dict
+        From :func:`fit_limb_priors`.
+
+    Returns
+    -------
+    dict
+        Limb name -> ``{"weight": w, "scale": s}`` (:func:`apply_band_weights`).
+    """
+    seg = encoder.segmentation_
+    children = [c for c in seg.names if seg.parents[c] is not None]
+    groups = np.asarray(groups)
+    if len(np.unique(groups)) < 2:
+        return {c: {"weight": 0.0, "scale": np.inf} for c in children}
+    X, Y = np.asarray(X, float), np.asarray(Y, float)
+    placement = [_PLACEMENT_PREFIX + c for c in children]
+    pred, _ = held_out_predictions(regressor, X, apply_limb_priors(X, Y, priors, -1.0),
+                                   groups, [seg.root, *children, *placement])
+    pred = apply_limb_priors(X, pred, priors, 1.0)
+    F_band, residuals = band_placements(encoder, pred, return_residuals=True)
+    blocks = encoder.blocks_
+    F_joint = {c: pred[:, blocks[_PLACEMENT_PREFIX + c]] for c in children}
+    F_true = {c: Y[:, blocks[_PLACEMENT_PREFIX + c]] for c in children}
+    points = {c: _limb_points(encoder, c) for c in children}
+    return fit_band_weights(F_joint, F_band, F_true, residuals, points,
+                            encoder.joint_centres_)
+
+
+def apply_band_weights(encoder, Y: np.ndarray, models: dict) -> np.ndarray:
+    """Pull each limb's predicted joint features toward its band estimate.
+
+    Parameters
+    ----------
+    encoder : BodyPartPCA
+        The target encoder (``child_placement="joint"``).
+    Y : ndarray of shape (n_frames, n_features)
+        Predicted target features with the limb placements as joint features.
+    models : dict
+        Limb name -> ``{"weight": w, "scale": s}`` (:func:`fit_limb_band_weights`): per
+        frame the band estimate gets ``gated_band_weight(w, s, d)``, ``d`` being how far
+        the two estimates place the limb apart. ``w=0`` keeps the joint estimate;
+        ``s=inf`` is a fixed weight ``w``.
+
+    Returns
+    -------
+    ndarray
+        A copy of ``Y``.
+    """
+    Y = np.array(Y, dtype=float, copy=True)
+    if not any(m["weight"] > 0 for m in models.values()):
+        return Y
+    F_band, residuals = band_placements(encoder, Y, return_residuals=True)
+    for limb, model in models.items():
+        if model["weight"] > 0:
+            block = encoder.blocks_[_PLACEMENT_PREFIX + limb]
+            w = gated_band_weight(model["weight"], model["scale"], residuals[limb])
+            Y[:, block] = blend_placements(Y[:, block], F_band[limb], w)
     return Y

@@ -30,7 +30,13 @@ from sklearn.utils.validation import check_is_fitted
 from sklmotion._validation import Bool, InstanceOf, Interval, Options, check_params
 from sklmotion.densify import DTWDensifier
 from sklmotion.fingerprint import mesh_fingerprint
-from sklmotion.limbs import apply_limb_priors, fit_limb_priors
+from sklmotion.limbs import (
+    apply_band_weights,
+    apply_limb_priors,
+    fit_limb_band_weights,
+    fit_limb_priors,
+    placement_inputs,
+)
 from sklmotion.parts import BodyPartPCA
 from sklmotion.placement import GroundedPlacement
 from sklmotion.procrustes import apply_rigid
@@ -44,6 +50,8 @@ from sklmotion.subsampling import subsample_by_time
 __all__ = ["MotionTransfer"]
 
 N_RIGID = 6
+# Training rows the held-out choice of the limb band weights conditions on, at most.
+_BAND_WEIGHT_ROWS = 1500
 
 
 def _check_finite_sequence(seq: MeshSequence, where: str) -> None:
@@ -136,7 +144,11 @@ class MotionTransfer(BaseEstimator):
         joint's offset (:mod:`sklmotion.limbs`), and the rotation is learnt as a
         *correction of the source limb's rotation* relative to the source torso: far from
         the training poses the prediction falls back to copying the source limb's joint
-        rotation, i.e. to plain retargeting. ``False``: the paper's choice, each limb
+        rotation, i.e. to plain retargeting. The placement's regressor reads the source
+        limb's shape coefficients besides its joint features (a limb's placement is the
+        rigid fit of the whole limb, which depends on how it is bent), and the result is
+        pulled toward the placement the predicted bands imply as ``limb_band_weight``
+        says. ``False``: the paper's choice, each limb
         re-attached to the torso by aligning it on their overlap band at stitching time.
         ``True``: the limb's placement regressed as translation and rotation vector of
         its reference frame, from the source's. Ignored with ``part_alignment="none"``
@@ -151,6 +163,22 @@ class MotionTransfer(BaseEstimator):
         On data with wide overlap bands the band re-attachment can be better (three of
         the five novel motions of ``make_transfer_dataset(0)``). Source and target limbs
         correspond by part name.
+    limb_band_weight : "auto" or float in [0, 1], default="auto"
+        With ``child_placement="joint"``, how far each limb's regressed placement is
+        pulled toward the placement its predicted overlap band implies (the paper's
+        re-attachment, :func:`sklmotion.limbs.band_placements`); the two estimates err
+        differently, and a mix of them can beat both. ``"auto"``: per limb, the weight
+        that placed the limb best on the training motions, each held out in turn
+        (GPs re-conditioned without it at the fitted hyperparameters), cut on frames
+        whose predicted bands fit each other worse than they did there
+        (:func:`sklmotion.limbs.gated_band_weight`): the shapes are then predicted
+        far from the training poses and the band estimate can be far off. A number:
+        that weight on every limb and frame; ``0`` keeps the regressed placement alone.
+        Why ``"auto"``: it lowered the shape error of the synthetic demo's novel motions
+        against the regressed placement alone while keeping the realistic bodies'
+        gains (``asv_bench/RESULTS.md``); the weights it chose are in
+        ``limb_band_weights_``. It adds one exact GP per limb block and training
+        motion to the fit (on at most 1500 training pairs).
     kernel : Kernel, dict or None, default=None
         GP kernel (None: ``ConstantKernel * ArcSine``, the paper's); see
         :class:`MotionTransferRegressor`.
@@ -230,6 +258,10 @@ class MotionTransfer(BaseEstimator):
         ``child_placement="joint"`` only: the priors the limb placement blocks are
         learnt as corrections of (:func:`sklmotion.limbs.fit_limb_priors`; copy the
         source limb's rotation).
+    limb_band_weights_ : dict
+        ``child_placement="joint"`` only: limb name -> ``{"weight": w, "scale": s}``,
+        its band estimate's weight and the band residual above which that weight is
+        cut (see ``limb_band_weight``).
     reconstructor_ : MeshReconstructor
     placement_ : GroundedPlacement or None
         Fitted with ``placement="grounded"``.
@@ -286,6 +318,7 @@ class MotionTransfer(BaseEstimator):
         "n_components": [Interval(numbers.Integral, 1), InstanceOf(Mapping, "a dict")],
         "part_alignment": [Options("rigid", "none")],
         "child_placement": [Bool(), Options("joint")],
+        "limb_band_weight": [Interval(numbers.Real, 0, 1, closed="both"), Options("auto")],
         "alpha": [Interval(numbers.Real, 0, None, closed="neither"), Options("learn")],
         "max_run": [None, Interval(numbers.Integral, 1)],
         "keypose_tolerance": [Interval(numbers.Integral, 0)],
@@ -323,6 +356,7 @@ class MotionTransfer(BaseEstimator):
         keypose_tolerance: int = 2,
         method: str = "auto",
         n_inducing: int = 300,
+        limb_band_weight="auto",
     ):
         self.n_components = n_components
         self.part_alignment = part_alignment
@@ -346,6 +380,7 @@ class MotionTransfer(BaseEstimator):
         self.keypose_tolerance = keypose_tolerance
         self.method = method
         self.n_inducing = n_inducing
+        self.limb_band_weight = limb_band_weight
 
     # ------------------------------------------------------------------ fit
     def _child_placement(self):
@@ -470,11 +505,15 @@ class MotionTransfer(BaseEstimator):
 
         self.regressor_ = MotionTransferRegressor(
             kernel=self.kernel, alpha=self.alpha, noise_bounds=self.noise_bounds,
-            source_blocks=self.source_parts_.blocks_, target_blocks=self.target_parts_.blocks_,
+            source_blocks=placement_inputs(self.source_parts_.blocks_)
+            if self._child_placement() == "joint" else self.source_parts_.blocks_,
+            target_blocks=self.target_parts_.blocks_,
             target_encoder=FrozenEstimator(self.target_parts_), optimizer=self.optimizer,
             method=self.method, n_inducing=self.n_inducing,
             n_jobs=self.n_jobs, random_state=self.random_state,
         ).fit(dense.X[self.training_rows_], Y[self.training_rows_])
+        if self._child_placement() == "joint":
+            self.limb_band_weights_ = self._fit_band_weights(dense, Y)
         self.reconstructor_ = MeshReconstructor(
             correction=self.correction, stitching=self.stitching and len(seg_t.names) > 1,
             align_children=self.part_alignment == "rigid" and not self._child_placement(),
@@ -486,6 +525,20 @@ class MotionTransfer(BaseEstimator):
         self.n_source_vertices_ = src[0].n_vertices
         self.source_fingerprint_ = mesh_fingerprint(src[0].faces, src[0].n_vertices)
         return self
+
+    def _fit_band_weights(self, dense, Y) -> dict:
+        seg = self.target_parts_.segmentation_
+        if self.limb_band_weight != "auto":
+            return {c: {"weight": float(self.limb_band_weight), "scale": np.inf}
+                    for c in seg.names if seg.parents[c] is not None}
+        rows = self.training_rows_
+        if len(rows) > _BAND_WEIGHT_ROWS:  # held-out GPs are exact: cubic in the rows
+            rows = rows[subsample_by_time(dense.pair[rows], dense.is_keypose[rows],
+                                          _BAND_WEIGHT_ROWS)]
+        return fit_limb_band_weights(
+            self.regressor_, self.target_parts_, dense.X[rows],
+            apply_limb_priors(dense.X[rows], Y[rows], self.limb_priors_, 1.0),
+            dense.pair[rows], self.limb_priors_)
 
     # ------------------------------------------------------------------ transfer
     def predict_features(self, sequence: MeshSequence, return_std: bool = False):
@@ -508,10 +561,12 @@ class MotionTransfer(BaseEstimator):
         _check_finite_sequence(sequence, "sequence")
         Z = self.source_rigid_.transform(sequence.to_X())
         X = self.source_parts_.transform(Z)
-        out = self.regressor_.predict(X, return_std=return_std)
         if self._child_placement() != "joint":
-            return out
+            return self.regressor_.predict(X, return_std=return_std)
+        out = self.regressor_.predict(X, return_std=return_std)
         Y = apply_limb_priors(X, out[0] if return_std else out, self.limb_priors_, 1.0)
+        # absent in a model saved before the band blend: the joint estimate alone
+        Y = apply_band_weights(self.target_parts_, Y, getattr(self, "limb_band_weights_", {}))
         return (Y, out[1]) if return_std else Y
 
     def transfer(

@@ -7,9 +7,15 @@ from scipy.spatial.transform import Rotation
 from sklmotion.datasets.body import make_subject
 from sklmotion.datasets.motions import make_motion
 from sklmotion.limbs import (
+    apply_band_weights,
     apply_limb_priors,
+    band_placements,
+    blend_placements,
+    fit_band_weights,
     fit_joint_centre,
     fit_limb_priors,
+    gated_band_weight,
+    held_out_predictions,
     joint_features,
     placement_from_joint_features,
     rotation_from_6d,
@@ -103,6 +109,111 @@ def test_joint_placement_round_trip_is_exact(subject_frames):
         np.testing.assert_allclose(parts[name], truth[:, seg.parts[name]], atol=1e-9)
     merged = pca.inverse_transform(pca.transform(Z))[:, 6:].reshape(V.shape)
     np.testing.assert_allclose(merged, truth, atol=1e-9)
+
+
+def test_band_placements_of_true_shapes_are_the_true_placements(subject_frames):
+    subject, Z = subject_frames
+    pca = BodyPartPCA(segmentation=subject.segmentation, n_components=44,
+                      child_placement="joint").fit(Z)
+    Y = pca.transform(Z)
+    F, residuals = band_placements(pca, Y, return_residuals=True)
+    assert max(r.max() for r in residuals.values()) < 1e-8  # true bands fit exactly
+    assert set(F) == {"left_arm", "right_arm", "left_leg", "right_leg"}
+    for limb, features in F.items():
+        np.testing.assert_allclose(features, Y[:, pca.blocks_["placement:" + limb]], atol=1e-8)
+    # so pulling the true placements toward their band estimates changes nothing
+    band_only = {"weight": 1.0, "scale": np.inf}
+    np.testing.assert_allclose(apply_band_weights(pca, Y, dict.fromkeys(F, band_only)), Y,
+                               atol=1e-8)
+    # while wrong shape coefficients move the band estimate, not the joint one
+    wrong = Y.copy()
+    wrong[:, pca.blocks_["left_arm"]] += 0.3 * Y[:, pca.blocks_["left_arm"]].std(axis=0)
+    moved = apply_band_weights(pca, wrong, {"left_arm": band_only,
+                                            "right_arm": {"weight": 0.0, "scale": 1.0}})
+    np.testing.assert_array_equal(moved[:, pca.blocks_["placement:right_arm"]],
+                                  Y[:, pca.blocks_["placement:right_arm"]])
+    assert np.abs(moved[:, pca.blocks_["placement:left_arm"]]
+                  - Y[:, pca.blocks_["placement:left_arm"]]).max() > 1e-3
+
+
+def test_blend_moves_along_the_arc_between_the_estimates():
+    rng = np.random.default_rng(5)
+    Ra, Rb = _rotations(20, seed=6, scale=0.5), _rotations(20, seed=7, scale=0.5)
+    Fa = np.hstack([rotation_to_6d(Ra.as_matrix()), rng.normal(size=(20, 3))])
+    Fb = np.hstack([rotation_to_6d(Rb.as_matrix()), rng.normal(size=(20, 3))])
+    np.testing.assert_allclose(blend_placements(Fa, Fb, 0.0), Fa, atol=1e-12)
+    np.testing.assert_allclose(blend_placements(Fa, Fb, 1.0), Fb, atol=1e-12)
+    w = np.linspace(0.0, 1.0, 20)
+    mix = blend_placements(Fa, Fb, w)
+    Rm = Rotation.from_matrix(rotation_from_6d(mix[:, :6]))
+    gap = (Ra.inv() * Rb).magnitude()
+    np.testing.assert_allclose((Ra.inv() * Rm).magnitude(), w * gap, atol=1e-9)
+    np.testing.assert_allclose((Rm.inv() * Rb).magnitude(), (1 - w) * gap, atol=1e-9)
+    np.testing.assert_allclose(mix[:, 6:], Fa[:, 6:] + w[:, None] * (Fb[:, 6:] - Fa[:, 6:]))
+
+
+def _turned(F, angle, rng):
+    turn = Rotation.from_rotvec(rng.normal(size=(len(F), 3)) * np.asarray(angle)[:, None])
+    R = (Rotation.from_matrix(rotation_from_6d(F[:, :6])) * turn).as_matrix()
+    return np.hstack([rotation_to_6d(R), F[:, 6:]])
+
+
+def test_band_weights_trust_the_band_where_it_fits_and_not_elsewhere():
+    # joint estimate: 0.1 rad off everywhere; band estimate: 0.02 rad off where its
+    # bands fit (residual 1), 0.6 rad off on the frames where they do not (residual 10)
+    rng = np.random.default_rng(8)
+    n = 400
+    truth = np.hstack([rotation_to_6d(_rotations(n, seed=9).as_matrix()), np.zeros((n, 3))])
+    bad = np.arange(n) % 10 == 0
+    joint = _turned(truth, np.full(n, 0.1), rng)
+    band = _turned(truth, np.where(bad, 0.6, 0.02), rng)
+    residuals = np.where(bad, 10.0, 1.0)
+    centres = (np.zeros(3), np.zeros(3))
+    points = rng.normal(size=(50, 3))
+    model = fit_band_weights({"arm": joint}, {"arm": band}, {"arm": truth}, {"arm": residuals},
+                             {"arm": points}, {"arm": centres})["arm"]
+    assert model["weight"] >= 0.8
+    np.testing.assert_allclose(model["scale"], np.sqrt(np.mean(residuals ** 2)))
+    w = gated_band_weight(model["weight"], model["scale"], residuals)
+    assert np.all(w[~bad] == model["weight"]) and np.all(w[bad] < 0.15)
+
+    def error(F):
+        (R, t), (Rt, tt) = (placement_from_joint_features(G, *centres) for G in (F, truth))
+        return np.mean((points @ R.transpose(0, 2, 1) + t[:, None]
+                        - points @ Rt.transpose(0, 2, 1) - tt[:, None]) ** 2)
+
+    mixed = blend_placements(joint, band, w)
+    assert error(mixed) < 0.5 * min(error(joint), error(band))
+    # a band estimate five times worse everywhere gets about the inverse-variance
+    # weight of two independent errors, 0.1**2 / (0.1**2 + 0.5**2) = 0.04
+    worse = _turned(truth, np.full(n, 0.5), rng)
+    assert fit_band_weights({"arm": joint}, {"arm": worse}, {"arm": truth},
+                            {"arm": np.ones(n)}, {"arm": points},
+                            {"arm": centres})["arm"]["weight"] <= 0.1
+
+
+def test_held_out_predictions_condition_on_the_other_groups_only():
+    from sklearn.gaussian_process.kernels import DotProduct
+
+    from sklmotion.regression import MotionTransferRegressor
+
+    rng = np.random.default_rng(10)
+    X = rng.normal(size=(90, 4))
+    Y = np.column_stack([X[:, :2] @ [[1.0, -2.0], [0.5, 1.0]], np.sin(3 * X[:, 2:])])
+    groups = np.repeat([0, 1, 2], 30)
+    blocks = {"lin": slice(0, 2), "sin": slice(2, 4)}
+    reg = MotionTransferRegressor(DotProduct(1.0, "fixed"), source_blocks=blocks,
+                                  target_blocks=blocks).fit(X, Y)
+    mean, std = held_out_predictions(reg, X, Y, groups, ["lin"])
+    # a linear kernel extrapolates linear data: held-out rows come out (nearly) right
+    np.testing.assert_allclose(mean[:, :2], Y[:, :2], atol=0.05)
+    assert np.all(mean[:, 2:] == 0) and std.shape == (90, 1) and np.all(std > 0)
+    # the held-out group's own targets are not seen: changing them changes nothing there
+    Y2 = Y.copy()
+    Y2[groups == 0, :2] += 5.0
+    mean2, _ = held_out_predictions(reg, X, Y2, groups, ["lin"])
+    np.testing.assert_allclose(mean2[groups == 0], mean[groups == 0])
+    assert np.abs(mean2[groups != 0] - mean[groups != 0]).max() > 0.1
 
 
 def test_bad_child_placement_is_named(subject_frames):
