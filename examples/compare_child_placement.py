@@ -2,15 +2,20 @@
 Placing the limbs relative to the torso
 =======================================
 
-Compare three ways of placing the limbs relative to the torso, end to end.
+Compare the ways of placing the limbs relative to the torso, end to end.
 
 The paper aligns every body part independently and re-attaches each limb
-to the torso on its overlap band at stitching time; a small error in the predicted band
-then tilts the whole limb. Two alternatives are offered by ``BodyPartPCA`` /
-``MotionTransfer``:
+to the torso on its overlap band at stitching time (``child_placement=False``); a small
+error in the predicted band then tilts the whole limb. The alternatives offered by
+``BodyPartPCA`` / ``MotionTransfer``:
 
+- ``child_placement="joint"`` (the default): each limb's placement relative to the torso
+  is its own regressed block, a rotation about the limb's joint centre and the joint's
+  offset, learnt as a correction of the source limb's rotation and mixed with the band's
+  placement by weights chosen on held-out training motions (``limb_band_weight="auto"``);
+  ``limb_band_weight=0`` keeps the regressed placement alone;
 - ``child_placement=True``: each limb's rigid placement relative to the torso is its own
-  regressed 6-number block;
+  regressed 6-number block (translation and rotation vector);
 - ``part_alignment="none"``: parts are kept in the body frame (no per-part alignment).
 
 The script fits the full transfer (DTW densification, GPs, correction and stitching) with
@@ -30,7 +35,9 @@ from sklmotion.metrics import shape_rmse
 from sklmotion.transfer import MotionTransfer
 
 OPTIONS = {
-    "paper (band)": {},
+    "joint (default)": {},
+    "joint, no band mix": {"limb_band_weight": 0.0},
+    "paper (band)": {"child_placement": False},
     "placement block": {"child_placement": True},
     "body frame": {"part_alignment": "none"},
 }

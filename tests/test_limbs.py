@@ -241,21 +241,61 @@ def _arm_rotations(parts: BodyPartPCA, seq) -> np.ndarray:
     return rotation_from_6d(F[:, :6])
 
 
-def test_an_unseen_limb_pose_follows_the_source(transfer_data):
+@pytest.fixture(scope="module")
+def joint_model(transfer_data):
+    from sklmotion.transfer import MotionTransfer
+
+    data = transfer_data
+    return MotionTransfer(n_components=6, child_placement="joint", correction=False,
+                          random_state=0).fit(
+        [p.source for p in data.train], [p.target for p in data.train],
+        [p.keyposes for p in data.train],
+        source_segmentation=data.source.segmentation,
+        target_segmentation=data.target.segmentation)
+
+
+def test_the_facade_mixes_regressed_and_band_placements(transfer_data, joint_model):
+    import copy
+
+    from sklmotion.limbs import apply_limb_priors
+    from sklmotion.transfer import MotionTransfer
+
+    model, seq = joint_model, transfer_data.test[0].source
+    reg, src = model.regressor_, model.source_parts_
+    # the placement GP of a limb reads that limb's source shape coefficients too
+    b = reg.block_names_.index("placement:left_arm")
+    columns = np.arange(src.blocks_["left_arm"].start, src.blocks_["left_arm"].stop)
+    assert set(columns) <= set(np.asarray(reg.source_slices_[b]).tolist())
+    # weights chosen on the two training motions held out in turn
+    weights = model.limb_band_weights_
+    assert set(weights) == {"left_arm", "right_arm", "left_leg", "right_leg"}
+    assert all(0.0 <= w["weight"] <= 1.0 and 0.0 < w["scale"] < np.inf
+               for w in weights.values())
+    assert any(w["weight"] > 0 for w in weights.values())
+    X = src.transform(model.source_rigid_.transform(seq.to_X()))
+    regressed = apply_limb_priors(X, reg.predict(X), model.limb_priors_, 1.0)
+    mixed = model.predict_features(seq)
+    alone = copy.copy(model)
+    alone.limb_band_weights_ = {c: {"weight": 0.0, "scale": 1.0} for c in weights}
+    np.testing.assert_allclose(alone.predict_features(seq), regressed)
+    enc = model.target_parts_
+    for limb, w in weights.items():
+        block = enc.blocks_["placement:" + limb]
+        moved = np.abs(mixed[:, block] - regressed[:, block]).max()
+        assert (moved > 1e-6) == (w["weight"] > 0)
+    with pytest.raises(ValueError, match="limb_band_weight"):
+        MotionTransfer(limb_band_weight=1.5).fit(
+            [seq], [transfer_data.test[0].target], [transfer_data.test[0].keyposes])
+
+
+def test_an_unseen_limb_pose_follows_the_source(transfer_data, joint_model):
     # The source turns its left arm far beyond every training pose. The joint placement
     # corrects "copy the source arm's rotation", so the target arm turns as much (the
     # placement regressed from scratch, child_placement=True, turns it by 1.51 rad
     # instead of 1.3 here).
     from sklmotion.sequence import MeshSequence
-    from sklmotion.transfer import MotionTransfer
 
-    data = transfer_data
-    model = MotionTransfer(n_components=6, child_placement="joint",
-                           correction=False, random_state=0).fit(
-        [p.source for p in data.train], [p.target for p in data.train],
-        [p.keyposes for p in data.train],
-        source_segmentation=data.source.segmentation,
-        target_segmentation=data.target.segmentation)
+    data, model = transfer_data, joint_model
     seq = data.test[0].source
     seg = data.source.segmentation
     V = seq.vertices[:10].copy()
