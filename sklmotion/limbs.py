@@ -18,12 +18,13 @@ pivot about which the limb turns over the training frames (:func:`fit_joint_cent
 
 :func:`fit_limb_priors` and :func:`apply_limb_priors` turn a target's joint features
 into corrections of a prior built on the identity retargeting "copy the source limb's
-joint rotation relative to the torso" (and its joint offsets scaled to the target's
-size): a linear map shrunk towards that copy, so that the linear part of a style (a
-target swinging its arms less) is learnt and extrapolates, and directions the training
-poses never explored keep copying the source. A regressor fitted on the residuals
-falls back, far from the training poses, to its training mean: the prior plus the mean
-correction, instead of a mean limb pose.
+joint rotation relative to the torso". :class:`~sklmotion.MotionTransfer` uses that
+plain copy (``regularization=None``; rotations copied, joint offsets from their training
+mean): a regressor fitted on the residuals falls back, far from the training poses, to
+the copy plus the mean correction instead of a mean limb pose. The function can also fit
+a linear map shrunk towards the copy (``regularization`` > 0, the linear part of a style
+such as a target swinging its arms less); on the synthetic set that extrapolated worse
+(push 36 -> 77 mm) and is not the default.
 
 The placement regressor of a limb reads the source limb's shape coefficients besides its
 joint features (:func:`placement_inputs`): the placement is the rigid fit of the whole
