@@ -82,6 +82,7 @@ EXAMPLE_ARGV = {
     "plot_learning_curves.py": ["--quick", "--output", "{out}/plot_learning_curves.png",
                                 "--overwrite"],
     "plot_error_budget.py": ["--output", "{out}/plot_error_budget.png", "--overwrite"],
+    "plot_world_placement.py": ["--output", "{out}/plot_world_placement.png", "--overwrite"],
 }
 EXAMPLE_PICTURES = {"plot_dataset.py": ["plot_dataset.png"]}
 PNG_OUT = HERE / "_build" / "example_pictures"
