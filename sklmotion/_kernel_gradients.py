@@ -254,19 +254,11 @@ class _GenericCross(_Cross):
 
 def cross_covariance(kernel: Kernel, Z: np.ndarray, X: np.ndarray) -> _Cross:
     """k(Z, X) with its gradient contractions (``.K``, ``.contract``, ``.input_gradient``)."""
-    if type(kernel) is ArcSine:
-        return _ArcSineCross(kernel, Z, X)
-    if type(kernel) is ConstantKernel:
-        return _ConstantCross(kernel, Z, X)
-    if type(kernel) is RBF:
-        return _RBFCross(kernel, Z, X)
-    if type(kernel) is DotProduct:
-        return _DotProductCross(kernel, Z, X)
-    if type(kernel) is Sum:
-        return _SumCross(kernel, Z, X)
-    if type(kernel) is Product:
-        return _ProductCross(kernel, Z, X)
-    return _GenericCross(kernel, Z, X)
+    return _CROSS.get(type(kernel), _GenericCross)(kernel, Z, X)
+
+
+_CROSS = {ArcSine: _ArcSineCross, ConstantKernel: _ConstantCross, RBF: _RBFCross,
+          DotProduct: _DotProductCross, Sum: _SumCross, Product: _ProductCross}
 
 
 # ---------------------------------------------------------------------- diagonal k(x, x)
@@ -364,16 +356,8 @@ class _GenericDiag(_Diag):
 
 def diagonal_covariance(kernel: Kernel, X: np.ndarray) -> _Diag:
     """k(x_i, x_i) with its gradient contraction (``.K``, ``.contract``)."""
-    if type(kernel) is ArcSine:
-        return _ArcSineDiag(kernel, X)
-    if type(kernel) is ConstantKernel:
-        return _ConstantDiag(kernel, X)
-    if type(kernel) is RBF:
-        return _RBFDiag(kernel, X)
-    if type(kernel) is DotProduct:
-        return _DotProductDiag(kernel, X)
-    if type(kernel) is Sum:
-        return _SumDiag(kernel, X)
-    if type(kernel) is Product:
-        return _ProductDiag(kernel, X)
-    return _GenericDiag(kernel, X)
+    return _DIAG.get(type(kernel), _GenericDiag)(kernel, X)
+
+
+_DIAG = {ArcSine: _ArcSineDiag, ConstantKernel: _ConstantDiag, RBF: _RBFDiag,
+         DotProduct: _DotProductDiag, Sum: _SumDiag, Product: _ProductDiag}
