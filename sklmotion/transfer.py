@@ -607,18 +607,17 @@ class MotionTransfer(BaseEstimator):
             model's own estimate of how far each pose is from what it was trained on.
         """
         Y, std = self.predict_features(sequence, return_std=True)
-        given_rotation, given_translation = initial_rotation, initial_translation
-        if initial_rotation is None or initial_translation is None:
-            R0, T0 = self.source_rigid_.initial_placements(sequence.to_X())
-            initial_rotation = R0[0] if initial_rotation is None else initial_rotation
-            if initial_translation is None:
-                initial_translation = T0[0] + R0[0] @ self.start_offset_
         reconstructor = self.reconstructor_
         if raw:  # same fitted state, stages off: a shallow copy with other parameters
             reconstructor = copy.copy(reconstructor)
             reconstructor.correction = reconstructor.stitching = False
         parts = self.target_parts_.inverse_transform_parts(Y)
         if self.placement_ is None:
+            if initial_rotation is None or initial_translation is None:
+                R0, T0 = self.source_rigid_.initial_placements(sequence.to_X())
+                initial_rotation = R0[0] if initial_rotation is None else initial_rotation
+                if initial_translation is None:
+                    initial_translation = T0[0] + R0[0] @ self.start_offset_
             out = reconstructor.reconstruct(
                 parts, rigid=Y[:, self.target_parts_.blocks_["rigid"]],
                 initial_rotation=initial_rotation, initial_translation=initial_translation,
@@ -626,7 +625,7 @@ class MotionTransfer(BaseEstimator):
         else:
             aligned = reconstructor.reconstruct(parts)
             R, T, contacts = self.placement_.place(
-                sequence.vertices, aligned, sequence.fps, given_rotation, given_translation)
+                sequence.vertices, aligned, sequence.fps, initial_rotation, initial_translation)
             out = MeshSequence(apply_rigid(aligned, R, T), self.target_faces_, fps=sequence.fps)
             out.metadata["contacts"] = contacts
         out.name = f"{sequence.name} -> target" if sequence.name else "transferred"
