@@ -530,7 +530,6 @@ class GroundedPlacement(BaseEstimator):
         across = np.linalg.svd(c_s - c_s.mean(axis=0))[2][0] if len(feet_s) > 1 else np.zeros(3)
         self.source_feet_ = [feet_s[i] for i in np.argsort(c_s @ across, kind="stable")]
         self.target_feet_ = [feet_t[i] for i in np.argsort(c_t @ across, kind="stable")]
-        self.source_reference_, self.target_reference_ = ref_s, ref_t
 
         prior = self.target_height_ / self.source_height_
         # the same pose held by both: the target's root turned by a constant from the
@@ -617,10 +616,8 @@ class GroundedPlacement(BaseEstimator):
             basis_s = _horizontal_basis(self.source_up_)
             basis_t = _horizontal_basis(self.target_up_)
             for name in names:
-                self.root_point_, self.source_anchor_ = name, cand_s[name]
-                self.target_anchor_ = cand_t[name]
-                Ps = self._root_pose(Vs[rs], "source")[1] @ basis_s.T
-                Pt = self._root_pose(Vt[rt], "target")[1] @ basis_t.T
+                Ps = self._root_path(Vs[rs], "source", name, cand_s[name])[1] @ basis_s.T
+                Pt = self._root_path(Vt[rt], "target", name, cand_t[name])[1] @ basis_t.T
                 self.root_point_mismatch_[name] = _path_mismatch(
                     Ps, Pt, groups) / self.target_height_
             name = min(self.root_point_mismatch_, key=self.root_point_mismatch_.get)
@@ -629,16 +626,19 @@ class GroundedPlacement(BaseEstimator):
         self.root_point_ = name
         self.source_anchor_, self.target_anchor_ = cand_s[name], cand_t[name]
 
+    def _root_path(self, frames, who: str, point: str, anchor):
+        """:func:`_root_path` of ``frames`` for root point ``point`` at ``anchor``."""
+        root = getattr(self, f"{who}_root_")
+        radius = None if point == "torso" else \
+            self.anchor_radius * getattr(self, f"{who}_height_")
+        return _root_path(getattr(self, f"{who}_reference_")[root],
+                          np.asarray(frames, dtype=float)[:, root], anchor, radius)
+
     def _root_pose(self, frames, who: str) -> tuple[np.ndarray, np.ndarray]:
         """Rotation of the root part of each frame relative to the subject's reference,
         and where its root point is (a pelvis carried by the root part's vertices near
         it, so a bending spine does not move it)."""
-        root = getattr(self, f"{who}_root_")
-        radius = None if self.root_point_ == "torso" else \
-            self.anchor_radius * getattr(self, f"{who}_height_")
-        return _root_path(getattr(self, f"{who}_reference_")[root],
-                          np.asarray(frames, dtype=float)[:, root],
-                          getattr(self, f"{who}_anchor_"), radius)
+        return self._root_path(frames, who, self.root_point_, getattr(self, f"{who}_anchor_"))
 
     def place(self, source_frames, aligned, fps: float, initial_rotation=None,
               initial_translation=None):
