@@ -211,19 +211,12 @@ def score_sklmotion(data, model, direction: str, motions) -> dict:
 
 def placement_scores(model, out, rows, G) -> dict:
     """Feet skating (m/s) over the source's contacts, and the floor error (mm): the
-    lowest transferred vertex against the lowest true one in the compared contact frames."""
-    from sklmotion.metrics import floor_error, foot_skating
+    lowest transferred vertex against the lowest true one in the compared contact frames
+    (:func:`sklmotion.evaluation.placement_metrics`)."""
+    from sklmotion.evaluation import placement_metrics
 
-    gp = getattr(model, "placement_", None)
-    if gp is None or "contacts" not in out.metadata:
-        return {}
-    contacts = out.metadata["contacts"]
-    up = gp.target_up_
-    skating = foot_skating(out.vertices, gp.target_feet_, out.fps, contacts=contacts,
-                           up_axis=up, floor=gp.target_floor_)
-    floor = floor_error(out.vertices[rows], contacts[rows].any(axis=1), up_axis=up,
-                        floor=(G @ up).min(axis=1))
-    return {"skating_m_s": float(skating), "floor_mm": 1000 * float(floor)}
+    p = placement_metrics(model, out, G, frames=rows)
+    return {"skating_m_s": p["foot_skating"], "floor_mm": 1000 * p["floor_error"]} if p else {}
 
 
 def score_peers(data: RealisticPair, direction: str, motions) -> dict:

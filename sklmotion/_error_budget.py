@@ -1,6 +1,7 @@
 """Where a transfer's error comes from: swap each predicted block for its true value.
 
-Public through :mod:`sklmotion.evaluation` (:func:`error_budget`, :class:`ErrorBudget`).
+Public through :mod:`sklmotion.evaluation` (:func:`error_budget`, :class:`ErrorBudget`,
+:func:`placement_metrics`).
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from sklmotion.metrics import floor_error, foot_skating, shape_rmse, vertex_rmse
 from sklmotion.procrustes import apply_rigid, rigid_align
 from sklmotion.sequence import MeshSequence
 
-__all__ = ["ErrorBudget", "error_budget"]
+__all__ = ["ErrorBudget", "error_budget", "placement_metrics"]
 
 _PLACEMENT_BLOCK = "placement:"
 
@@ -246,17 +247,44 @@ def error_budget(model, source_sequence: MeshSequence, target_truth: MeshSequenc
     elif children:
         rows.append({**rows[-1], "name": "placements"})
     return ErrorBudget(rows, list(seg.names), children,
-                       _placement_metrics(model, out_sequence, truth))
+                       placement_metrics(model, out_sequence, truth))
 
 
-def _placement_metrics(model, out: MeshSequence, truth: np.ndarray) -> dict:
+def placement_metrics(model, transferred: MeshSequence, truth, frames=None) -> dict:
+    """Where a grounded transfer stands, against the true target motion.
+
+    Parameters
+    ----------
+    model : MotionTransfer
+        Fitted with ``placement="grounded"`` (its placement knows the target's feet,
+        up axis and floor).
+    transferred : MeshSequence
+        Its :meth:`~sklmotion.MotionTransfer.transfer` output, whose
+        ``metadata["contacts"]`` holds the source's contacts.
+    truth : array-like of shape (n_compared, n_vertices, 3)
+        The true target frames compared with ``transferred.vertices[frames]``.
+    frames : array-like of int, optional
+        Which transferred frame each truth frame is compared with; default: all, in order.
+
+    Returns
+    -------
+    dict
+        ``foot_skating`` (:func:`~sklmotion.metrics.foot_skating` of the whole output over
+        the source's contact frames, mesh units per second), ``floor_error``
+        (:func:`~sklmotion.metrics.floor_error` of the compared frames that are contact
+        frames, against the lowest true vertex of each) and ``contact_share`` (fraction
+        of output frames with a foot in contact); empty for another placement.
+    """
     gp = getattr(model, "placement_", None)
-    if gp is None or "contacts" not in out.metadata:
+    if gp is None or "contacts" not in transferred.metadata:
         return {}
-    contacts = out.metadata["contacts"]
+    contacts = transferred.metadata["contacts"]
+    rows = np.arange(transferred.n_frames) if frames is None else np.asarray(frames)
     up = gp.target_up_
-    return {"foot_skating": foot_skating(out.vertices, gp.target_feet_, out.fps,
-                                         contacts=contacts, up_axis=up, floor=gp.target_floor_),
-            "floor_error": floor_error(out.vertices, contacts.any(axis=1), up_axis=up,
-                                       floor=(truth @ up).min(axis=1)),
+    return {"foot_skating": foot_skating(transferred.vertices, gp.target_feet_,
+                                         transferred.fps, contacts=contacts, up_axis=up,
+                                         floor=gp.target_floor_),
+            "floor_error": floor_error(transferred.vertices[rows], contacts[rows].any(axis=1),
+                                       up_axis=up,
+                                       floor=(np.asarray(truth, dtype=float) @ up).min(axis=1)),
             "contact_share": float(contacts.any(axis=1).mean())}

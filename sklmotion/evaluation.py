@@ -29,7 +29,7 @@ import numpy as np
 from sklearn.frozen import FrozenEstimator
 from sklearn.utils import check_random_state
 
-from sklmotion._error_budget import ErrorBudget, error_budget
+from sklmotion._error_budget import ErrorBudget, error_budget, placement_metrics
 from sklmotion.datasets.transfer import phase_correspondence
 from sklmotion.densify import DTWDensifier
 from sklmotion.parts import BodyPartPCA
@@ -42,6 +42,7 @@ __all__ = [
     "EncodedSubject",
     "ErrorBudget",
     "error_budget",
+    "placement_metrics",
     "FramePairs",
     "encode_subject",
     "true_frames",

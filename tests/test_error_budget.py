@@ -6,7 +6,7 @@ from scipy.spatial.transform import Rotation
 
 from sklmotion.datasets.body import make_subject
 from sklmotion.datasets.transfer import make_transfer_dataset
-from sklmotion.evaluation import error_budget
+from sklmotion.evaluation import error_budget, placement_metrics
 from sklmotion.sequence import MeshSequence
 from sklmotion.transfer import MotionTransfer
 
@@ -84,6 +84,18 @@ def test_a_misplaced_limb_is_found(source, model, output):
     assert budget.placement_share > 0.9
     table = budget.to_table(1000, "mm")
     assert f"placement {limb}" in table and "floor" in table
+
+
+def test_placement_metrics_on_chosen_frames(model, output):
+    full = placement_metrics(model, output, output.vertices)  # the output as its own truth
+    assert full["floor_error"] < 1e-9 and 0 < full["contact_share"] <= 1
+    every_other = np.arange(0, output.n_frames, 2)
+    lowered = output.vertices[every_other].copy()
+    lowered[..., 2] -= 0.01  # the truth 1 cm lower in the compared frames
+    part = placement_metrics(model, output, lowered, frames=every_other)
+    touching = output.metadata["contacts"][every_other].any(axis=1)
+    assert touching.any() and part["floor_error"] == pytest.approx(0.01)
+    assert part["foot_skating"] == full["foot_skating"]
 
 
 def test_fractional_frame_map_interpolates_and_bad_maps_are_named(source, model, output):
