@@ -474,8 +474,7 @@ class MotionTransfer(BaseEstimator):
         # motions, in the source's body frame: the default start of a transfer.
         self.start_offset_ = np.einsum(
             "kba,kb->ka", R_s[first_s], T_t[first_t] - T_s[first_s]).mean(axis=0)
-        offsets = np.concatenate([[0], np.cumsum(lt)[:-1]])
-        rows = offsets[dense.pair] + dense.target_frame
+        rows = first_t[dense.pair] + dense.target_frame
         rows_per_pair = np.bincount(dense.pair, minlength=len(src))
         Y = dense.Y.copy()
         Y[:, self.target_parts_.blocks_["rigid"]] = rigid_displacements(
@@ -502,8 +501,8 @@ class MotionTransfer(BaseEstimator):
                 source_faces=src[0].faces, target_faces=tgt[0].faces,
                 source_reference=self.source_rigid_.reference_,
                 target_reference=self.target_rigid_.reference_,
-                source_rows=np.concatenate([[0], np.cumsum(ls)[:-1]])[dense.pair]
-                + dense.source_frame, target_rows=rows, groups=dense.pair, fps=src[0].fps,
+                source_rows=first_s[dense.pair] + dense.source_frame, target_rows=rows,
+                groups=dense.pair, fps=src[0].fps,
                 source_root=seg_s.parts[seg_s.root], target_root=seg_t.parts[seg_t.root],
                 source_attachments=[seg_s.bands[c] for c in seg_s.children(seg_s.root)],
                 target_attachments=[seg_t.bands[c] for c in seg_t.children(seg_t.root)])
