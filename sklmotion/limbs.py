@@ -49,7 +49,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 from sklearn.gaussian_process import GaussianProcessRegressor
 
-from sklmotion.procrustes import rigid_align
+from sklmotion.reconstruct.stitching import band_alignments
 
 __all__ = [
     "rotation_to_6d",
@@ -300,8 +300,10 @@ def band_placements(encoder, Y: np.ndarray, return_residuals: bool = False):
     Every part is decoded from its shape coefficients in ``Y`` in its own reference
     coordinates; each child's band vertices are then aligned rigidly (Procrustes) onto
     the same vertices of its parent, parents first, the root staying in its reference
-    placement (the paper's re-attachment). The resulting maps, limb -> root reference
-    coordinates, are written as :func:`joint_features` about the encoder's joint centres.
+    placement (the paper's re-attachment,
+    :func:`sklmotion.reconstruct.stitching.band_alignments`). The resulting maps, limb ->
+    root reference coordinates, are written as :func:`joint_features` about the encoder's
+    joint centres.
 
     Parameters
     ----------
@@ -322,23 +324,10 @@ def band_placements(encoder, Y: np.ndarray, return_residuals: bool = False):
     """
     seg = encoder.segmentation_
     parts = _reference_parts(encoder, np.asarray(Y, float), seg.names)
-    n = len(Y)
-    placed = {seg.root: (np.tile(np.eye(3), (n, 1, 1)), np.zeros((n, 3)))}
     features, residuals = {}, {}
-    for child in seg.names:
-        parent = seg.parents[child]
-        if parent is None:
-            continue
-        band = seg.bands[child]
-        src = parts[child][:, np.searchsorted(seg.parts[child], band)]
-        Rp, tp = placed[parent]
-        dst = np.einsum("fab,fvb->fva", Rp, parts[parent][:, np.searchsorted(seg.parts[parent],
-                                                                            band)]) + tp[:, None]
-        R, t = rigid_align(src, dst)
-        placed[child] = (R, t)
+    for child, (R, t, residual) in band_alignments(parts, seg).items():
         features[child] = joint_features(R, t, *encoder.joint_centres_[child])
-        fitted = np.einsum("fab,fvb->fva", R, src) + t[:, None]
-        residuals[child] = np.sqrt(np.mean(np.sum((fitted - dst) ** 2, axis=-1), axis=1))
+        residuals[child] = residual
     return (features, residuals) if return_residuals else features
 
 

@@ -449,11 +449,12 @@ def _positions_in(part_vertices: np.ndarray, global_ids: np.ndarray) -> np.ndarr
     return np.searchsorted(part_vertices, global_ids)
 
 
-def align_children(parts: dict, seg: Segmentation) -> dict:
-    """Place every child on its parent by rigid Procrustes on their shared band.
+def band_alignments(parts: dict, seg: Segmentation) -> dict:
+    """Rigid maps that put every child on its parent by Procrustes on their shared band.
 
     Parents are placed before their children (the root stays where it is), so a chain
-    of parts is placed along the tree.
+    of parts is placed along the tree: each child's band is aligned onto its parent's
+    band as that parent is placed.
 
     Parameters
     ----------
@@ -464,17 +465,39 @@ def align_children(parts: dict, seg: Segmentation) -> dict:
     Returns
     -------
     dict
-        The same parts, children moved.
+        Child name -> ``(R, t, residual)``: the map ``x -> R x + t`` from the child's
+        coordinates to the root's, ``(n_frames, 3, 3)`` and ``(n_frames, 3)``, and the
+        RMS distance left between the aligned bands per frame ``(n_frames,)``.
     """
-    placed = {seg.root: parts[seg.root]}
+    n = next(iter(parts.values())).shape[0]
+    placed = {seg.root: (np.tile(np.eye(3), (n, 1, 1)), np.zeros((n, 3)))}
+    out = {}
     for child in seg.names:
         par = seg.parents[child]
         if par is None:
             continue
         band = seg.bands[child]
         src = parts[child][:, _positions_in(seg.parts[child], band)]
-        dst = placed[par][:, _positions_in(seg.parts[par], band)]
+        dst = apply_rigid(parts[par][:, _positions_in(seg.parts[par], band)], *placed[par])
         R, t = rigid_align(src, dst)
+        placed[child] = (R, t)
+        residual = np.sqrt(np.mean(np.sum((apply_rigid(src, R, t) - dst) ** 2, axis=-1),
+                                   axis=1))
+        out[child] = (R, t, residual)
+    return out
+
+
+def align_children(parts: dict, seg: Segmentation) -> dict:
+    """Place every child on its parent by rigid Procrustes on their shared band
+    (:func:`band_alignments`).
+
+    Returns
+    -------
+    dict
+        The same parts, children moved.
+    """
+    placed = dict(parts)
+    for child, (R, t, _) in band_alignments(parts, seg).items():
         placed[child] = apply_rigid(parts[child], R, t)
     return placed
 
