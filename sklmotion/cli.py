@@ -506,16 +506,12 @@ def _read_frame_map(path: str | None, source, truth) -> np.ndarray:
 
 
 def run_inspect(args: argparse.Namespace) -> int:
-    import joblib
-
     from sklmotion.evaluation import error_budget
     from sklmotion.io import load_sequence
+    from sklmotion.persistence import load_model
     from sklmotion.transfer import MotionTransfer
 
-    try:
-        model = joblib.load(args.model)
-    except FileNotFoundError:
-        raise UsageError(f"model {args.model} not found") from None
+    model = load_model(args.model, trust=args.trust_model)
     if not isinstance(model, MotionTransfer):
         raise UsageError(f"{args.model} holds a {type(model).__name__}, not a MotionTransfer")
     source = load_sequence(args.input)
@@ -596,7 +592,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "the error with each predicted block (rigid, each part, each limb's "
                     "placement) replaced by its true value, the representation floor and "
                     "the raw and corrected errors (sklmotion.evaluation.error_budget).")
-    ins.add_argument("model", help="model written by 'sklmotion fit'")
+    ins.add_argument("model", help="model written by 'sklmotion fit' (.skops)")
     ins.add_argument("input", help="source motion (folder of frames, .npz or .pc2)")
     ins.add_argument("truth", help="the same motion captured on the target subject")
     ins.add_argument("--frame-map", help=".npy or text file: the (fractional) target frame "
@@ -604,6 +600,10 @@ def build_parser() -> argparse.ArgumentParser:
     ins.add_argument("--scale", type=float, default=1.0,
                      help="multiply errors by this for printing (e.g. 1000 for m -> mm)")
     ins.add_argument("--unit", default="", help="unit label of the printed errors")
+    ins.add_argument("--trust-model", action="store_true",
+                     help="load a model holding types not known to be safe, or a joblib/"
+                          "pickle file (as for 'transfer'): only for files from a source "
+                          "you trust")
     ins.set_defaults(func=run_inspect)
     return parser
 

@@ -121,9 +121,11 @@ def test_cli_inspect_prints_the_budget(tmp_path, source, model, output, capsys):
     save_sequence(source, tmp_path / "source.npz")
     save_sequence(output, tmp_path / "truth.npz")
     np.save(tmp_path / "map.npy", np.arange(source.n_frames))
-    code = main(["inspect", str(tmp_path / "model.joblib"), str(tmp_path / "source.npz"),
-                 str(tmp_path / "truth.npz"), "--frame-map", str(tmp_path / "map.npy"),
-                 "--scale", "1000", "--unit", "mm"])
+    args = ["inspect", str(tmp_path / "model.joblib"), str(tmp_path / "source.npz"),
+            str(tmp_path / "truth.npz"), "--frame-map", str(tmp_path / "map.npy")]
+    assert main(args) == 2  # a pickle loads only when trusted
+    assert "joblib/pickle" in capsys.readouterr().err
+    code = main(args + ["--trust-model", "--scale", "1000", "--unit", "mm"])
     printed = capsys.readouterr().out
     assert code == 0
     corrected = next(line for line in printed.splitlines() if line.startswith("corrected"))
@@ -131,5 +133,6 @@ def test_cli_inspect_prints_the_budget(tmp_path, source, model, output, capsys):
     assert "placement left_arm" in printed and "limb placement share" in printed
     np.save(tmp_path / "short.npy", np.arange(3))
     assert main(["inspect", str(tmp_path / "model.joblib"), str(tmp_path / "source.npz"),
-                 str(tmp_path / "truth.npz"), "--frame-map", str(tmp_path / "short.npy")]) != 0
+                 str(tmp_path / "truth.npz"), "--frame-map", str(tmp_path / "short.npy"),
+                 "--trust-model"]) != 0
     assert "one target frame per source frame" in capsys.readouterr().err
