@@ -360,13 +360,45 @@ def _load_segmentation(spec, base: Path, n_vertices: int, faces, who: str):
     raise UsageError(f"{who}_segmentation needs 'curves' or 'labels' besides 'parents'")
 
 
+def _frame_rate(value, what: str) -> float | None:
+    """A frame rate from a JSON file: None, or a positive number."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | float) or not (
+            np.isfinite(value) and value > 0):
+        raise UsageError(f"{what} must be a positive number of frames per second; got "
+                         f"{value!r}")
+    return float(value)
+
+
+def _positive_float(text: str) -> float:
+    """argparse type of ``--fps``: a positive finite number."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (np.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number; got {text!r}")
+    return value
+
+
+def _note_assumed_fps(sequence, what: str, remedy: str) -> None:
+    """Say on stderr when a sequence's frame rate is the default, not a stored one."""
+    if sequence.metadata.get("fps_from") == "default":
+        print(f"note: {what} stores no frame rate; assuming {sequence.fps:g} fps ({remedy} "
+              "if that is wrong)", file=sys.stderr, flush=True)
+
+
 def load_pairs_file(path: str | os.PathLike) -> dict:
     """Read a training description for ``sklmotion fit``.
 
     The JSON file holds ``{"pairs": [{"source": PATH, "target": PATH, "keyposes":
     [[i_s, i_t], ...]}, ...], "source_segmentation": SEG, "target_segmentation": SEG}``.
     Paths (sequence folders of OBJ/PLY/OFF frames, ``.npz``, ``.pc2``) are relative to
-    the file. ``SEG`` (optional, both or neither) is a path to a JSON file or an inline
+    the file. ``"source_fps"`` and ``"target_fps"`` (optional, at the top level for all
+    pairs or in a pair for its own sequences) give the frame rates of captures that store
+    none (frame folders without ``sequence.json``; otherwise 25 is assumed) and override
+    stored ones. ``SEG`` (optional, both or neither) is a path to a JSON file or an inline
     object: ``{"parents": {"torso": null, "left_arm": "torso", ...}, "curves":
     {"left_arm": [[parent-side loop vertex ids], [child-side loop vertex ids]], ...}}``
     or ``{"parents": ..., "labels": [part name per vertex], "band_width": 2}``.
@@ -391,11 +423,15 @@ def load_pairs_file(path: str | os.PathLike) -> dict:
                          "{source, target, keyposes} objects")
     base = path.parent
     out = {"source": [], "target": [], "keyposes": []}
+    default_fps = {who: _frame_rate(spec.get(f"{who}_fps"), f"{path}: {who}_fps")
+                   for who in ("source", "target")}
     for k, pair in enumerate(pairs):
         if not isinstance(pair, dict) or not {"source", "target", "keyposes"} <= set(pair):
             raise UsageError(f"{path}: pairs[{k}] needs 'source', 'target' and 'keyposes'")
         for who in ("source", "target"):
-            out[who].append(load_sequence(_resolve(base, pair[who], f"pairs[{k}].{who}")))
+            fps = _frame_rate(pair.get(f"{who}_fps"), f"{path}: pairs[{k}].{who}_fps")
+            out[who].append(load_sequence(_resolve(base, pair[who], f"pairs[{k}].{who}"),
+                                          fps=default_fps[who] if fps is None else fps))
         keys = np.asarray(pair["keyposes"])
         if keys.ndim != 2 or keys.shape[1] != 2 or not np.issubdtype(keys.dtype, np.integer):
             raise UsageError(f"{path}: pairs[{k}].keyposes must be a list of [source frame, "
@@ -445,7 +481,13 @@ def run_fit(args: argparse.Namespace) -> int:
     model_path = Path(args.model)
     _check_outputs([("--model", model_path, "file")], [Path(args.pairs)], args.overwrite)
     data = load_pairs_file(args.pairs)
-    print(f"fitting on {len(data['source'])} training pairs ...", flush=True)
+    for who in ("source", "target"):
+        for seq in data[who]:
+            _note_assumed_fps(seq, f"{who} {seq.metadata['source']}",
+                              f"give \"{who}_fps\" in {args.pairs}")
+    print(f"fitting on {len(data['source'])} training pairs (source "
+          f"{data['source'][0].fps:g} fps, target {data['target'][0].fps:g} fps) ...",
+          flush=True)
     t0 = time.perf_counter()
     model = MotionTransfer(n_components=args.n_components, random_state=args.seed,
                            n_jobs=args.n_jobs, keypose_tolerance=args.keypose_tolerance).fit(
@@ -474,7 +516,8 @@ def run_transfer(args: argparse.Namespace) -> int:
     model = load_model(args.model, trust=args.trust_model)
     if not isinstance(model, MotionTransfer):
         raise UsageError(f"{args.model} holds a {type(model).__name__}, not a MotionTransfer")
-    source = load_sequence(args.input)
+    source = load_sequence(args.input, fps=args.fps)
+    _note_assumed_fps(source, args.input, "give --fps")
     out = model.transfer(source, raw=args.raw)
     std = out.metadata.pop("posterior_std")
     blocks = out.metadata.pop("blocks")
@@ -514,8 +557,10 @@ def run_inspect(args: argparse.Namespace) -> int:
     model = load_model(args.model, trust=args.trust_model)
     if not isinstance(model, MotionTransfer):
         raise UsageError(f"{args.model} holds a {type(model).__name__}, not a MotionTransfer")
-    source = load_sequence(args.input)
-    truth = load_sequence(args.truth)
+    source = load_sequence(args.input, fps=args.fps)
+    truth = load_sequence(args.truth, fps=args.truth_fps)
+    _note_assumed_fps(source, args.input, "give --fps")
+    _note_assumed_fps(truth, args.truth, "give --truth-fps")
     frame_map = _read_frame_map(args.frame_map, source, truth)
     budget = error_budget(model, source, truth, frame_map)
     print(f"error budget of {args.input} -> {args.truth} ({source.n_frames} frames); "
@@ -576,6 +621,10 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("model", help="model written by 'sklmotion fit' (.skops)")
     tr.add_argument("input", help="source motion: folder of OBJ/PLY/OFF frames, .npz or .pc2")
     tr.add_argument("--out", required=True, help="output sequence path")
+    tr.add_argument("--fps", type=_positive_float,
+                    help="frame rate of the input, for captures that store none (frame "
+                         "folders without sequence.json; default 25) or to override it; "
+                         "the output has the input's frame rate")
     tr.add_argument("--preview", help="also draw input and output frames into this PNG")
     tr.add_argument("--raw", action="store_true",
                     help="skip part correction and stitching (the paper's raw output)")
@@ -595,6 +644,10 @@ def build_parser() -> argparse.ArgumentParser:
     ins.add_argument("model", help="model written by 'sklmotion fit' (.skops)")
     ins.add_argument("input", help="source motion (folder of frames, .npz or .pc2)")
     ins.add_argument("truth", help="the same motion captured on the target subject")
+    ins.add_argument("--fps", type=_positive_float,
+                     help="frame rate of the input, when it stores none (default 25)")
+    ins.add_argument("--truth-fps", type=_positive_float,
+                     help="frame rate of the truth, when it stores none (default 25)")
     ins.add_argument("--frame-map", help=".npy or text file: the (fractional) target frame "
                      "of every source frame; default: by the two frame rates")
     ins.add_argument("--scale", type=float, default=1.0,

@@ -318,8 +318,14 @@ def _load_folder(folder: Path, fps: float | None, name: str | None) -> MeshSeque
         frames, faces0,
         fps=_resolve_fps(fps, meta.get("fps"), folder / SIDECAR_NAME),
         name=name if name is not None else str(meta.get("name", folder.name)),
-        metadata={"source": str(folder), "files": [p.name for p in files]},
+        metadata={"source": str(folder), "files": [p.name for p in files],
+                  "fps_from": _fps_origin(fps, meta.get("fps"))},
     )
+
+
+def _fps_origin(fps: float | None, stored) -> str:
+    """Where :func:`_resolve_fps` takes the frame rate from (``metadata["fps_from"]``)."""
+    return "argument" if fps is not None else "file" if stored is not None else "default"
 
 
 def _resolve_fps(fps: float | None, stored, where) -> float:
@@ -384,11 +390,12 @@ def _load_npz(path: Path, fps: float | None, name: str | None) -> MeshSequence:
     _check_faces(faces.astype(np.int64), vertices.shape[1], str(path))
     _check_frames(vertices, str(path))
     stored_name = str(arrays["name"]) if "name" in arrays else path.stem
+    stored_fps = arrays["fps"].item() if "fps" in arrays else None
     return MeshSequence(
         vertices.astype(np.float64), faces.astype(np.int64),
-        fps=_resolve_fps(fps, arrays["fps"].item() if "fps" in arrays else None, path),
+        fps=_resolve_fps(fps, stored_fps, path),
         name=name if name is not None else stored_name,
-        metadata={"source": str(path)},
+        metadata={"source": str(path), "fps_from": _fps_origin(fps, stored_fps)},
     )
 
 
@@ -467,7 +474,8 @@ def _load_pc2(path: Path, fps: float | None, name: str | None) -> MeshSequence:
         vertices.astype(np.float64), faces,
         fps=_resolve_fps(fps, meta.get("fps"), obj),
         name=name if name is not None else meta.get("name", path.stem),
-        metadata={"source": str(path), "pc2_start": start, "pc2_sampling": sampling},
+        metadata={"source": str(path), "pc2_start": start, "pc2_sampling": sampling,
+                  "fps_from": _fps_origin(fps, meta.get("fps"))},
     )
 
 
@@ -484,7 +492,9 @@ def load_sequence(
         beside it), or a single mesh file (a one-frame sequence).
     fps : float, optional
         Frame rate; overrides the stored one (folder sidecar, npz ``fps``, pc2's OBJ
-        comment). Without either, 25.
+        comment). Without either, 25: ``metadata["fps_from"]`` says which applied
+        (``"argument"``, ``"file"`` or ``"default"``), so a caller can tell an assumed
+        frame rate from a stored one (frames exported by a capture tool store none).
     name : str, optional
         Sequence name; default the stored name, else the folder or file stem.
 
@@ -530,7 +540,7 @@ def load_sequence(
         _check_finite(vertices, f"{path} (frame 0)")
         return MeshSequence(vertices[None], faces, fps=_resolve_fps(fps, None, path),
                             name=name if name is not None else path.stem,
-                            metadata={"source": str(path)})
+                            metadata={"source": str(path), "fps_from": _fps_origin(fps, None)})
     raise SequenceFormatError(
         f"{path}: unknown sequence format {suffix!r}; expected a folder of "
         f"{'/'.join(MESH_SUFFIXES)} files, .npz or .pc2")

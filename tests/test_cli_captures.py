@@ -10,11 +10,13 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 from _tube import bend_sequence, three_part_tube
 
 from sklmotion.cli import main
-from sklmotion.io import SIDECAR_NAME, save_sequence
+from sklmotion.io import SIDECAR_NAME, load_sequence, save_sequence
+from sklmotion.persistence import load_model
 from sklmotion.sequence import MeshSequence
 
 KEYPOSES = [[0, 0], [12, 24], [23, 46]]
@@ -52,7 +54,7 @@ def captures(tmp_path_factory):
     for who, seg in (("dan", seg_s), ("thomas", seg_t)):
         (root / f"{who}_parts.json").write_text(json.dumps(_segmentation_json(seg)))
     spec = {"pairs": pairs, "source_segmentation": "dan_parts.json",
-            "target_segmentation": "thomas_parts.json"}
+            "target_segmentation": "thomas_parts.json", "source_fps": 25, "target_fps": 50}
     (root / "train_pairs.json").write_text(json.dumps(spec))
     assert main(["fit", str(root / "train_pairs.json"), "--model",
                  str(root / "model.skops"), "--n-components", "3"]) == 0
@@ -69,7 +71,62 @@ def _run(args, capsys):
 def test_inspect_reads_the_skops_model_that_fit_writes(captures, capsys):
     root = captures
     code, out, err = _run(["inspect", root / "model.skops", root / "dan" / "duck",
-                           root / "thomas" / "duck", "--scale", "1000", "--unit", "mm"],
-                          capsys)
+                           root / "thomas" / "duck", "--truth-fps", "50", "--scale", "1000",
+                           "--unit", "mm"], capsys)
     assert code == 0, err
     assert "corrected" in out and "limb placement share" in out
+
+
+def test_frame_rates_of_captures_that_store_none_come_from_the_pairs_file(captures, capsys,
+                                                                           tmp_path):
+    root = captures
+    assert load_model(root / "model.skops").target_fps_ == 50.0
+    spec = json.loads((root / "train_pairs.json").read_text())
+    del spec["target_fps"]
+    spec["pairs"][1]["target_fps"] = 50  # a pair's own frame rate wins over the default
+    spec = {**spec, "pairs": [{**p, "source": f"{root}/{p['source']}",
+                               "target": f"{root}/{p['target']}"} for p in spec["pairs"]],
+            "source_segmentation": str(root / "dan_parts.json"),
+            "target_segmentation": str(root / "thomas_parts.json")}
+    pairs = tmp_path / "pairs.json"
+    pairs.write_text(json.dumps(spec))
+    code, out, err = _run(["fit", pairs, "--model", tmp_path / "m.skops",
+                           "--n-components", "3"], capsys)
+    assert code == 0, err
+    # the first pair's target is assumed 25 fps: said once, naming the folder and the key
+    notes = [line for line in err.splitlines() if line.startswith("note:")]
+    assert len(notes) == 1 and "thomas/walk" in notes[0] and "25 fps" in notes[0]
+    assert '"target_fps"' in notes[0] and "source 25 fps, target 25 fps" in out
+    for bad in ("fast", 0, -25, True):
+        pairs.write_text(json.dumps({**spec, "target_fps": bad}))
+        code, _, err = _run(["fit", pairs, "--model", tmp_path / "m2.skops"], capsys)
+        assert code == 2 and "target_fps must be a positive number" in err
+    assert not (tmp_path / "m2.skops").exists()
+
+
+def test_transfer_fps_sets_the_input_frame_rate(captures, capsys, tmp_path):
+    root = captures
+    args = ["transfer", root / "model.skops", root / "dan" / "duck"]
+    code, out, err = _run(args + ["--out", tmp_path / "a.npz"], capsys)
+    assert code == 0 and "dan/duck stores no frame rate" in err and "--fps" in err
+    code, out, err = _run(args + ["--out", tmp_path / "b.npz", "--fps", "50"], capsys)
+    assert code == 0 and "note:" not in err and "at 50 fps" in out
+    assert load_sequence(tmp_path / "b.npz").fps == 50.0
+    for bad in ("0", "-1", "nan", "x"):
+        code, _, err = _run(args + ["--out", tmp_path / "c.npz", "--fps", bad], capsys)
+        assert code == 2 and "--fps" in err and "positive" in err
+
+
+def test_inspect_maps_frames_by_the_given_frame_rates(captures, capsys, tmp_path):
+    root = captures
+    n = load_sequence(root / "dan" / "duck").n_frames
+    np.savetxt(tmp_path / "map.txt", 2 * np.arange(n))  # 25 fps source, 50 fps truth
+    args = ["inspect", root / "model.skops", root / "dan" / "duck", root / "thomas" / "duck"]
+    code, by_rate, err = _run(args + ["--fps", "25", "--truth-fps", "50"], capsys)
+    assert code == 0 and "note:" not in err
+    code, by_map, _ = _run(args + ["--frame-map", tmp_path / "map.txt", "--fps", "25",
+                                   "--truth-fps", "50"], capsys)
+    assert code == 0 and by_rate == by_map
+    code, assumed, err = _run(args, capsys)  # both assumed 25 fps: said, and it differs
+    assert "thomas/duck stores no frame rate" in err and "--truth-fps" in err
+    assert assumed != by_rate

@@ -139,6 +139,20 @@ def test_fps_argument_wins_over_sidecar_and_default_is_25(tmp_path):
     assert back.fps == 25.0 and back.name == "seq"
 
 
+def test_metadata_says_where_the_frame_rate_came_from(tmp_path):
+    seq = make_sequence(n_frames=2, fps=50)
+    folder = save_sequence(seq, tmp_path / "seq")
+    paths = [folder, save_sequence(seq, tmp_path / "s.npz"),
+             save_sequence(seq, tmp_path / "s.pc2")]
+    for path in paths:
+        assert load_sequence(path).metadata["fps_from"] == "file"
+        assert load_sequence(path, fps=50).metadata["fps_from"] == "argument"
+    (folder / "sequence.json").unlink()
+    np.savez(tmp_path / "bare.npz", vertices=seq.vertices, faces=seq.faces)
+    for path in (folder, tmp_path / "bare.npz", folder / "frame_00000.obj"):
+        assert load_sequence(path).metadata["fps_from"] == "default"
+
+
 # ----------------------------------------------------------------------------- bad input
 
 
