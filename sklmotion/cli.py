@@ -436,6 +436,15 @@ def load_pairs_file(path: str | os.PathLike) -> dict:
         if keys.ndim != 2 or keys.shape[1] != 2 or not np.issubdtype(keys.dtype, np.integer):
             raise UsageError(f"{path}: pairs[{k}].keyposes must be a list of [source frame, "
                              "target frame] integer pairs")
+        for column, who in enumerate(("source", "target")):
+            n_frames = out[who][-1].n_frames
+            outside = np.flatnonzero((keys[:, column] < 0) | (keys[:, column] >= n_frames))
+            if outside.size:
+                j = int(outside[0])
+                raise UsageError(
+                    f"{path}: pairs[{k}].keyposes[{j}] {keys[j].tolist()}: {who} frame "
+                    f"{keys[j, column]} is out of range; {pair[who]} has {n_frames} frames "
+                    f"(0 to {n_frames - 1})")
         out["keyposes"].append(keys)
     for who in ("source", "target"):
         first = out[who][0]

@@ -130,3 +130,21 @@ def test_inspect_maps_frames_by_the_given_frame_rates(captures, capsys, tmp_path
     code, assumed, err = _run(args, capsys)  # both assumed 25 fps: said, and it differs
     assert "thomas/duck stores no frame rate" in err and "--truth-fps" in err
     assert assumed != by_rate
+
+
+@pytest.mark.parametrize("keypose, who, frame", [([30, 46], "source", 30),
+                                                  ([23, 48], "target", 48),
+                                                  ([-1, 0], "source", -1)])
+def test_keypose_out_of_range_names_the_file_the_entry_and_the_capture(
+        captures, capsys, tmp_path, keypose, who, frame):
+    root = captures
+    spec = json.loads((root / "train_pairs.json").read_text())
+    spec["pairs"][1]["keyposes"] = [[0, 0], keypose]
+    pairs = root / "bad_keyposes.json"
+    pairs.write_text(json.dumps(spec))
+    code, _, err = _run(["fit", pairs, "--model", tmp_path / "m.skops"], capsys)
+    folder, n = ("dan/run", 24) if who == "source" else ("thomas/run", 48)
+    assert code == 2
+    assert (f"{pairs}: pairs[1].keyposes[1] {keypose}: {who} frame {frame} is out of range; "
+            f"{folder} has {n} frames (0 to {n - 1})") in err
+    assert not (tmp_path / "m.skops").exists()
