@@ -34,6 +34,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import sys
 import time
 from collections.abc import Callable
@@ -301,8 +302,7 @@ def _check_demo_outputs(out: Path, quick: bool, overwrite: bool) -> None:
             try:
                 check_file_target(path, overwrite)
             except OSError as exc:
-                message = str(exc).replace("pass overwrite=True", "pass --overwrite")
-                raise UsageError(f"--out {out}: {message}") from None
+                raise UsageError(f"--out {out}: {_as_options(str(exc))}") from None
 
 
 def run_demo(args: argparse.Namespace) -> int:
@@ -453,13 +453,20 @@ def load_pairs_file(path: str | os.PathLike) -> dict:
     return out
 
 
+def _as_options(message: str) -> str:
+    """An error of :mod:`sklmotion.io` in the command line's words (options, not keywords)."""
+    message = message.replace("pass overwrite=True", "pass --overwrite")
+    return re.sub(r"format='(\w+)'", r"--format \1", message)
+
+
 def _check_outputs(outputs: list[tuple[str, Path, str]], inputs: list[Path],
-                   overwrite: bool) -> None:
+                   overwrite: bool, sequence_format: str | None = None) -> None:
     """Refuse, before any work, every output that could not be written.
 
     ``outputs`` are ``(option, path, kind)`` with kind ``"sequence"`` (a folder, .npz or
-    .pc2 + .obj, as :func:`~sklmotion.io.save_sequence` writes) or ``"file"``. An output
-    may not be one of the ``inputs`` nor another output, even with ``--overwrite``.
+    .pc2 + .obj, as :func:`~sklmotion.io.save_sequence` writes in ``sequence_format``) or
+    ``"file"``. An output may not be one of the ``inputs`` nor another output, even with
+    ``--overwrite``.
     """
     from sklmotion.io import check_file_target, check_sequence_target
 
@@ -467,14 +474,13 @@ def _check_outputs(outputs: list[tuple[str, Path, str]], inputs: list[Path],
     for option, path, kind in outputs:
         try:
             if kind == "sequence":
-                written = check_sequence_target(path, overwrite)
+                written = check_sequence_target(path, overwrite, sequence_format)
                 files = [written] + ([written.with_suffix(".obj")]
                                      if written.suffix.lower() == ".pc2" else [])
             else:
                 files = [check_file_target(path, overwrite)]
         except (OSError, ValueError) as exc:
-            message = str(exc).replace("pass overwrite=True", "pass --overwrite")
-            raise UsageError(f"{option} {path}: {message}") from None
+            raise UsageError(f"{option} {path}: {_as_options(str(exc))}") from None
         for file in files:
             other = claimed.get(file.resolve())
             if other is not None:
@@ -521,7 +527,8 @@ def run_transfer(args: argparse.Namespace) -> int:
     outputs = [("--out", Path(args.out), "sequence")]
     if args.preview:
         outputs.append(("--preview", Path(args.preview), "file"))
-    _check_outputs(outputs, [Path(args.model), Path(args.input)], args.overwrite)
+    _check_outputs(outputs, [Path(args.model), Path(args.input)], args.overwrite,
+                   args.format)
     model = load_model(args.model, trust=args.trust_model)
     if not isinstance(model, MotionTransfer):
         raise UsageError(f"{args.model} holds a {type(model).__name__}, not a MotionTransfer")
@@ -530,7 +537,7 @@ def run_transfer(args: argparse.Namespace) -> int:
     out = model.transfer(source, raw=args.raw)
     std = out.metadata.pop("posterior_std")
     blocks = out.metadata.pop("blocks")
-    written = save_sequence(out, args.out, overwrite=args.overwrite)
+    written = save_sequence(out, args.out, overwrite=args.overwrite, format=args.format)
     print(f"wrote {written}: {out.n_frames} frames of the target mesh "
           f"({out.n_vertices} vertices) at {out.fps:g} fps")
     worst = std.max(axis=0)
@@ -625,11 +632,15 @@ def build_parser() -> argparse.ArgumentParser:
     tr = sub.add_parser(
         "transfer", help="transfer a source motion to the target subject",
         description="Apply a fitted model to a motion of the source subject and write the "
-                    "target's sequence (format from the --out suffix: folder of .obj "
-                    "frames, .npz, or .pc2 with an .obj beside it).")
+                    "target's sequence (format from the --out suffix: .npz, or .pc2 with "
+                    "an .obj beside it; any other path is a folder of .obj frames, or of "
+                    "--format ply/off frames).")
     tr.add_argument("model", help="model written by 'sklmotion fit' (.skops)")
     tr.add_argument("input", help="source motion: folder of OBJ/PLY/OFF frames, .npz or .pc2")
     tr.add_argument("--out", required=True, help="output sequence path")
+    tr.add_argument("--format", choices=("obj", "ply", "off", "npz", "pc2"),
+                    help="output format (default: from the --out suffix; a folder gets "
+                         ".obj frames)")
     tr.add_argument("--fps", type=_positive_float,
                     help="frame rate of the input, for captures that store none (frame "
                          "folders without sequence.json; default 25) or to override it; "

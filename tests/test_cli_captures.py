@@ -148,3 +148,19 @@ def test_keypose_out_of_range_names_the_file_the_entry_and_the_capture(
     assert (f"{pairs}: pairs[1].keyposes[1] {keypose}: {who} frame {frame} is out of range; "
             f"{folder} has {n} frames (0 to {n - 1})") in err
     assert not (tmp_path / "m.skops").exists()
+
+
+def test_transfer_writes_ply_frames_with_format_and_says_so_for_a_mesh_suffix(
+        captures, capsys, tmp_path):
+    root = captures
+    args = ["transfer", root / "model.skops", root / "dan" / "duck", "--fps", "25"]
+    code, _, err = _run(args + ["--out", tmp_path / "duck.ply"], capsys)
+    assert code == 2 and "give a folder path and --format ply" in err and "format=" not in err
+    code, _, err = _run(args + ["--out", tmp_path / "duck", "--format", "ply"], capsys)
+    assert code == 0, err
+    files = sorted(p.name for p in (tmp_path / "duck").iterdir())
+    assert files[0] == "frame_00000.ply" and files[-1] == SIDECAR_NAME
+    back = load_sequence(tmp_path / "duck")
+    assert back.n_frames == 24 and back.n_vertices == 15 * 9 + 2
+    code, _, err = _run(args + ["--out", tmp_path / "d.npz", "--format", "pc2"], capsys)
+    assert code == 2 and "does not match the suffix" in err
