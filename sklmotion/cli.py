@@ -526,6 +526,9 @@ def run_transfer(args: argparse.Namespace) -> int:
 
     outputs = [("--out", Path(args.out), "sequence")]
     if args.preview:
+        if Path(args.preview).suffix.lower() != ".png":
+            raise UsageError(f"--preview {args.preview}: the preview is a PNG image; give a "
+                             "name ending in .png")
         outputs.append(("--preview", Path(args.preview), "file"))
     _check_outputs(outputs, [Path(args.model), Path(args.input)], args.overwrite,
                    args.format)
@@ -645,7 +648,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="frame rate of the input, for captures that store none (frame "
                          "folders without sequence.json; default 25) or to override it; "
                          "the output has the input's frame rate")
-    tr.add_argument("--preview", help="also draw input and output frames into this PNG")
+    tr.add_argument("--preview", help="also draw input and output frames into this .png")
     tr.add_argument("--raw", action="store_true",
                     help="skip part correction and stitching (the paper's raw output)")
     tr.add_argument("--overwrite", action="store_true", help="replace existing outputs")

@@ -164,3 +164,12 @@ def test_transfer_writes_ply_frames_with_format_and_says_so_for_a_mesh_suffix(
     assert back.n_frames == 24 and back.n_vertices == 15 * 9 + 2
     code, _, err = _run(args + ["--out", tmp_path / "d.npz", "--format", "pc2"], capsys)
     assert code == 2 and "does not match the suffix" in err
+
+
+@pytest.mark.parametrize("name", ["preview.jpg", "preview.pdf", "preview"])
+def test_a_preview_not_named_png_is_refused_before_any_work(captures, capsys, tmp_path, name):
+    root = captures
+    code, out, err = _run(["transfer", root / "model.skops", root / "dan" / "duck", "--out",
+                           tmp_path / "duck.npz", "--preview", tmp_path / name], capsys)
+    assert code == 2 and f"--preview {tmp_path / name}" in err and ".png" in err
+    assert list(tmp_path.iterdir()) == [] and out == ""
