@@ -71,6 +71,21 @@ def test_pc2_layout_header_and_size(tmp_path):
     assert np.array_equal(mesh.faces, seq.faces)
 
 
+def test_pc2_written_by_another_tool_from_the_spec_loads(tmp_path):
+    """A cache as Blender bakes one: the header and float32 body packed here from the
+    format's description, a start frame of 10, and an OBJ of another exporter beside it."""
+    seq = make_sequence(n_frames=3)
+    body = seq.vertices.astype("<f4")
+    header = b"POINTCACHE2\0" + struct.pack("<i", 1) + struct.pack("<i", seq.n_vertices)
+    header += struct.pack("<f", 10.0) + struct.pack("<f", 1.0) + struct.pack("<i", 3)
+    (tmp_path / "baked.pc2").write_bytes(header + body.tobytes())
+    trimesh.Trimesh(seq.vertices[0], seq.faces, process=False).export(tmp_path / "baked.obj")
+    back = load_sequence(tmp_path / "baked.pc2")
+    assert np.array_equal(back.vertices, body.astype(np.float64))
+    assert np.array_equal(back.faces, seq.faces)
+    assert back.metadata["pc2_start"] == 10.0 and back.metadata["fps_from"] == "default"
+
+
 @pytest.mark.parametrize("fmt", ["obj", "ply", "off"])
 def test_folder_round_trip_at_printed_precision(tmp_path, fmt):
     # OBJ/OFF print %.17g and PLY stores binary float64: all three are exact in float64.
