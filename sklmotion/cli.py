@@ -382,6 +382,26 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _up_axis(text: str) -> str:
+    """argparse type of ``--up-axis``: ``x``, ``y`` or ``z``, optionally signed."""
+    from sklmotion.placement import check_up_axis
+
+    try:
+        check_up_axis(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError("must be x, y or z, optionally signed "
+                                         f"(--up-axis=-y); got {text!r}") from None
+    return text
+
+
+def _axis_name(up: np.ndarray) -> str:
+    """``+z``, ``-y``, ... for a coordinate axis, else the vector."""
+    axis = int(np.argmax(np.abs(up)))
+    if np.isclose(abs(up[axis]), 1.0):
+        return ("+" if up[axis] > 0 else "-") + "xyz"[axis]
+    return np.array2string(np.asarray(up), precision=3)
+
+
 def _note_assumed_fps(sequence, what: str, remedy: str) -> None:
     """Say on stderr when a sequence's frame rate is the default, not a stored one."""
     if sequence.metadata.get("fps_from") == "default":
@@ -505,12 +525,19 @@ def run_fit(args: argparse.Namespace) -> int:
           flush=True)
     t0 = time.perf_counter()
     model = MotionTransfer(n_components=args.n_components, random_state=args.seed,
-                           n_jobs=args.n_jobs, keypose_tolerance=args.keypose_tolerance).fit(
+                           n_jobs=args.n_jobs, keypose_tolerance=args.keypose_tolerance,
+                           up_axis=args.up_axis).fit(
         data["source"], data["target"], data["keyposes"],
         source_segmentation=data["source_segmentation"],
         target_segmentation=data["target_segmentation"])
     print(f"  {len(model.dense_)} dense frame pairs, fitted in "
           f"{time.perf_counter() - t0:.1f} s", flush=True)
+    placement = model.placement_
+    if placement is not None:
+        how = "given" if args.up_axis is not None else "found from the training frames; " \
+            "--up-axis to set it"
+        print(f"  up axis: source {_axis_name(placement.source_up_)}, target "
+              f"{_axis_name(placement.target_up_)} ({how})", flush=True)
     save_model(model, model_path, overwrite=args.overwrite)
     pickled = model_path.suffix.lower() in PICKLE_SUFFIXES
     print(f"wrote {model_path}" + (" (a joblib pickle: `sklmotion transfer` loads it only "
@@ -627,6 +654,10 @@ def build_parser() -> argparse.ArgumentParser:
     fit.add_argument("--keypose-tolerance", type=int, default=2,
                      help="frames a clicked keypose may be off; each is moved within that "
                           "to where the motions match best (default 2; 0: exact keyposes)")
+    fit.add_argument("--up-axis", type=_up_axis,
+                     help="up direction of both subjects' captures: x, y or z, optionally "
+                          "signed (write --up-axis=-y); default: found from the training "
+                          "frames (the axis the bodies are tallest along) and printed")
     fit.add_argument("--seed", type=int, default=0, help="random_state")
     fit.add_argument("--n-jobs", type=int, default=None, help="parallel jobs")
     fit.add_argument("--overwrite", action="store_true", help="replace an existing model")

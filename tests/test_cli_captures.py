@@ -173,3 +173,21 @@ def test_a_preview_not_named_png_is_refused_before_any_work(captures, capsys, tm
                            tmp_path / "duck.npz", "--preview", tmp_path / name], capsys)
     assert code == 2 and f"--preview {tmp_path / name}" in err and ".png" in err
     assert list(tmp_path.iterdir()) == [] and out == ""
+
+
+def test_fit_prints_the_up_axis_it_found_and_up_axis_sets_it(captures, capsys, tmp_path):
+    root = captures
+    args = ["fit", root / "train_pairs.json", "--n-components", "3"]
+    code, out, err = _run(args + ["--model", tmp_path / "auto.skops"], capsys)
+    found = load_model(tmp_path / "auto.skops").placement_.source_up_
+    assert code == 0 and abs(found[2]) == 1.0  # the tubes stand along z
+    sign = "+" if found[2] > 0 else "-"
+    assert f"up axis: source {sign}z, target " in out and "--up-axis to set it" in out
+    code, out, err = _run(args + ["--model", tmp_path / "y.skops", "--up-axis=-y"], capsys)
+    assert code == 0, err
+    placement = load_model(tmp_path / "y.skops").placement_
+    assert placement.source_up_.tolist() == placement.target_up_.tolist() == [0, -1, 0]
+    assert "up axis: source -y, target -y (given)" in out
+    code, _, err = _run(args + ["--model", tmp_path / "w.skops", "--up-axis", "w"], capsys)
+    assert code == 2 and "--up-axis: must be x, y or z" in err
+    assert not (tmp_path / "w.skops").exists()
