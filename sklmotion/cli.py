@@ -332,32 +332,43 @@ def _resolve(base: Path, value, what: str) -> Path:
     return path if path.is_absolute() else base / path
 
 
-def _load_segmentation(spec, base: Path, n_vertices: int, faces, who: str):
-    """A segmentation from the pairs file: inline dict or a path to a JSON file."""
+def _load_segmentation(spec, base: Path, n_vertices: int, faces, where: str):
+    """A segmentation from the pairs file: inline dict or a path to a JSON file.
+
+    ``where`` (``"PAIRS.json: source_segmentation"``) starts every error message; the
+    segmentation file's path is added when it is one.
+    """
     from sklmotion.segmentation import segment_from_curves, segment_from_labels
 
     if spec is None:
         return None
     if isinstance(spec, str):
-        path = _resolve(base, spec, f"{who}_segmentation")
+        path = _resolve(base, spec, where)
+        where = f"{where} {path}"
         try:
             spec = json.loads(path.read_text())
         except (OSError, json.JSONDecodeError) as exc:
-            raise UsageError(f"{who}_segmentation {path}: cannot read JSON ({exc})") from None
-    if not isinstance(spec, dict) or "parents" not in spec:
-        raise UsageError(f"{who}_segmentation needs 'parents' and 'curves' or 'labels'")
+            raise UsageError(f"{where}: cannot read JSON ({exc})") from None
+    if not isinstance(spec, dict) or "parents" not in spec or not (
+            "curves" in spec or "labels" in spec):
+        raise UsageError(f"{where} needs 'parents' and 'curves' or 'labels'")
     try:
         if "curves" in spec:
-            curves = {c: (np.asarray(a, np.int64), np.asarray(b, np.int64))
-                      for c, (a, b) in spec["curves"].items()}
+            if not isinstance(spec["curves"], dict):
+                raise ValueError("'curves' must map each limb to [parent-side loop, "
+                                 "child-side loop]")
+            curves = {}
+            for c, loops in spec["curves"].items():
+                if not isinstance(loops, list) or len(loops) != 2:
+                    raise ValueError(f"curves[{c!r}] must be [parent-side loop, child-side "
+                                     "loop] (two lists of vertex ids)")
+                curves[c] = tuple(np.asarray(loop, np.int64) for loop in loops)
             return segment_from_curves(n_vertices, faces, spec["parents"], curves)
-        if "labels" in spec:
-            width = {"band_width": spec["band_width"]} if "band_width" in spec else {}
-            return segment_from_labels(n_vertices, faces, spec["labels"], spec["parents"],
-                                       **width)
-    except ValueError as exc:
-        raise ValueError(f"{who}_segmentation: {exc}") from None
-    raise UsageError(f"{who}_segmentation needs 'curves' or 'labels' besides 'parents'")
+        width = {"band_width": spec["band_width"]} if "band_width" in spec else {}
+        return segment_from_labels(n_vertices, faces, spec["labels"], spec["parents"],
+                                   **width)
+    except (TypeError, ValueError) as exc:
+        raise UsageError(f"{where}: {exc}") from None
 
 
 def _frame_rate(value, what: str) -> float | None:
@@ -450,8 +461,15 @@ def load_pairs_file(path: str | os.PathLike) -> dict:
             raise UsageError(f"{path}: pairs[{k}] needs 'source', 'target' and 'keyposes'")
         for who in ("source", "target"):
             fps = _frame_rate(pair.get(f"{who}_fps"), f"{path}: pairs[{k}].{who}_fps")
-            out[who].append(load_sequence(_resolve(base, pair[who], f"pairs[{k}].{who}"),
-                                          fps=default_fps[who] if fps is None else fps))
+            seq = load_sequence(_resolve(base, pair[who], f"{path}: pairs[{k}].{who}"),
+                                fps=default_fps[who] if fps is None else fps)
+            first = out[who][0] if out[who] else seq
+            if seq.n_vertices != first.n_vertices:
+                raise UsageError(
+                    f"{path}: pairs[{k}].{who} {pair[who]} has {seq.n_vertices} vertices, "
+                    f"pairs[0].{who} {pairs[0][who]} has {first.n_vertices}: every {who} "
+                    "capture must be one mesh of the same person")
+            out[who].append(seq)
         keys = np.asarray(pair["keyposes"])
         if keys.ndim != 2 or keys.shape[1] != 2 or not np.issubdtype(keys.dtype, np.integer):
             raise UsageError(f"{path}: pairs[{k}].keyposes must be a list of [source frame, "
@@ -466,10 +484,16 @@ def load_pairs_file(path: str | os.PathLike) -> dict:
                     f"{keys[j, column]} is out of range; {pair[who]} has {n_frames} frames "
                     f"(0 to {n_frames - 1})")
         out["keyposes"].append(keys)
+    given = [who for who in ("source", "target") if spec.get(f"{who}_segmentation") is not None]
+    if len(given) == 1:
+        other = "target" if given == ["source"] else "source"
+        raise UsageError(f"{path}: {given[0]}_segmentation is given but not "
+                         f"{other}_segmentation; give both, or neither (whole-body transfer)")
     for who in ("source", "target"):
         first = out[who][0]
         out[f"{who}_segmentation"] = _load_segmentation(
-            spec.get(f"{who}_segmentation"), base, first.n_vertices, first.faces, who)
+            spec.get(f"{who}_segmentation"), base, first.n_vertices, first.faces,
+            f"{path}: {who}_segmentation")
     return out
 
 

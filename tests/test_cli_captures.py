@@ -191,3 +191,44 @@ def test_fit_prints_the_up_axis_it_found_and_up_axis_sets_it(captures, capsys, t
     code, _, err = _run(args + ["--model", tmp_path / "w.skops", "--up-axis", "w"], capsys)
     assert code == 2 and "--up-axis: must be x, y or z" in err
     assert not (tmp_path / "w.skops").exists()
+
+
+def _seg_file(root, name: str, spec) -> str:
+    (root / name).write_text(json.dumps(spec))
+    return name
+
+
+@pytest.mark.parametrize("case", ["mixed_meshes", "one_segmentation", "other_segmentation",
+                                  "curves_not_pairs", "curves_not_a_dict"])
+def test_bad_pairs_files_name_the_file_and_the_entry(captures, capsys, tmp_path, case):
+    root = captures
+    spec = json.loads((root / "train_pairs.json").read_text())
+    dan = json.loads((root / "dan_parts.json").read_text())
+    expected = {
+        "mixed_meshes": "pairs[1].source thomas/run has 137 vertices, pairs[0].source "
+                        "dan/walk has 98: every source capture must be one mesh",
+        "one_segmentation": "source_segmentation is given but not target_segmentation",
+        "other_segmentation": "source_segmentation ",
+        "curves_not_pairs": "source_segmentation: curves['top'] must be [parent-side loop, "
+                            "child-side loop]",
+        "curves_not_a_dict": "source_segmentation: 'curves' must map each limb",
+    }[case]
+    if case == "mixed_meshes":
+        spec["pairs"][1]["source"] = "thomas/run"
+    elif case == "one_segmentation":
+        del spec["target_segmentation"]
+    elif case == "other_segmentation":  # the target's loops on the source mesh
+        spec["source_segmentation"] = "thomas_parts.json"
+        expected += f"{root / 'thomas_parts.json'}: "
+    elif case == "curves_not_pairs":
+        dan["curves"]["top"] = dan["curves"]["top"][0]
+        spec["source_segmentation"] = _seg_file(root, "bad_parts.json", dan)
+        expected = expected.replace("source_segmentation",
+                                    f"source_segmentation {root / 'bad_parts.json'}")
+    else:
+        spec["source_segmentation"] = {**dan, "curves": [1, 2]}
+    pairs = root / f"bad_{case}.json"
+    pairs.write_text(json.dumps(spec))
+    code, _, err = _run(["fit", pairs, "--model", tmp_path / "m.skops"], capsys)
+    assert code == 2 and f"{pairs}: " in err and expected in err, err
+    assert not (tmp_path / "m.skops").exists()
