@@ -160,8 +160,23 @@ def _read_obj(path: Path) -> tuple[np.ndarray, np.ndarray]:
     try:
         vertices = np.array(coords, dtype=np.float64).reshape(-1, 3)
     except ValueError:
-        raise SequenceFormatError(f"{path}: a vertex coordinate is not a number") from None
+        raise SequenceFormatError(_bad_coordinate(path, text)) from None
     return vertices, np.array(faces, dtype=np.int64).reshape(-1, 3)
+
+
+def _bad_coordinate(path: Path, text: str) -> str:
+    """The message naming the first ``v`` line of ``text`` with a coordinate that is not a
+    number (e.g. a decimal comma)."""
+    for lineno, line in enumerate(text.splitlines(), start=1):
+        parts = line.split()
+        if parts and parts[0] == "v":
+            for token in parts[1:4]:
+                try:
+                    float(token)
+                except ValueError:
+                    return (f"{path}, line {lineno}: vertex coordinate {token!r} is not a "
+                            f"number: {line.strip()!r}")
+    return f"{path}: a vertex coordinate is not a number"
 
 
 def _read_trimesh(path: Path) -> tuple[np.ndarray, np.ndarray]:

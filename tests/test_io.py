@@ -243,8 +243,12 @@ def test_unreadable_files_name_the_file(obj_folder, tmp_path):
     (folder / "frame_00001.obj").write_bytes(b"\xff\xfe\x00garbage")
     with pytest.raises(SequenceFormatError, match=r"frame_00001\.obj: cannot read"):
         load_sequence(folder)
-    (folder / "frame_00001.obj").write_text("v 1 2 x\nf 1 1 1\n")
-    with pytest.raises(SequenceFormatError, match=r"frame_00001\.obj: a vertex coordinate"):
+    (folder / "frame_00001.obj").write_text("v 1 2 3\nv 1 2 x\nf 1 1 1\n")
+    with pytest.raises(SequenceFormatError,
+                       match=r"frame_00001\.obj, line 2: vertex coordinate 'x' is not a"):
+        load_sequence(folder)
+    (folder / "frame_00001.obj").write_text("v 0,5 1,25 2\n")  # a decimal comma
+    with pytest.raises(SequenceFormatError, match=r"line 1: vertex coordinate '0,5'"):
         load_sequence(folder)
     (folder / "frame_00001.obj").write_text("just some text\n")
     with pytest.raises(SequenceFormatError, match=r"frame_00001\.obj: no vertices"):
