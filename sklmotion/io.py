@@ -4,7 +4,10 @@ Three storage layouts are supported by :func:`load_sequence` and :func:`save_seq
 
 * **A folder of per-frame meshes** (``.obj``, ``.ply`` or ``.off``, one format per folder).
   Frames are ordered by a *natural* sort of the file names (``frame2`` before ``frame10``);
-  hidden files (``.name``, e.g. macOS ``._frame_00000.obj``) are skipped.
+  hidden files (``.name``, e.g. macOS ``._frame_00000.obj``) are skipped. Names that are
+  one prefix, a number and one suffix must number the frames without a gap or a repeat
+  (a constant step, e.g. every other frame, is accepted), so a lost frame is named
+  instead of becoming a jump in the motion.
   Vertex order is kept exactly as stored: OBJ files are parsed here (``v`` and ``f`` lines,
   tokens separated by any whitespace, a UTF-8 byte order mark ignored; texture/normal
   indices in ``f 1/2/3`` are ignored and never split a vertex; polygons are
@@ -308,10 +311,49 @@ def _check_frame_count(folder: Path, files: list[Path], meta: dict) -> None:
         f"{len(files)} frame files{detail}")
 
 
+_NUMBERED = re.compile(r"(.*?)(\d+)(\D*)")
+
+
+def _check_numbering(folder: Path, files: list[Path]) -> None:
+    """Refuse numbered frame files whose numbers repeat or skip: a lost or duplicated
+    frame of an export (``walk_0001.obj``, ``walk_0002.obj``, ``walk_0004.obj``).
+
+    Applies when every name is one prefix, a number and one suffix; a constant step
+    (every other frame exported) is accepted.
+    """
+    matches = [_NUMBERED.fullmatch(p.name) for p in files]
+    if len(files) < 3 or not all(matches):
+        return
+    if len({(m.group(1).lower(), m.group(3).lower()) for m in matches}) > 1:
+        return
+    numbers = np.array([int(m.group(2)) for m in matches])
+    steps = np.diff(numbers)  # the natural sort makes them >= 0
+    if steps.min() == 0:
+        k = int(np.flatnonzero(steps == 0)[0])
+        raise SequenceFormatError(
+            f"{folder}: {files[k].name} and {files[k + 1].name} have the same frame number "
+            f"{numbers[k]}; keep one of them")
+    step = int(steps.min())  # a lost frame makes one step a multiple of the others
+    if np.all(steps == step):
+        return
+    k = int(np.flatnonzero(steps != step)[0])
+    between = f"between {files[k].name} and {files[k + 1].name}"
+    if steps[k] % step == 0:
+        missing = numbers[k] + step * np.arange(1, steps[k] // step)
+        shown = ", ".join(map(str, missing[:10])) + (", ..." if len(missing) > 10 else "")
+        detail = f"frame number{'s' if len(missing) > 1 else ''} {shown} missing {between}"
+    else:
+        detail = f"the numbers step by {step} but by {steps[k]} {between}"
+    raise SequenceFormatError(
+        f"{folder}: the frame files are numbered {numbers[0]} to {numbers[-1]} with "
+        f"{detail}; a sequence needs every frame (restore or renumber the files)")
+
+
 def _load_folder(folder: Path, fps: float | None, name: str | None) -> MeshSequence:
     files = _frame_files(folder)
     meta = _read_sidecar(folder)
     _check_frame_count(folder, files, meta)
+    _check_numbering(folder, files)
     vertices0, faces0 = read_mesh(files[0])
     _check_finite(vertices0, f"{files[0]} (frame 0)")
     frames = np.empty((len(files), *vertices0.shape))

@@ -144,6 +144,42 @@ def test_natural_sort_of_frame_names(tmp_path):
     assert sorted(["a10b2", "a2b10", "a2b9"], key=natural_sort_key) == ["a2b9", "a2b10", "a10b2"]
 
 
+def _export_frames(folder, seq, names):
+    folder.mkdir()
+    for name, frame in zip(names, seq.vertices, strict=True):
+        (folder / name).write_bytes(smio._obj_bytes(frame, seq.faces))
+
+
+@pytest.mark.parametrize("numbers, message", [
+    ([1, 2, 3, 5, 6], r"numbered 1 to 6 with frame number 4 missing between walk_0003\.obj "
+                      r"and walk_0005\.obj"),
+    ([0, 1, 5, 6, 7], r"frame numbers 2, 3, 4 missing between walk_0001\.obj"),
+    ([0, 2, 4, 7, 9], r"the numbers step by 2 but by 3 between walk_0004\.obj and "
+                      r"walk_0007\.obj"),
+])
+def test_a_gap_in_the_frame_numbers_is_named(tmp_path, numbers, message):
+    seq = make_sequence(n_frames=len(numbers))
+    _export_frames(tmp_path / "walk", seq, [f"walk_{n:04d}.obj" for n in numbers])
+    with pytest.raises(SequenceFormatError, match=message):
+        load_sequence(tmp_path / "walk")
+
+
+def test_a_repeated_frame_number_is_named(tmp_path):
+    seq = make_sequence(n_frames=4)
+    _export_frames(tmp_path / "walk", seq, ["f1.obj", "f2.obj", "f02.obj", "f3.obj"])
+    with pytest.raises(SequenceFormatError, match=r"f2\.obj and f02\.obj have the same frame "
+                                                  r"number 2|f02\.obj and f2\.obj have"):
+        load_sequence(tmp_path / "walk")
+
+
+def test_constant_steps_and_unnumbered_names_load(tmp_path):
+    seq = make_sequence(n_frames=4)
+    _export_frames(tmp_path / "every_other", seq, [f"t{n}.obj" for n in (10, 12, 14, 16)])
+    assert np.array_equal(load_sequence(tmp_path / "every_other").vertices, seq.vertices)
+    _export_frames(tmp_path / "named", seq, ["a.obj", "b.obj", "c7.obj", "d.obj"])
+    assert load_sequence(tmp_path / "named").n_frames == 4
+
+
 def test_fps_argument_wins_over_sidecar_and_default_is_25(tmp_path):
     seq = make_sequence(n_frames=2, fps=50)
     folder = save_sequence(seq, tmp_path / "seq")
