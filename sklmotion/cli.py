@@ -613,9 +613,20 @@ def _read_frame_map(path: str | None, source, truth) -> np.ndarray:
         return np.clip(t, 0, truth.n_frames - 1)
     try:
         m = np.load(path) if str(path).endswith(".npy") else np.loadtxt(path, ndmin=1)
-    except (OSError, ValueError) as exc:
+        m = np.asarray(m, dtype=float).ravel()
+    except (OSError, ValueError, TypeError) as exc:
         raise UsageError(f"--frame-map {path}: cannot read it ({exc})") from None
-    return np.asarray(m, dtype=float).ravel()
+    if len(m) != source.n_frames:
+        raise UsageError(f"--frame-map {path}: {len(m)} entries; it needs one target frame "
+                         f"per source frame ({source.metadata.get('source', 'the input')} "
+                         f"has {source.n_frames})")
+    last = truth.n_frames - 1
+    outside = np.flatnonzero(~((m >= 0) & (m <= last)))  # NaN is outside too
+    if outside.size:
+        i = int(outside[0])
+        raise UsageError(f"--frame-map {path}: entry {i} is {m[i]:g}, not a frame of the "
+                         f"truth ({truth.n_frames} frames: 0 to {last})")
+    return m
 
 
 def run_inspect(args: argparse.Namespace) -> int:
@@ -631,6 +642,11 @@ def run_inspect(args: argparse.Namespace) -> int:
     truth = load_sequence(args.truth, fps=args.truth_fps)
     _note_assumed_fps(source, args.input, "give --fps")
     _note_assumed_fps(truth, args.truth, "give --truth-fps")
+    n_target = model.target_parts_.n_vertices_
+    if truth.n_vertices != n_target or not np.array_equal(truth.faces, model.target_faces_):
+        raise UsageError(f"{args.truth}: the truth is not on the target mesh of {args.model} "
+                         f"({truth.n_vertices} vertices and {len(truth.faces)} faces; the "
+                         f"target has {n_target} and {len(model.target_faces_)})")
     frame_map = _read_frame_map(args.frame_map, source, truth)
     budget = error_budget(model, source, truth, frame_map)
     print(f"error budget of {args.input} -> {args.truth} ({source.n_frames} frames); "

@@ -232,3 +232,29 @@ def test_bad_pairs_files_name_the_file_and_the_entry(captures, capsys, tmp_path,
     code, _, err = _run(["fit", pairs, "--model", tmp_path / "m.skops"], capsys)
     assert code == 2 and f"{pairs}: " in err and expected in err, err
     assert not (tmp_path / "m.skops").exists()
+
+
+@pytest.mark.parametrize("entries, message", [
+    ("0 1 2", "3 entries; it needs one target frame per source frame ({duck} has 24)"),
+    ("0 " * 23 + "48", "entry 23 is 48, not a frame of the truth (48 frames: 0 to 47)"),
+    ("nan " + "0 " * 23, "entry 0 is nan, not a frame of the truth"),
+    ("0 x", "cannot read it"),
+], ids=["short", "beyond_the_truth", "nan", "not_numbers"])
+def test_inspect_names_a_bad_frame_map(captures, capsys, tmp_path, entries, message):
+    root = captures
+    (tmp_path / "map.txt").write_text(entries.replace(" ", "\n"))
+    code, _, err = _run(["inspect", root / "model.skops", root / "dan" / "duck",
+                         root / "thomas" / "duck", "--frame-map", tmp_path / "map.txt"], capsys)
+    assert code == 2
+    assert f"--frame-map {tmp_path / 'map.txt'}: " + message.format(
+        duck=root / "dan" / "duck") in err, err
+
+
+def test_inspect_names_a_truth_on_another_mesh(captures, capsys):
+    root = captures
+    code, _, err = _run(["inspect", root / "model.skops", root / "dan" / "duck",
+                         root / "dan" / "run"], capsys)
+    assert code == 2
+    assert (f"{root / 'dan' / 'run'}: the truth is not on the target mesh of "
+            f"{root / 'model.skops'} (98 vertices and 192 faces; the target has 137 and "
+            "270)") in err, err
