@@ -153,13 +153,16 @@ def _feet(subject):
 
 
 def _gait_measures(seq, subject):
-    """(steps per second, largest foot separation / leg length) measured on the mesh."""
-    left, right = _feet(subject)
-    sep = np.linalg.norm(seq.vertices[:, left, :2].mean(1) - seq.vertices[:, right, :2].mean(1),
-                         axis=1)
-    peaks = np.flatnonzero((sep[1:-1] > sep[:-2]) & (sep[1:-1] >= sep[2:])) + 1
-    steps_per_second = (len(peaks) - 1) / ((peaks[-1] - peaks[0]) / seq.fps)
-    return steps_per_second, sep.max() / subject.skeleton.proportions["leg_length"]
+    """(steps per second, distance per step / leg length) measured on the mesh: a step is a
+    change of the foot that is lowest."""
+    feet = _feet(subject)
+    lowest = np.argmin([seq.vertices[:, f, 2].min(axis=1) for f in feet], axis=0)
+    switches = np.flatnonzero(np.diff(lowest) != 0)
+    steps = len(switches) - 1
+    centre = seq.vertices[:, :, :2].mean(axis=1)
+    path = np.linalg.norm(np.diff(centre[switches[0]:switches[-1] + 1], axis=0), axis=1).sum()
+    seconds = (switches[-1] - switches[0]) / seq.fps
+    return steps / seconds, path / steps / subject.skeleton.proportions["leg_length"]
 
 
 def test_styles_make_the_same_body_move_differently(pair):
@@ -245,3 +248,45 @@ def test_standing_foot_does_not_slide(motions, pair, kind):
             slips.append(np.linalg.norm((v[i, touch, :2] - v[i - 1, touch, :2]).mean(0)))
     assert len(slips) > seq.n_frames // 3  # on the ground most of the time
     assert max(slips) < 1e-9
+
+
+@pytest.mark.parametrize("kind", ["walk", "duck", "run_to_walk", "upstairs", "downstairs"])
+@pytest.mark.parametrize("who", ["source", "target"])
+def test_walking_never_pulls_the_body_backwards(motions, kind, who):
+    # The foot that lands must already move back under the body: a foot landing while it
+    # still swings forward, then locked, dragged the pelvis back at 2-3 m/s at every step.
+    seq = motions[who, kind]
+    root, heading = seq.metadata["root_translation"], seq.metadata["heading"]
+    step = np.diff(root[:, :2], axis=0) * seq.fps
+    forward = np.stack([-np.sin(heading[1:]), np.cos(heading[1:])], axis=1)
+    speed = np.einsum("fa,fa->f", step, forward)
+    assert np.mean(speed < 0) < 0.1, (kind, np.mean(speed < 0))  # was 20-25% on walks
+    assert speed.min() > -1.0, (kind, speed.min())
+
+
+@pytest.mark.parametrize("kind", ["upstairs", "downstairs"])
+@pytest.mark.parametrize("who", ["source", "target"])
+def test_a_foot_on_a_stair_stands_still(motions, pair, kind, who):
+    seq = motions[who, kind]
+    subject = pair[0] if who == "source" else pair[1]
+    rest = subject.vertices
+    soles = np.flatnonzero(rest[:, 2] < rest[:, 2].min() + 0.05)
+    feet = [soles[rest[soles, 0] < 0], soles[rest[soles, 0] >= 0]]
+    rise = 0.17 * subject.skeleton.proportions["leg_length"] / 0.86
+    v = seq.vertices
+    standing, levels = np.zeros(seq.n_frames - 1, bool), []
+    for f in feet:
+        low = v[:, f, 2].min(axis=1) - rest[:, 2].min()
+        on_step = np.abs(low - rise * np.round(low / rise)) < 0.003
+        lowest = np.argsort(v[:, f, 2], axis=1)[:, :5]
+        moved = np.linalg.norm(np.take_along_axis(v[1:, f], lowest[1:, :, None], 1)
+                               - np.take_along_axis(v[:-1, f], lowest[1:, :, None], 1), axis=2)
+        still = on_step[1:] & on_step[:-1] & (moved.max(axis=1) * seq.fps < 0.05)
+        standing |= still
+        levels.extend(np.round(low[1:][still] / rise).astype(int).tolist())
+    # a foot stands still on a step most of the time (the feet used to ride up a ramp of
+    # the motion's phase with the body, 25 cm/s, as on an escalator, on 29% of frames) ...
+    assert standing.mean() > 0.7
+    # ... on the ground, then on one step after another, one rise apart
+    sign = 1 if kind == "upstairs" else -1
+    assert set(levels) >= {0, sign, 2 * sign, 3 * sign}

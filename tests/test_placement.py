@@ -63,7 +63,12 @@ def test_up_axis_floor_and_feet_found_from_the_data(data, placement):
     assert up.tolist() == [0, 1, 0]
     assert floor == pytest.approx(placement.target_floor_, abs=1e-9)
     feet = find_feet(walk, data.target.faces, up)
-    assert sorted(map(len, feet)) == sorted(map(len, placement.target_feet_))
+    upright = find_feet(data.train[0].target.vertices, data.target.faces, [0, 0, 1])
+    assert [f.tolist() for f in feet] == [f.tolist() for f in upright]
+    # from all training motions: the same soles, give or take a vertex ring
+    for fitted in placement.target_feet_:
+        best = max(len(np.intersect1d(fitted, f)) / len(np.union1d(fitted, f)) for f in feet)
+        assert best > 0.7
     # the feet are left and right: apart across the body (x), at the bottom
     x = [data.target.vertices[f, 0].mean() for f in placement.target_feet_]
     assert x[0] * x[1] < 0

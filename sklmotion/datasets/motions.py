@@ -8,7 +8,14 @@ travel, heading, flight height, floor height). The pelvis height then follows fr
 every frame is lifted so that the lowest sole vertex stands on the floor (plus the flight
 height while airborne), which gives the vertical bob of a gait for free; and the body
 is shifted horizontally so that the sole vertices touching the ground do not slide (the
-programmed travel only moves it while airborne), so feet plant instead of skating.
+programmed travel only moves it while airborne), so feet plant instead of skating. In a
+walk the thigh of a standing foot sweeps back at a steady rate and the swinging leg
+retracts before it lands, so the landing foot already moves back under the body.
+
+Stairs are a staircase in the world, one step per tread along the path: the program
+places footprints on the steps and the legs reach them by inverse kinematics
+(:func:`_leg_ik`); every frame is lifted so that the foot lowest above the step under it
+stands on that step, so a standing foot stays flat and still while the body climbs.
 
 A *style* (a dict, see :func:`make_style`) makes people move differently: stride, arm swing,
 knee lift, cadence, posture lean, turn amount, crouch depth, jump height, and a monotone
@@ -27,6 +34,7 @@ import zlib
 import numpy as np
 from scipy.integrate import cumulative_trapezoid
 from scipy.interpolate import PchipInterpolator
+from scipy.ndimage import gaussian_filter1d, minimum_filter1d
 from scipy.spatial.transform import Rotation
 from sklearn.utils import check_random_state
 
@@ -240,21 +248,68 @@ def _blend(a: dict, b: dict, w) -> dict:
     return {k: (1.0 - w) * a.get(k, 0.0) + w * b.get(k, 0.0) for k in set(a) | set(b)}
 
 
+def _window(x, start: float, peak: float, end: float):
+    """Raised-cosine bump over the cyclic interval ``[start, end]`` of ``x`` in [0, 1),
+    rising from 0 to 1 at ``peak`` and back to 0 (smooth, zero slope at both ends)."""
+    t = np.mod(np.asarray(x, dtype=float) - start, 1.0)
+    span, top = np.mod(end - start, 1.0), np.mod(peak - start, 1.0)
+    rise = (1.0 - np.cos(np.pi * np.clip(t / top, 0.0, 1.0))) / 2.0
+    fall = (1.0 + np.cos(np.pi * np.clip((t - top) / (span - top), 0.0, 1.0))) / 2.0
+    return np.where(t < top, rise, np.where(t < span, fall, 0.0))
+
+
+def _thigh_cycle(x, amp: float, duty: float):
+    """Thigh angle over one leg cycle ``x`` in [0, 1): swing on ``[0, 1 - duty)``, then stance.
+
+    In stance the thigh sweeps back at a constant rate from ``+amp`` to ``-amp``, so the
+    planted foot passes under the body at a steady speed. The swing is the cubic with that
+    same rate at both ends: the leg swings forward, overshoots a little and retracts
+    before it lands, so the foot meets the ground moving back, as a person's does. (A
+    sine thigh lands the foot while it still swings forward: the foot lock then drags the
+    body backwards at every step.)
+    """
+    x = np.asarray(x, dtype=float)
+    swing = 1.0 - duty
+    slope = -2.0 * amp / duty
+    t = np.clip(x / swing, 0.0, 1.0)
+    h00, h01 = 2 * t**3 - 3 * t**2 + 1, -2 * t**3 + 3 * t**2
+    h10, h11 = t**3 - 2 * t**2 + t, t**3 - t**2
+    in_swing = -amp * h00 + amp * h01 + slope * swing * (h10 + h11)
+    return np.where(x < swing, in_swing, amp + slope * (x - swing))
+
+
 def _gait(c, *, hip_amp, hip_off=0.0, knee_amp, knee_stance=10.0, arm_amp, elbow,
-          elbow_amp=10.0, twist=5.0, foot_amp=15.0) -> dict:
+          elbow_amp=10.0, twist=5.0, foot_amp=15.0, duty: float | None = None) -> dict:
     """Joint channels of a walking/running cycle at gait angle ``c`` (left leg; right +pi).
 
     ``thigh`` is the thigh's forward angle from the vertical, ``foot`` the sole's pitch
     (toe up positive), both in the heading frame; ``knee``/``elbow`` are flexion.
+    ``duty``, for a walk, is the share of a cycle a foot stands (over 0.5: double support):
+    the thigh then sweeps back at a steady rate while the foot stands
+    (:func:`_thigh_cycle`). ``None``, for a run, swings the thigh as a sine: the foot
+    lands while it still swings forward, with the body in flight. Each leg's swing is
+    centred on its gait angle 0 (mod 2 pi), where its thigh passes the vertical going
+    forward.
     """
     ch = {}
     for side, shift in (("l", 0.0), ("r", np.pi)):
         cc = c + shift
-        ch[f"{side}_thigh"] = hip_off + hip_amp * np.sin(cc)
-        ch[f"{side}_knee"] = (3.0 + knee_stance * _bump(cc - np.pi / 2 - 0.6, 2)
-                              + knee_amp * _bump(cc + 0.35, 3))
-        ch[f"{side}_foot"] = foot_amp * (0.7 * _bump(cc - np.pi / 2 + 0.3, 4)
-                                         - _bump(cc + np.pi / 2 + 0.25, 4))
+        if duty is None:  # a run: sine swing, the foot lands on the way down from flight
+            ch[f"{side}_thigh"] = hip_off + hip_amp * np.sin(cc)
+            ch[f"{side}_knee"] = (3.0 + knee_stance * _bump(cc - np.pi / 2 - 0.6, 2)
+                                  + knee_amp * _bump(cc + 0.35, 3))
+            ch[f"{side}_foot"] = foot_amp * (0.7 * _bump(cc - np.pi / 2 + 0.3, 4)
+                                             - _bump(cc + np.pi / 2 + 0.25, 4))
+        else:
+            x = np.mod((cc + np.pi * (1.0 - duty)) / (2 * np.pi), 1.0)  # 0 at lift-off
+            swing = 1.0 - duty
+            ch[f"{side}_thigh"] = hip_off + _thigh_cycle(x, hip_amp, duty)
+            ch[f"{side}_knee"] = (3.0 + knee_stance * _window(x, swing - 0.02, swing + 0.1,
+                                                               swing + 0.3)
+                                  + knee_amp * _window(x, 0.9, 0.35 * swing, 0.92 * swing))
+            ch[f"{side}_foot"] = foot_amp * (0.7 * _window(x, swing - 0.2, swing - 0.01,
+                                                           swing + 0.07)
+                                             - _window(x, 0.85, 0.02, 0.3 * swing))
         ch[f"{side}_shoulder"] = -arm_amp * np.sin(cc)
         ch[f"{side}_elbow"] = elbow + elbow_amp * (1.0 - np.sin(cc)) / 2.0
     ch["pelvis_yaw"] = -twist * np.sin(c)
@@ -276,7 +331,8 @@ def _posture(ch: dict, st: dict, extra: float = 0.0) -> None:
 def _walk_params(st: dict) -> dict:
     return dict(hip_amp=21.0 * st["stride"], hip_off=2.0, knee_amp=55.0 * st["knee_lift"],
                 knee_stance=12.0, arm_amp=18.0 * st["arm_swing"], elbow=st["elbow"],
-                elbow_amp=12.0 * st["arm_swing"], twist=5.0 * st["stride"], foot_amp=15.0)
+                elbow_amp=12.0 * st["arm_swing"], twist=5.0 * st["stride"], foot_amp=15.0,
+                duty=0.62)
 
 
 def _jog_params(st: dict) -> dict:
@@ -462,21 +518,56 @@ def _push(u, st, leg):
 
 
 def _stairs_motion(u, st, leg, up: bool):
-    cycles = 2.0
+    """A flight of four steps: footprints, swing paths and pelvis travel along the path.
+
+    The legs follow from the footprints by inverse kinematics (:func:`_leg_ik`, in
+    :func:`make_motion`, which knows the subject's bones). The feet alternate, each one
+    from the step behind the other foot's to the step ahead of it, and stand flat on
+    their step while the other swings, so a standing foot never rises with the body.
+    """
+    tread = 0.28 * st["stride"]
+    rise = (1.0 if up else -1.0) * 0.17 * leg / 0.86
+    n_steps = 4
+    clearance = 0.05 * st["knee_lift"]
+    duty = 0.62  # share of a two-step cycle a foot stands
+    period = 1.0 / n_steps
+    swing_time = 2.0 * period * (1.0 - duty)
+
+    def step_height(k):
+        return rise * np.clip(k, 0, n_steps)
+
+    ankle = {}
+    for side, first in (("r", -1), ("l", 0)):  # footprints k: along-path (k + 1/2) tread
+        along = np.full(u.shape, (first + 0.5) * tread)
+        height = np.full(u.shape, step_height(first))
+        for i in range(n_steps):
+            if (i % 2 == 0) != (side == "r"):
+                continue
+            start = i * period + (period - swing_time) / 2.0
+            tau = np.clip((u - start) / swing_time, 0.0, 1.0)
+            k_from = first + 2 * (i // 2)  # this foot's footprint before the swing
+            k_to = k_from + 2
+            top = max(step_height(k_from), step_height(k_to)) + clearance
+            h_up = _smooth(tau, 0.0, 0.5)
+            h_down = _smooth(tau, 0.5, 1.0)
+            swinging = (u >= start) & (u <= start + swing_time)
+            lift = np.where(tau < 0.5, step_height(k_from) + (top - step_height(k_from)) * h_up,
+                            top + (step_height(k_to) - top) * h_down)
+            along = np.where(swinging, (k_from + 0.5 + 2.0 * _smooth(tau, 0.0, 1.0)) * tread,
+                             np.where(u > start + swing_time, (k_to + 0.5) * tread, along))
+            height = np.where(swinging, lift, np.where(u > start + swing_time,
+                                                       step_height(k_to), height))
+        ankle[side] = np.stack([along, height], axis=1)
+    c = 4.0 * np.pi * u - np.pi  # arms: each swings back while its leg swings forward
     p = _walk_params(st)
-    if up:
-        p.update(hip_amp=12.0 * st["stride"], hip_off=22.0, knee_amp=75.0 * st["knee_lift"],
-                 knee_stance=40.0)
-    else:
-        p.update(hip_amp=11.0 * st["stride"], hip_off=8.0, knee_amp=45.0 * st["knee_lift"],
-                 knee_stance=35.0)
-    c = 2 * np.pi * cycles * u
-    ch = _gait(c, **p)
+    ch = _gait(c, **{**p, "twist": 0.0})
+    for side in "lr":
+        for part in ("thigh", "knee", "foot"):
+            ch.pop(f"{side}_{part}")
+        ch[f"{side}_ankle_path"] = ankle[side]
     _posture(ch, st, extra=10.0 if up else 3.0)
-    n_steps = 2 * cycles
-    ch["travel"] = 0.28 * st["stride"] * n_steps * u
-    rise = 0.17 * leg / 0.86
-    ch["floor"] = (1.0 if up else -1.0) * rise * _stairs(n_steps * u)
+    ch["travel"] = n_steps * tread * u
+    ch["stairs"] = (tread, rise, n_steps)
     ch["heading"] = (25.0 if up else -25.0) * st["turn"] * _smooth(u, 0.0, 1.0)
     return ch
 
@@ -586,16 +677,18 @@ def _sole_vertices(rest_vertices: np.ndarray) -> np.ndarray:
     return np.flatnonzero(z < z.min() + _SOLE_HEIGHT)
 
 
-def _foot_lock(vertices: np.ndarray, feet: list[np.ndarray], floor: np.ndarray) -> np.ndarray:
+def _foot_lock(vertices: np.ndarray, feet: list[np.ndarray],
+               support: list[np.ndarray]) -> np.ndarray:
     """Horizontal root correction per frame that keeps the standing foot from sliding.
 
-    Between consecutive frames, the vertices of the lowest foot that touch the ground
-    (within ``_CONTACT`` of the floor) in both frames must not move horizontally; the
-    whole body is shifted by minus their mean slip. Airborne frames keep the programmed
-    travel. Returns the cumulative correction, shape (n_frames, 2).
+    Between consecutive frames, the vertices of the lowest foot (above the ground under
+    it, ``support``: one height per foot and frame) that touch that ground (within
+    ``_CONTACT``) in both frames must not move horizontally; the whole body is shifted by
+    minus their mean slip. Airborne frames keep the programmed travel. Returns the
+    cumulative correction, shape (n_frames, 2).
     """
     n = len(vertices)
-    heights = [vertices[:, f, 2] - floor[:, None] for f in feet]  # per foot
+    heights = [vertices[:, f, 2] - g[:, None] for f, g in zip(feet, support, strict=True)]
     correction = np.zeros((n, 2))
     for i in range(1, n):
         k = int(np.argmin([h[i].min() for h in heights]))
@@ -606,6 +699,77 @@ def _foot_lock(vertices: np.ndarray, feet: list[np.ndarray], floor: np.ndarray) 
             slip = (vertices[i, idx, :2] - vertices[i - 1, idx, :2]).mean(axis=0)
         correction[i] = correction[i - 1] - slip
     return correction
+
+
+def _leg_ik(skeleton, ch: dict, n: int, sole_offset: float = 0.0) -> None:
+    """Thigh, knee and foot channels that put each foot on its path.
+
+    ``<side>_ankle_path`` (popped): along-path position of the sole's centre and the sole's
+    height above the ground, per frame; ``sole_offset``: how far the sole's centre lies
+    ahead of the ankle. The pelvis is at ``travel`` along the path and as high as the legs
+    comfortably reach (a smoothed lower envelope over both feet, knees slightly bent). A foot stays
+    flat unless the ankle would have to bend past its range (a deep knee bend over a
+    foot behind the body): then the heel lifts and the foot pivots on its toes.
+    """
+    rest = skeleton.rest_positions
+    hip = rest[skeleton.index("l_hip")]
+    knee = rest[skeleton.index("l_knee")]
+    ankle = rest[skeleton.index("l_ankle")]
+    toe = rest[skeleton.index("l_toe")][1:] - ankle[1:]  # (along, up) from the ankle
+    thigh_len = float(np.linalg.norm(knee - hip))
+    shank_len = float(np.linalg.norm(ankle - knee))
+    reach = thigh_len + shank_len
+    along_hip = np.broadcast_to(np.asarray(ch["travel"], dtype=float), (n,))
+    paths = {s: np.asarray(ch.pop(f"{s}_ankle_path"), dtype=float) for s in "lr"}
+    flat = {s: np.stack([paths[s][:, 0] - sole_offset - along_hip,
+                         paths[s][:, 1] + ankle[2]], axis=1) for s in "lr"}  # ankle, flat foot
+    highest = np.stack([f[:, 1] + np.sqrt(np.clip((0.97 * reach) ** 2 - f[:, 0] ** 2, 0.0,
+                                                  None)) for f in flat.values()])
+    # the lower envelope of both reaches, smoothed over ~5% of the motion (the body
+    # rises and sinks gradually while one leg extends, not the moment the other lifts)
+    span = max(1, int(round(0.05 * n)))
+    lowest = minimum_filter1d(highest.min(axis=0), size=2 * span + 1, mode="nearest")
+    hip_z = gaussian_filter1d(lowest, sigma=span / 2.0, mode="nearest")
+    dorsiflexion = np.deg2rad(_RANGE["ankle"][1] - 2.0)
+    for s in "lr":
+        pitch = np.zeros(n)
+        for _ in range(6):  # the heel-off pitch and the leg angles, to a fixed point
+            c, si = np.cos(pitch), np.sin(pitch)
+            pivot = flat[s] + toe  # the toes stay where the flat foot has them
+            target = pivot - np.stack([c * toe[0] - si * toe[1], si * toe[0] + c * toe[1]], 1)
+            forward, drop = target[:, 0], hip_z - target[:, 1]
+            r = np.clip(np.hypot(forward, drop), 1e-6, 0.999 * reach)
+            bend = np.arccos(np.clip((thigh_len**2 + shank_len**2 - r**2)
+                                     / (2 * thigh_len * shank_len), -1.0, 1.0))
+            lean = np.arccos(np.clip((thigh_len**2 + r**2 - shank_len**2)
+                                     / (2 * thigh_len * r), -1.0, 1.0))
+            thigh = np.arctan2(forward, drop) + lean
+            shank = thigh - (np.pi - bend)
+            pitch = np.minimum(0.0, shank + dorsiflexion)
+        ch[f"{s}_thigh"] = np.degrees(thigh)
+        ch[f"{s}_knee"] = np.degrees(np.pi - bend)
+        ch[f"{s}_foot"] = np.degrees(pitch)
+
+
+def _along_path(points: np.ndarray, path: np.ndarray) -> np.ndarray:
+    """Arc length along a planar polyline ``path`` (n, 2) of each point (..., 2): the
+    nearest vertex's arc length plus the offset along its tangent (so points beyond
+    either end are extrapolated)."""
+    seg = np.diff(path, axis=0)
+    length = np.concatenate([[0.0], np.cumsum(np.linalg.norm(seg, axis=1))])
+    tangent = np.concatenate([seg[:1], (seg[1:] + seg[:-1]) / 2.0, seg[-1:]])
+    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
+    flat = points.reshape(-1, 2)
+    nearest = np.argmin(((flat[:, None] - path[None]) ** 2).sum(axis=2), axis=1)
+    out = length[nearest] + np.einsum("pa,pa->p", flat - path[nearest], tangent[nearest])
+    return out.reshape(points.shape[:-1])
+
+
+def _stair_support(along: np.ndarray, stairs: tuple) -> np.ndarray:
+    """Height of the staircase ``(tread, rise, n_steps)`` at along-path positions: ground
+    before the first step, then one ``rise`` per ``tread``, flat at the top."""
+    tread, rise, n_steps = stairs
+    return rise * np.clip(np.floor(along / tread), 0, n_steps)
 
 
 # ----------------------------------------------------------------------------- public
@@ -704,23 +868,35 @@ def make_motion(
     skeleton = subject.skeleton
     leg = float(skeleton.proportions["leg_length"])
     ch = _PROGRAMS[kind](u, st, leg)
+    rest = np.asarray(subject.vertices, dtype=float)
+    soles = _sole_vertices(rest)
+    feet = [soles[rest[soles, 0] < 0], soles[rest[soles, 0] >= 0]]  # left, right
+    if "l_ankle_path" in ch:  # footprints given: the legs follow by inverse kinematics
+        ankle_y = skeleton.rest_positions[skeleton.index("l_ankle"), 1]
+        _leg_ik(skeleton, ch, n, sole_offset=float(rest[soles, 1].mean() - ankle_y))
     R = _local_rotations(skeleton, ch, n, st)
     heading = np.broadcast_to(np.asarray(ch.get("heading", 0.0), float), (n,))
     root = _root_path(np.broadcast_to(np.asarray(ch["travel"], float), (n,)), heading)
     A, t = forward_kinematics(skeleton, R, root)
-    rest = np.asarray(subject.vertices, dtype=float)
     vertices = _skin(rest, np.asarray(subject.skinning_weights, dtype=float), A, t)
-    soles = _sole_vertices(rest)
     ground = rest[soles, 2].min()
-    floor = np.broadcast_to(np.asarray(ch.get("floor", 0.0), float), (n,)).copy()
-    lift = (floor + np.broadcast_to(np.asarray(ch.get("flight", 0.0), float), (n,))
-            + ground - vertices[:, soles, 2].min(axis=1))
+    if "stairs" in ch:  # each foot stands on the step under its sole's centre
+        path = root[:, :2] + skeleton.rest_positions[skeleton.index("pelvis"), :2]
+        support = [_stair_support(_along_path(vertices[:, f, :2].mean(axis=1), path),
+                                  ch["stairs"]) for f in feet]
+    else:
+        floor = np.broadcast_to(np.asarray(ch.get("floor", 0.0), float), (n,)).copy()
+        support = [floor, floor]
+    # lifted so that the foot lowest above its ground stands on it (plus any flight)
+    clearance = np.min([vertices[:, f, 2].min(axis=1) - g for f, g in
+                        zip(feet, support, strict=True)], axis=0)
+    lift = np.broadcast_to(np.asarray(ch.get("flight", 0.0), float), (n,)) + ground - clearance
     vertices[:, :, 2] += lift[:, None]
     root[:, 2] = lift
-    feet = [soles[rest[soles, 0] < 0], soles[rest[soles, 0] >= 0]]  # left, right
-    correction = _foot_lock(vertices, feet, floor + ground)
+    correction = _foot_lock(vertices, feet, [g + ground for g in support])
     vertices[:, :, :2] += correction[:, None]
     root[:, :2] += correction
+    floor = np.minimum(support[0], support[1])
     metadata = {
         "kind": kind,
         "subject": subject.name,
