@@ -259,6 +259,15 @@ DEMO_STEPS: list[tuple[str, Callable[[DemoContext], None]]] = [
 ]
 
 
+def _check_can_draw(what: str) -> None:
+    """Refuse, before any work, a picture when matplotlib (the 'plot' extra) is missing."""
+    import importlib.util
+
+    if importlib.util.find_spec("matplotlib") is None:
+        raise UsageError(f"{what} draws pictures, which needs matplotlib (the optional "
+                         "'plot' extra): pip install 'sklmotion[plot]'")
+
+
 def _check_demo_folder(out: Path, overwrite: bool) -> None:
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out} is a file; give a folder")
@@ -307,6 +316,7 @@ def _check_demo_outputs(out: Path, quick: bool, overwrite: bool) -> None:
 
 def run_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
+    _check_can_draw("the demo")
     _check_demo_folder(out, args.overwrite)
     _check_demo_outputs(out, args.quick, args.overwrite)
     out.mkdir(exist_ok=True)
@@ -577,6 +587,7 @@ def run_transfer(args: argparse.Namespace) -> int:
 
     outputs = [("--out", Path(args.out), "sequence")]
     if args.preview:
+        _check_can_draw("--preview")
         if Path(args.preview).suffix.lower() != ".png":
             raise UsageError(f"--preview {args.preview}: the preview is a PNG image; give a "
                              "name ending in .png")

@@ -9,6 +9,7 @@ second.
 from __future__ import annotations
 
 import json
+import sys
 
 import numpy as np
 import pytest
@@ -258,3 +259,15 @@ def test_inspect_names_a_truth_on_another_mesh(captures, capsys):
     assert (f"{root / 'dan' / 'run'}: the truth is not on the target mesh of "
             f"{root / 'model.skops'} (98 vertices and 192 faces; the target has 137 and "
             "270)") in err, err
+
+
+def test_pictures_without_matplotlib_are_refused_before_any_work(captures, capsys, tmp_path,
+                                                                 monkeypatch):
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # as if the 'plot' extra is missing
+    root = captures
+    code, _, err = _run(["transfer", root / "model.skops", root / "dan" / "duck", "--out",
+                         tmp_path / "duck.npz", "--preview", tmp_path / "duck.png"], capsys)
+    assert code == 2 and "--preview draws pictures" in err and "sklmotion[plot]" in err
+    code, out, err = _run(["demo", "--out", tmp_path / "demo", "--quick"], capsys)
+    assert code == 2 and "the demo draws pictures" in err and out == ""
+    assert list(tmp_path.iterdir()) == []
