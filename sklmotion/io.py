@@ -276,8 +276,15 @@ def _frame_files(folder: Path) -> list[Path]:
     files = [p for p in folder.iterdir() if p.is_file() and not p.name.startswith(".")
              and p.suffix.lower() in MESH_SUFFIXES]
     if not files:
+        inner = sorted((p.name for p in folder.iterdir() if p.is_dir()
+                        and not p.name.startswith(".")), key=natural_sort_key)
+        hint = ""
+        if inner:  # e.g. a subject's folder given instead of one of its motions
+            shown = ", ".join(inner[:5]) + (", ..." if len(inner) > 5 else "")
+            hint = (f"; it holds folder{'s' if len(inner) > 1 else ''} {shown}: give the "
+                    "folder of one sequence")
         raise SequenceFormatError(
-            f"{folder}: no mesh files ({', '.join(MESH_SUFFIXES)}) in the folder")
+            f"{folder}: no mesh files ({', '.join(MESH_SUFFIXES)}) in the folder{hint}")
     suffixes = sorted({p.suffix.lower() for p in files})
     if len(suffixes) > 1:
         raise SequenceFormatError(

@@ -265,8 +265,14 @@ def test_empty_folder_and_folder_without_meshes(tmp_path):
         load_sequence(tmp_path / "empty")
     (tmp_path / "notes").mkdir()
     (tmp_path / "notes" / "readme.txt").write_text("hello")
-    with pytest.raises(SequenceFormatError, match=r"no mesh files"):
+    with pytest.raises(SequenceFormatError, match=r"no mesh files \(.*\) in the folder$"):
         load_sequence(tmp_path / "notes")
+    (tmp_path / "dan").mkdir()  # a subject's folder instead of one of its motions
+    for motion in ("walk", "duck"):
+        save_sequence(make_sequence(n_frames=2), tmp_path / "dan" / motion)
+    with pytest.raises(SequenceFormatError, match=r"dan: no mesh files .* in the folder; it "
+                                                  r"holds folders duck, walk: give the folder"):
+        load_sequence(tmp_path / "dan")
 
 
 def test_missing_path_raises_file_not_found(tmp_path):
