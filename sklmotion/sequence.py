@@ -122,11 +122,16 @@ class MeshSequence:
                 f"MeshSequence {self.name!r}: face indices must lie in [0, {v.shape[1] - 1}]; "
                 f"found range [{f.min()}, {f.max()}]"
             )
-        if not float(self.fps) > 0:
-            raise ValueError(f"MeshSequence {self.name!r}: fps must be > 0; got {self.fps}")
+        try:
+            fps = float(self.fps)
+        except (TypeError, ValueError):
+            fps = float("nan")
+        if not (np.isfinite(fps) and fps > 0):
+            raise ValueError(f"MeshSequence {self.name!r}: fps must be a positive finite "
+                             f"number; got {self.fps!r}")
         self.vertices = v
         self.faces = f
-        self.fps = float(self.fps)
+        self.fps = fps
 
     @property
     def n_frames(self) -> int:

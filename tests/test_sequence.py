@@ -21,8 +21,9 @@ def test_flatten_round_trip_and_layout():
 def test_sequence_validates_input():
     with pytest.raises(ValueError, match="face indices"):
         MeshSequence(np.zeros((2, 3, 3)), FACES)
-    with pytest.raises(ValueError, match="fps"):
-        MeshSequence(np.zeros((2, 4, 3)), FACES, fps=0)
+    for fps in (0, -25, float("inf"), float("nan"), "fast", None):
+        with pytest.raises(ValueError, match="'w': fps must be a positive finite number"):
+            MeshSequence(np.zeros((2, 4, 3)), FACES, fps=fps, name="w")
     with pytest.raises(ValueError, match="vertices must have shape"):
         MeshSequence(np.zeros((2, 4, 2)), FACES)
 
