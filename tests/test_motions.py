@@ -272,7 +272,7 @@ def test_a_foot_on_a_stair_stands_still(motions, pair, kind, who):
     rest = subject.vertices
     soles = np.flatnonzero(rest[:, 2] < rest[:, 2].min() + 0.05)
     feet = [soles[rest[soles, 0] < 0], soles[rest[soles, 0] >= 0]]
-    rise = 0.17 * subject.skeleton.proportions["leg_length"] / 0.86
+    rise = 0.17  # the one staircase of the stair motions
     v = seq.vertices
     standing, levels = np.zeros(seq.n_frames - 1, bool), []
     for f in feet:

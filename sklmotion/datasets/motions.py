@@ -92,6 +92,7 @@ _RANGE = {"hip": (-45.0, 90.0), "knee": (0.0, 100.0), "ankle": (-45.0, 30.0),
           "shoulder": (-70.0, 110.0), "elbow": (0.0, 120.0)}
 _SOLE_HEIGHT = 0.05  # m: rest vertices this close to the lowest one are the soles
 _CONTACT = 0.012  # m: a sole vertex this close to the floor touches it
+_STAIR_TREAD, _STAIR_RISE = 0.28, 0.17  # m: a standard staircase
 
 
 # ------------------------------------------------------------------------------ styles
@@ -525,8 +526,9 @@ def _stairs_motion(u, st, leg, up: bool):
     from the step behind the other foot's to the step ahead of it, and stand flat on
     their step while the other swings, so a standing foot never rises with the body.
     """
-    tread = 0.28 * st["stride"]
-    rise = (1.0 if up else -1.0) * 0.17 * leg / 0.86
+    # the same staircase for everybody (a paired motion is the same flight of stairs)
+    tread = _STAIR_TREAD
+    rise = (1.0 if up else -1.0) * _STAIR_RISE
     n_steps = 4
     clearance = 0.05 * st["knee_lift"]
     duty = 0.62  # share of a two-step cycle a foot stands
