@@ -430,6 +430,24 @@ def _note_assumed_fps(sequence, what: str, remedy: str) -> None:
               "if that is wrong)", file=sys.stderr, flush=True)
 
 
+_PAIRS_FILE_KEYS = ("pairs", "source_fps", "target_fps", "source_segmentation",
+                    "target_segmentation")
+_PAIR_KEYS = ("source", "target", "keyposes", "source_fps", "target_fps")
+
+
+def _check_keys(spec: dict, known: tuple[str, ...], where: str) -> None:
+    """Refuse keys a pairs file does not use: a misspelt one would be ignored silently
+    (a misspelt segmentation key would fit without parts)."""
+    unknown = [key for key in spec if key not in known]
+    if unknown:
+        import difflib
+
+        close = difflib.get_close_matches(unknown[0], known, n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise UsageError(f"{where}: unknown key {unknown[0]!r}{hint}; the keys are "
+                         f"{', '.join(known)}")
+
+
 def load_pairs_file(path: str | os.PathLike) -> dict:
     """Read a training description for ``sklmotion fit``.
 
@@ -443,6 +461,7 @@ def load_pairs_file(path: str | os.PathLike) -> dict:
     object: ``{"parents": {"torso": null, "left_arm": "torso", ...}, "curves":
     {"left_arm": [[parent-side loop vertex ids], [child-side loop vertex ids]], ...}}``
     or ``{"parents": ..., "labels": [part name per vertex], "band_width": 2}``.
+    Other keys are refused (a misspelt key would otherwise be ignored).
 
     Returns
     -------
@@ -462,6 +481,7 @@ def load_pairs_file(path: str | os.PathLike) -> dict:
     if not isinstance(pairs, list) or not pairs:
         raise UsageError(f"{path}: needs a non-empty list 'pairs' of "
                          "{source, target, keyposes} objects")
+    _check_keys(spec, _PAIRS_FILE_KEYS, str(path))
     base = path.parent
     out = {"source": [], "target": [], "keyposes": []}
     default_fps = {who: _frame_rate(spec.get(f"{who}_fps"), f"{path}: {who}_fps")
@@ -469,6 +489,7 @@ def load_pairs_file(path: str | os.PathLike) -> dict:
     for k, pair in enumerate(pairs):
         if not isinstance(pair, dict) or not {"source", "target", "keyposes"} <= set(pair):
             raise UsageError(f"{path}: pairs[{k}] needs 'source', 'target' and 'keyposes'")
+        _check_keys(pair, _PAIR_KEYS, f"{path}: pairs[{k}]")
         for who in ("source", "target"):
             fps = _frame_rate(pair.get(f"{who}_fps"), f"{path}: pairs[{k}].{who}_fps")
             seq = load_sequence(_resolve(base, pair[who], f"{path}: pairs[{k}].{who}"),

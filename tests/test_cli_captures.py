@@ -271,3 +271,24 @@ def test_pictures_without_matplotlib_are_refused_before_any_work(captures, capsy
     code, out, err = _run(["demo", "--out", tmp_path / "demo", "--quick"], capsys)
     assert code == 2 and "the demo draws pictures" in err and out == ""
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("where, key, hint", [
+    ("top", "target_segmenation", "did you mean 'target_segmentation'?"),
+    ("pair", "keypose", "did you mean 'keyposes'?"),
+    ("top", "comment", None),
+])
+def test_a_misspelt_pairs_file_key_is_refused(captures, capsys, tmp_path, where, key, hint):
+    root = captures
+    spec = json.loads((root / "train_pairs.json").read_text())
+    if where == "top":
+        spec[key] = spec.pop("target_segmentation") if "segmen" in key else "x"
+    else:
+        spec["pairs"][0][key] = [[0, 0]]
+    pairs = root / f"misspelt_{key}.json"
+    pairs.write_text(json.dumps(spec))
+    code, _, err = _run(["fit", pairs, "--model", tmp_path / "m.skops"], capsys)
+    prefix = f"{pairs}: " if where == "top" else f"{pairs}: pairs[0]: "
+    assert code == 2 and f"{prefix}unknown key {key!r}" in err, err
+    assert hint is None or hint in err
+    assert not (tmp_path / "m.skops").exists()
