@@ -403,6 +403,32 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _int_at_least(minimum: int) -> Callable[[str], int]:
+    """argparse type: an integer no smaller than ``minimum``."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer; got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be at least {minimum}; got {value}")
+        return value
+
+    return parse
+
+
+def _n_jobs(text: str) -> int:
+    """argparse type of ``--n-jobs``: a non-zero integer (negative: all cores but some)."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value == 0:
+        raise argparse.ArgumentTypeError(f"must be a non-zero integer (-1: all cores); got "
+                                         f"{text!r}")
+    return value
+
+
 def _up_axis(text: str) -> str:
     """argparse type of ``--up-axis``: ``x``, ``y`` or ``z``, optionally signed."""
     from sklmotion.placement import check_up_axis
@@ -707,7 +733,8 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", required=True, help="output folder (created if missing)")
     demo.add_argument("--overwrite", action="store_true",
                       help="write into a non-empty folder, replacing files of the same names")
-    demo.add_argument("--seed", type=int, default=0, help="random_state of the dataset")
+    demo.add_argument("--seed", type=_int_at_least(0), default=0,
+                      help="random_state of the dataset")
     demo.add_argument("--quick", action="store_true",
                       help="only the walk (training) and duck (test) pairs: a fast check")
     demo.set_defaults(func=run_demo)
@@ -721,17 +748,18 @@ def build_parser() -> argparse.ArgumentParser:
                      help="where to write the model: a .skops file (safe to share); a "
                           ".joblib/.pkl name writes a pickle instead, which loads only with "
                           "--trust-model")
-    fit.add_argument("--n-components", type=int, default=20,
+    fit.add_argument("--n-components", type=_int_at_least(1), default=20,
                      help="PCA coefficients per body part (default 20)")
-    fit.add_argument("--keypose-tolerance", type=int, default=2,
+    fit.add_argument("--keypose-tolerance", type=_int_at_least(0), default=2,
                      help="frames a clicked keypose may be off; each is moved within that "
                           "to where the motions match best (default 2; 0: exact keyposes)")
     fit.add_argument("--up-axis", type=_up_axis,
                      help="up direction of both subjects' captures: x, y or z, optionally "
                           "signed (write --up-axis=-y); default: found from the training "
                           "frames (the axis the bodies are tallest along) and printed")
-    fit.add_argument("--seed", type=int, default=0, help="random_state")
-    fit.add_argument("--n-jobs", type=int, default=None, help="parallel jobs")
+    fit.add_argument("--seed", type=_int_at_least(0), default=0, help="random_state")
+    fit.add_argument("--n-jobs", type=_n_jobs, default=None,
+                     help="parallel jobs (-1: all cores)")
     fit.add_argument("--overwrite", action="store_true", help="replace an existing model")
     fit.set_defaults(func=run_fit)
 

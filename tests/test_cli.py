@@ -128,5 +128,5 @@ def test_fit_reports_bad_pairs_files(tmp_path, demo_dir, capsys):
     pairs = demo_dir / "dataset" / "train_pairs.json"
     assert main(["fit", str(pairs), "--model", str(tmp_path / "m.joblib"),
                  "--keypose-tolerance", "-1"]) == 2
-    assert "keypose_tolerance" in capsys.readouterr().err
+    assert "argument --keypose-tolerance: must be at least 0" in capsys.readouterr().err
     assert not (tmp_path / "m.joblib").exists()

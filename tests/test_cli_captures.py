@@ -292,3 +292,16 @@ def test_a_misspelt_pairs_file_key_is_refused(captures, capsys, tmp_path, where,
     assert code == 2 and f"{prefix}unknown key {key!r}" in err, err
     assert hint is None or hint in err
     assert not (tmp_path / "m.skops").exists()
+
+
+@pytest.mark.parametrize("option, value, message", [
+    ("--n-components", "0", "must be at least 1"), ("--seed", "-1", "must be at least 0"),
+    ("--n-jobs", "0", "must be a non-zero integer"),
+    ("--n-components", "2.5", "must be an integer"),
+])
+def test_bad_fit_options_are_named_before_any_work(captures, capsys, tmp_path, option, value,
+                                                   message):
+    root = captures
+    code, out, err = _run(["fit", root / "train_pairs.json", "--model", tmp_path / "m.skops",
+                           f"{option}={value}"], capsys)
+    assert code == 2 and f"argument {option}: {message}" in err and out == ""
