@@ -711,6 +711,11 @@ def run_inspect(args: argparse.Namespace) -> int:
           "share: part of the corrected output's squared shape error that goes away")
     print(budget.to_table(args.scale, args.unit))
     print(f"limb placement share: {100 * budget.placement_share:.0f}%")
+    if args.frame_map is None:
+        print(f"frame map: by the frame rates ({source.fps:g} -> {truth.fps:g} fps; the "
+              f"input lasts {source.duration:.2f} s, the truth {truth.duration:.2f} s), so "
+              "any difference in timing between the two performances counts as error; "
+              "--frame-map gives the true correspondence")
     return 0
 
 

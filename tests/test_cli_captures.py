@@ -127,7 +127,10 @@ def test_inspect_maps_frames_by_the_given_frame_rates(captures, capsys, tmp_path
     assert code == 0 and "note:" not in err
     code, by_map, _ = _run(args + ["--frame-map", tmp_path / "map.txt", "--fps", "25",
                                    "--truth-fps", "50"], capsys)
-    assert code == 0 and by_rate == by_map
+    assert code == 0
+    note = "frame map: by the frame rates (25 -> 50 fps; the input lasts 0.96 s, the truth 0.96 s)"
+    assert by_rate.splitlines()[-1].startswith(note) and "--frame-map" in by_rate
+    assert by_rate.splitlines()[:-1] == by_map.splitlines()
     code, assumed, err = _run(args, capsys)  # both assumed 25 fps: said, and it differs
     assert "thomas/duck stores no frame rate" in err and "--truth-fps" in err
     assert assumed != by_rate
