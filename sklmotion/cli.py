@@ -37,6 +37,7 @@ import os
 import re
 import sys
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -831,7 +832,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return 2
     try:
-        return args.func(args)
+        with warnings.catch_warnings():  # restores the warning display on the way out
+            warnings.showwarning = _warning_printer(args.command)
+            return args.func(args)
     except USER_ERRORS as exc:
         print(f"sklmotion {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
@@ -845,6 +848,21 @@ def main(argv: list[str] | None = None) -> int:
               f"{_one_line(exc)} (set SKLMOTION_DEBUG=1 for the traceback; please report "
               "it)", file=sys.stderr)
         return 1
+
+
+def _warning_printer(command: str) -> Callable:
+    """A ``warnings.showwarning`` for the command line: each warning once, on one line
+    (``sklmotion transfer: warning: DegenerateTriangleWarning: ...``), without the
+    module path and source line Python shows."""
+    shown: set[str] = set()
+
+    def show(message, category, filename, lineno, file=None, line=None) -> None:
+        text = f"sklmotion {command}: warning: {category.__name__}: {_one_line(message)}"
+        if text not in shown:
+            shown.add(text)
+            print(text, file=sys.stderr if file is None else file, flush=True)
+
+    return show
 
 
 def _one_line(exc: BaseException) -> str:

@@ -308,3 +308,29 @@ def test_bad_fit_options_are_named_before_any_work(captures, capsys, tmp_path, o
     code, out, err = _run(["fit", root / "train_pairs.json", "--model", tmp_path / "m.skops",
                            f"{option}={value}"], capsys)
     assert code == 2 and f"argument {option}: {message}" in err and out == ""
+
+
+def test_warnings_show_once_on_one_line(captures, capsys, tmp_path, monkeypatch):
+    import warnings
+
+    from sklmotion.transfer import MotionTransfer
+
+    original = MotionTransfer.transfer
+
+    def warning_transfer(self, *args, **kwargs):
+        for _ in range(3):
+            warnings.warn("part 'torso': 4 triangles\nwere degenerate", UserWarning,
+                          stacklevel=1)
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(MotionTransfer, "transfer", warning_transfer)
+    root = captures
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        before = warnings.showwarning
+        code, _, err = _run(["transfer", root / "model.skops", root / "dan" / "duck",
+                             "--fps", "25", "--out", tmp_path / "duck.npz"], capsys)
+        assert warnings.showwarning is before  # the command put it back
+    assert code == 0
+    assert err.splitlines() == ["sklmotion transfer: warning: UserWarning: part 'torso': 4 "
+                                "triangles were degenerate"]
