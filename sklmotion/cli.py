@@ -481,12 +481,14 @@ def load_pairs_file(path: str | os.PathLike) -> dict:
     The JSON file holds ``{"pairs": [{"source": PATH, "target": PATH, "keyposes":
     [[i_s, i_t], ...]}, ...], "source_segmentation": SEG, "target_segmentation": SEG}``.
     Paths (sequence folders of OBJ/PLY/OFF frames, ``.npz``, ``.pc2``) are relative to
-    the file. ``"source_fps"`` and ``"target_fps"`` (optional, at the top level for all
-    pairs or in a pair for its own sequences) give the frame rates of captures that store
-    none (frame folders without ``sequence.json``; otherwise 25 is assumed) and override
-    stored ones. ``SEG`` (optional, both or neither) is a path to a JSON file or an inline
-    object: ``{"parents": {"torso": null, "left_arm": "torso", ...}, "curves":
-    {"left_arm": [[parent-side loop vertex ids], [child-side loop vertex ids]], ...}}``
+    the file. Keyposes are frame indices counted from 0 in the loaded order: in a folder
+    the first file (natural order) is frame 0 whatever number its name carries.
+    ``"source_fps"`` and ``"target_fps"`` (optional, at the top level for all pairs or in
+    a pair for its own sequences) give the frame rates of captures that store none (frame
+    folders without ``sequence.json``; otherwise 25 is assumed) and override stored ones.
+    ``SEG`` (optional, both or neither) is a path to a JSON file or an inline object:
+    ``{"parents": {"torso": null, "left_arm": "torso", ...}, "curves": {"left_arm":
+    [[parent-side loop vertex ids], [child-side loop vertex ids]], ...}}``
     or ``{"parents": ..., "labels": [part name per vertex], "band_width": 2}``.
     Other keys are refused (a misspelt key would otherwise be ignored).
 
@@ -540,7 +542,8 @@ def load_pairs_file(path: str | os.PathLike) -> dict:
                 raise UsageError(
                     f"{path}: pairs[{k}].keyposes[{j}] {keys[j].tolist()}: {who} frame "
                     f"{keys[j, column]} is out of range; {pair[who]} has {n_frames} frames "
-                    f"(0 to {n_frames - 1})")
+                    f"(0 to {n_frames - 1}: frames count from 0, the first file is 0 "
+                    "whatever its number)")
         out["keyposes"].append(keys)
     given = [who for who in ("source", "target") if spec.get(f"{who}_segmentation") is not None]
     if len(given) == 1:

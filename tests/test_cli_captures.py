@@ -150,7 +150,7 @@ def test_keypose_out_of_range_names_the_file_the_entry_and_the_capture(
     folder, n = ("dan/run", 24) if who == "source" else ("thomas/run", 48)
     assert code == 2
     assert (f"{pairs}: pairs[1].keyposes[1] {keypose}: {who} frame {frame} is out of range; "
-            f"{folder} has {n} frames (0 to {n - 1})") in err
+            f"{folder} has {n} frames (0 to {n - 1}: frames count from 0") in err
     assert not (tmp_path / "m.skops").exists()
 
 
