@@ -1,0 +1,175 @@
+"""The training description ``sklmotion fit`` reads (see :func:`load_pairs_file`,
+re-exported by :mod:`sklmotion.cli`)."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from sklmotion._cli_errors import UsageError
+
+__all__ = ["load_pairs_file"]
+
+
+def _resolve(base: Path, value, what: str) -> Path:
+    if not isinstance(value, str) or not value:
+        raise UsageError(f"{what} must be a path string; got {value!r}")
+    path = Path(value)
+    return path if path.is_absolute() else base / path
+
+
+def _load_segmentation(spec, base: Path, n_vertices: int, faces, where: str):
+    """A segmentation from the pairs file: inline dict or a path to a JSON file.
+
+    ``where`` (``"PAIRS.json: source_segmentation"``) starts every error message; the
+    segmentation file's path is added when it is one.
+    """
+    from sklmotion.segmentation import segment_from_curves, segment_from_labels
+
+    if spec is None:
+        return None
+    if isinstance(spec, str):
+        path = _resolve(base, spec, where)
+        where = f"{where} {path}"
+        try:
+            spec = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise UsageError(f"{where}: cannot read JSON ({exc})") from None
+    if not isinstance(spec, dict) or "parents" not in spec or not (
+            "curves" in spec or "labels" in spec):
+        raise UsageError(f"{where} needs 'parents' and 'curves' or 'labels'")
+    try:
+        if "curves" in spec:
+            if not isinstance(spec["curves"], dict):
+                raise ValueError("'curves' must map each limb to [parent-side loop, "
+                                 "child-side loop]")
+            curves = {}
+            for c, loops in spec["curves"].items():
+                if not isinstance(loops, list) or len(loops) != 2:
+                    raise ValueError(f"curves[{c!r}] must be [parent-side loop, child-side "
+                                     "loop] (two lists of vertex ids)")
+                curves[c] = tuple(np.asarray(loop, np.int64) for loop in loops)
+            return segment_from_curves(n_vertices, faces, spec["parents"], curves)
+        width = {"band_width": spec["band_width"]} if "band_width" in spec else {}
+        return segment_from_labels(n_vertices, faces, spec["labels"], spec["parents"],
+                                   **width)
+    except (TypeError, ValueError) as exc:
+        raise UsageError(f"{where}: {exc}") from None
+
+
+def _frame_rate(value, what: str) -> float | None:
+    """A frame rate from a JSON file: None, or a positive number."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | float) or not (
+            np.isfinite(value) and value > 0):
+        raise UsageError(f"{what} must be a positive number of frames per second; got "
+                         f"{value!r}")
+    return float(value)
+
+
+_PAIRS_FILE_KEYS = ("pairs", "source_fps", "target_fps", "source_segmentation",
+                    "target_segmentation")
+
+
+_PAIR_KEYS = ("source", "target", "keyposes", "source_fps", "target_fps")
+
+
+def _check_keys(spec: dict, known: tuple[str, ...], where: str) -> None:
+    """Refuse keys a pairs file does not use: a misspelt one would be ignored silently
+    (a misspelt segmentation key would fit without parts)."""
+    unknown = [key for key in spec if key not in known]
+    if unknown:
+        import difflib
+
+        close = difflib.get_close_matches(unknown[0], known, n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise UsageError(f"{where}: unknown key {unknown[0]!r}{hint}; the keys are "
+                         f"{', '.join(known)}")
+
+
+def load_pairs_file(path: str | os.PathLike) -> dict:
+    """Read a training description for ``sklmotion fit``.
+
+    The JSON file holds ``{"pairs": [{"source": PATH, "target": PATH, "keyposes":
+    [[i_s, i_t], ...]}, ...], "source_segmentation": SEG, "target_segmentation": SEG}``.
+    Paths (sequence folders of OBJ/PLY/OFF frames, ``.npz``, ``.pc2``) are relative to
+    the file. Keyposes are frame indices counted from 0 in the loaded order: in a folder
+    the first file (natural order) is frame 0 whatever number its name carries.
+    ``"source_fps"`` and ``"target_fps"`` (optional, at the top level for all pairs or in
+    a pair for its own sequences) give the frame rates of captures that store none (frame
+    folders without ``sequence.json``; otherwise 25 is assumed) and override stored ones.
+    ``SEG`` (optional, both or neither) is a path to a JSON file or an inline object:
+    ``{"parents": {"torso": null, "left_arm": "torso", ...}, "curves": {"left_arm":
+    [[parent-side loop vertex ids], [child-side loop vertex ids]], ...}}``
+    or ``{"parents": ..., "labels": [part name per vertex], "band_width": 2}``.
+    Other keys are refused (a misspelt key would otherwise be ignored).
+
+    Returns
+    -------
+    dict with ``source``, ``target`` (lists of MeshSequence), ``keyposes`` and the two
+    segmentations (None when not given).
+    """
+    from sklmotion.io import load_sequence
+
+    path = Path(path)
+    try:
+        spec = json.loads(path.read_text())
+    except OSError as exc:
+        raise UsageError(f"cannot read {path}: {exc.strerror}") from None
+    except json.JSONDecodeError as exc:
+        raise UsageError(f"{path} is not valid JSON: {exc}") from None
+    pairs = spec.get("pairs") if isinstance(spec, dict) else None
+    if not isinstance(pairs, list) or not pairs:
+        raise UsageError(f"{path}: needs a non-empty list 'pairs' of "
+                         "{source, target, keyposes} objects")
+    _check_keys(spec, _PAIRS_FILE_KEYS, str(path))
+    base = path.parent
+    out = {"source": [], "target": [], "keyposes": []}
+    default_fps = {who: _frame_rate(spec.get(f"{who}_fps"), f"{path}: {who}_fps")
+                   for who in ("source", "target")}
+    for k, pair in enumerate(pairs):
+        if not isinstance(pair, dict) or not {"source", "target", "keyposes"} <= set(pair):
+            raise UsageError(f"{path}: pairs[{k}] needs 'source', 'target' and 'keyposes'")
+        _check_keys(pair, _PAIR_KEYS, f"{path}: pairs[{k}]")
+        for who in ("source", "target"):
+            fps = _frame_rate(pair.get(f"{who}_fps"), f"{path}: pairs[{k}].{who}_fps")
+            seq = load_sequence(_resolve(base, pair[who], f"{path}: pairs[{k}].{who}"),
+                                fps=default_fps[who] if fps is None else fps)
+            first = out[who][0] if out[who] else seq
+            if seq.n_vertices != first.n_vertices:
+                raise UsageError(
+                    f"{path}: pairs[{k}].{who} {pair[who]} has {seq.n_vertices} vertices, "
+                    f"pairs[0].{who} {pairs[0][who]} has {first.n_vertices}: every {who} "
+                    "capture must be one mesh of the same person")
+            out[who].append(seq)
+        keys = np.asarray(pair["keyposes"])
+        if keys.ndim != 2 or keys.shape[1] != 2 or not np.issubdtype(keys.dtype, np.integer):
+            raise UsageError(f"{path}: pairs[{k}].keyposes must be a list of [source frame, "
+                             "target frame] integer pairs")
+        for column, who in enumerate(("source", "target")):
+            n_frames = out[who][-1].n_frames
+            outside = np.flatnonzero((keys[:, column] < 0) | (keys[:, column] >= n_frames))
+            if outside.size:
+                j = int(outside[0])
+                raise UsageError(
+                    f"{path}: pairs[{k}].keyposes[{j}] {keys[j].tolist()}: {who} frame "
+                    f"{keys[j, column]} is out of range; {pair[who]} has {n_frames} frames "
+                    f"(0 to {n_frames - 1}: frames count from 0, the first file is 0 "
+                    "whatever its number)")
+        out["keyposes"].append(keys)
+    given = [who for who in ("source", "target") if spec.get(f"{who}_segmentation") is not None]
+    if len(given) == 1:
+        other = "target" if given == ["source"] else "source"
+        raise UsageError(f"{path}: {given[0]}_segmentation is given but not "
+                         f"{other}_segmentation; give both, or neither (whole-body transfer)")
+    for who in ("source", "target"):
+        first = out[who][0]
+        out[f"{who}_segmentation"] = _load_segmentation(
+            spec.get(f"{who}_segmentation"), base, first.n_vertices, first.faces,
+            f"{path}: {who}_segmentation")
+    return out
+
