@@ -18,10 +18,11 @@ transfer with each predicted block replaced by its true value and reports
 The *share* of a row is the part of the corrected output's mean squared shape error that
 goes away with it. The same table is printed by ``sklmotion inspect MODEL SOURCE TRUTH``.
 
-Run ``python examples/plot_error_budget.py --output error_budget.png`` (about a minute).
+Run ``python examples/plot_error_budget.py --output error_budget.png`` (about half a
+minute).
 
-Measured (seed 0, duck): band re-attachment 45.8 mm corrected, floor 7.0 mm, limb
-placement share 92%; joint-centred placement 31.6 mm, floor 3.1 mm, share 82%.
+Measured (seed 0, duck): band re-attachment 31.5 mm corrected, floor 6.7 mm, limb
+placement share 88%; joint-centred placement 21.9 mm, floor 3.3 mm, share 82%.
 """
 
 # %%

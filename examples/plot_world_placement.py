@@ -20,11 +20,11 @@ motion:
   the source's contact frames) and floor error (:func:`~sklmotion.metrics.floor_error`);
 - the path of the body seen from above, and the height of its lowest vertex.
 
-Run ``python examples/plot_world_placement.py --output world_placement.png`` (about half
-a minute).
+Run ``python examples/plot_world_placement.py --output world_placement.png`` (about ten
+seconds).
 
-Measured (seed 0, duck): both 24.4 mm shape RMSE; grounded 99 mm placed, feet skating
-0.034 m/s, floor error 0 mm; integrated (paper) 550 mm placed, 0.60 m/s, 184 mm.
+Measured (seed 0, duck): both 21.9 mm shape RMSE; grounded 96 mm placed, feet skating
+0.034 m/s, floor error 0 mm; integrated (paper) 352 mm placed, 0.78 m/s, 196 mm.
 """
 
 # %%

@@ -24,7 +24,8 @@ mean): a regressor fitted on the residuals falls back, far from the training pos
 the copy plus the mean correction instead of a mean limb pose. The function can also fit
 a linear map shrunk towards the copy (``regularization`` > 0, the linear part of a style
 such as a target swinging its arms less); on the synthetic set that extrapolated worse
-(push 36 -> 77 mm) and is not the default.
+(push 36 -> 77 mm, measured before the 2026-12-15 change of the synthetic motions) and is
+not the default.
 
 The placement regressor of a limb reads the source limb's shape coefficients besides its
 joint features (:func:`placement_inputs`): the placement is the rigid fit of the whole

@@ -161,8 +161,9 @@ class MotionTransfer(BaseEstimator):
         placement lowered the shape error on all 20 unseen motion/direction cases (by
         2-61%) and beat a whole-body ridge on all of them (``asv_bench/RESULTS.md``).
         On data whose predicted bands are reliable the band re-attachment can still be
-        better (two of the five novel motions of ``make_transfer_dataset(0)``, duck and
-        run_to_walk, by 1-2 mm). Source and target limbs correspond by part name.
+        better (three of the five novel motions of ``make_transfer_dataset(0)``: upstairs
+        and downstairs by 7-8 mm, run_to_walk by 0.3 mm). Source and target limbs
+        correspond by part name.
     limb_band_weight : "auto" or float in [0, 1], default="auto"
         With ``child_placement="joint"``, how far each limb's regressed placement is
         pulled toward the placement its predicted overlap band implies (the paper's
@@ -176,11 +177,12 @@ class MotionTransfer(BaseEstimator):
         that weight on every limb and frame; ``0`` keeps the regressed placement alone.
         Why ``"auto"``: on the synthetic demo's novel motions, whose bands the
         predicted shapes place well, it lowered the shape error against the regressed
-        placement alone on four of five (duck 26.5 -> 23.4 mm, run_to_walk 14.9 ->
-        13.2); on the realistic pairs, where the band estimate fails on unseen poses,
-        the gate keeps most of the regressed placement's gains (with both changes,
-        17 of 20 unseen motion/direction cases improve on the joint placement without
-        them, by up to 38%; the worst case is 9% worse; ``asv_bench/RESULTS.md``). The
+        placement alone on four of five (duck 22.9 -> 20.6 mm, upstairs 38.7 -> 31.5,
+        run_to_walk 14.9 -> 11.9; push 26.6 -> 27.1); on the realistic pairs, where the
+        band estimate fails on unseen poses, the gate keeps most of the regressed
+        placement's gains (with both changes, 17 of 20 unseen motion/direction cases
+        improve on the joint placement without them, by up to 38%; the worst case is 9%
+        worse; ``asv_bench/RESULTS.md``). The
         weights it chose are in ``limb_band_weights_``. It adds one exact GP per root,
         limb and limb placement block and training motion to the fit (on at most 1500
         training pairs).
