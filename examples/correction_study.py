@@ -4,16 +4,18 @@ Part correction variants on novel motions
 
 Why the part correction (paper 6.1) raised the vertex RMSE on novel motions, measured.
 
-Fits the full transfer (``MotionTransfer``, paper options) once on the default synthetic
-dataset, then swaps in reconstructors with other correction settings and prints, per
-novel motion, ``transfer(seq, raw=True)`` and ``transfer(seq)`` against the ground truth:
-shape RMSE (per-frame rigid alignment, metres) / mean relative edge-length error.
+Fits the full transfer (``MotionTransfer(child_placement=False)``: the paper's limb
+re-attachment on the overlap bands, which the order of correction and alignment is about)
+once on the default synthetic dataset, then swaps in reconstructors with other correction
+settings and prints, per novel motion, ``transfer(seq, raw=True)`` and ``transfer(seq)``
+against the ground truth: shape RMSE (per-frame rigid alignment, metres) / mean relative
+edge-length error.
 
 Tables:
 
 1. End to end: the old order (correct every part, then align the children on the
    *corrected* bands), the current default (children aligned on the predicted bands,
-   then corrected), the neighbour weights and count, the options ``keep_bands`` and
+   then corrected), the neighbour count, the options ``keep_bands`` and
    ``prediction_weight``.
 2. Per part and motion, against the true part: the prediction, the corrected part, the
    nearest training mesh (rigidly aligned) and an oracle correction whose only
@@ -27,20 +29,24 @@ Measured (random_state=0; duck, push, upstairs, downstairs, run_to_walk; RMSE m 
 =====================================  ======= ======= ======= ======= =======  =============
 variant                                duck    push    upst.   downst. r->w     mean
 =====================================  ======= ======= ======= ======= =======  =============
-raw                                    .0235   .0386   .0182   .0165   .0154    .0225/.0062
-old order (align on corrected bands)   .0262   .0396   .0187   .0167   .0141    .0231/.0059
-default (align on predicted bands)     .0240   .0392   .0179   .0163   .0151    .0225/.0060
-keep_bands                             .0237   .0388   .0178   .0162   .0151    .0223/.0061
-prediction_weight=0.5                  .0236   .0388   .0181   .0164   .0153    .0224/.0053
-keep_bands, prediction_weight=0.5      .0235   .0386   .0180   .0163   .0152    .0223/.0055
+raw                                    .0213   .0329   .0256   .0321   .0120    .0248/.0095
+old order (align on corrected bands)   .0241   .0336   .0261   .0264   .0112    .0243/.0080
+default (align on predicted bands)     .0221   .0334   .0247   .0311   .0116    .0246/.0081
+keep_bands                             .0214   .0331   .0255   .0305   .0116    .0244/.0085
+prediction_weight=0.5                  .0215   .0331   .0251   .0316   .0118    .0246/.0077
+keep_bands, prediction_weight=0.5      .0213   .0330   .0255   .0312   .0118    .0245/.0081
 =====================================  ======= ======= ======= ======= =======  =============
 
-Neighbour weighting (inverse / gaussian / uniform), n_neighbors (1 to 12), the Poisson
-reference geometry and centroid vs rigid placement change these by at most 0.0003 m.
-The oracle correction beats the prediction on every part (no Poisson drift); the nearest
-training mesh has a larger edge error than the prediction in most cells (the neighbours'
-local shape is the limit on novel poses); hung from its hip band, the corrected leg's
-error near the band doubles (lever arm to the foot).
+The correction raises the shape RMSE on duck and push and lowers it on the other three.
+The old order has the lowest mean, from downstairs (.0264 against .0311) and run_to_walk;
+it is worse than the default on duck, push and upstairs. n_neighbors 1 and 8 change the default
+row by at most 0.0004 m (neighbour weighting, the Poisson reference geometry and centroid
+vs rigid placement changed it by at most 0.0003 m, measured before the 2026-12-15 change
+of the synthetic motions). The oracle correction beats the prediction on every part (no
+Poisson drift); the nearest training mesh has a larger edge error than the prediction in
+16 of 25 cells (the neighbours' local shape is the limit on novel poses); hung from its
+hip band, the leg's error grows from 3 mm near the band to 33 mm at the foot (5 mm when
+aligned on all its vertices): the lever arm to the foot.
 
 Run: ``python examples/correction_study.py`` (about 2 minutes on one core).
 """
@@ -62,9 +68,11 @@ from sklmotion.transfer import MotionTransfer
 class _CorrectThenAlign(MeshReconstructor):
     """The order used before: correction first, children aligned on corrected bands."""
 
-    def _reconstruct_chunk(self, parts):
+    def _reconstruct_chunk(self, parts, align=True):
+        stitcher = self.stitcher_ if align == self.stitcher_.align_children else \
+            self.stitcher_.without_alignment()
         parts = {n: self.correctors_[n].correct(p) for n, p in parts.items()}
-        return self.stitcher_.stitch(parts)
+        return stitcher.stitch(parts)
 
 
 def edge_distortion(pred, truth, edges):
@@ -149,7 +157,7 @@ def lever_arm(model, data, kind="duck", name="left_leg"):
 
 def main(random_state: int = 0) -> dict:
     data = make_transfer_dataset(random_state)
-    model = MotionTransfer(random_state=random_state).fit(
+    model = MotionTransfer(child_placement=False, random_state=random_state).fit(
         [p.source for p in data.train], [p.target for p in data.train],
         [p.keyposes for p in data.train],
         source_segmentation=data.source.segmentation,

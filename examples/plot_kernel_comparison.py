@@ -15,10 +15,11 @@ for and where the kernels differ. The fitted encoders are wrapped in
 :class:`~sklearn.frozen.FrozenEstimator` so that ``clone`` keeps them fitted.
 
 Measured (seed 0, 349 pairs): with the paper's noise variance 0.1 the search picks the
-arcsine kernel (vertex RMSE 4.1 mm, squared exponential 4.3, linear 4.5, affine 4.7).
-Letting it also choose the noise variance, the squared exponential kernel at 0.01 comes
-out best (3.9 mm; arcsine at 0.01: 4.1): on this synthetic data the preference for the
-arcsine kernel holds at the paper's setting, not over every noise level.
+arcsine kernel (vertex RMSE 4.05 mm, linear 4.26, squared exponential 4.33, affine 4.46).
+Letting it also choose the noise variance, the arcsine and squared exponential kernels at
+0.01 tie (3.76 mm both, the search keeps the arcsine; linear at 0.01: 4.59): on this
+synthetic data the arcsine kernel is best at the paper's setting and shares the lowest
+error at 0.01.
 """
 
 import time

@@ -17,10 +17,10 @@ always one the model has not seen in any take. The segmentations are data, not
 settings: they pass through the search as fit parameters.
 
 Small subjects (900 and 1400 vertices) and four motion kinds keep this example fast
-(about a minute of CPU). Measured (seed 0): regressing the limb placements, about the
-joints (31.6 mm at 4 components) or as 6-number blocks (26.4 mm), beats re-attaching them
-on the bands (42.9 mm) on held-out kinds of these small meshes; the PCA size barely
-matters.
+(about a minute of CPU). Measured (seed 0, 4 / 8 components): regressing the limb
+placements, about the joints (29.1 / 28.5 mm) or as 6-number blocks (26.2 / 25.8 mm),
+beats re-attaching them on the bands (41.3 / 41.7 mm) on held-out kinds of these small
+meshes; the PCA size barely matters.
 """
 
 import time

@@ -657,8 +657,10 @@ class MotionTransferRegressor(_BlockwiseRegressor):
         The lower bound matters: with a few dozen pairs the likelihood can drive the
         noise of a block so low that the GP all but interpolates its training pairs and
         predicts held-out poses worse; 1e-3 (0.1% of the block's mean coefficient
-        variance) measured best on clean pairs. Densified pairs (DTW) need a higher
-        floor: see :class:`~sklmotion.transfer.MotionTransfer`.
+        variance) measured best on the synthetic clean pairs before their 2026-12-15
+        change (on today's, 1e-5 is 5% better source->target and equal target->source,
+        ``asv_bench/RESULTS.md``). Densified pairs (DTW) need a higher floor: see
+        :class:`~sklmotion.transfer.MotionTransfer`.
     source_blocks : dict, fitted encoder or None, default=None
         Column blocks of X: a dict name -> ``slice`` or column indices (read as
         ``X[:, block]``: ``(0, 2)`` is columns 0 and 2, ``slice(0, 2)`` columns 0 and 1;
