@@ -31,20 +31,21 @@ default 0.1, on normalised targets).
 Measured (seed 0, 349 source->target / 803 target->source rows, CV RMSE at the full
 training set, millimetres; ``--alpha 0.1`` / ``--alpha 0.01``):
 
-- fig. 7, source->target: affine 2.16 / 2.16, linear 2.28 / 2.14, squared exponential
-  2.19 / 1.75, arcsine 2.30 / 1.75. target->source: affine 2.47 / 2.47, linear 2.53 / 2.46,
-  squared exponential 2.26 / 2.10, arcsine 2.31 / 2.20. At the paper's 0.1 every GP
-  over-smooths (training error = CV error) and the affine mapping is best source->target;
-  at 0.01 the arcsine and squared exponential kernels are best and tie, both below the
-  affine and linear models. The arcsine kernel does not have the lowest error everywhere,
-  as it has in the paper.
+- fig. 7, source->target: affine 2.33 / 2.33, linear 2.45 / 2.30, squared exponential
+  2.27 / 1.86, arcsine 2.45 / 1.85. target->source: affine 2.51 / 2.51, linear 2.56 / 2.49,
+  squared exponential 2.30 / 2.24, arcsine 2.36 / 2.24. At the paper's 0.1 every GP
+  over-smooths (training error = CV error) and the squared exponential kernel is best in
+  both directions (source->target just ahead of the affine mapping); at 0.01 the arcsine
+  and squared exponential kernels are best and tie, both below the affine and linear
+  models. The arcsine kernel does not have the lowest error everywhere, as it has in the
+  paper.
 - fig. 8: seeding with the keyposes lowers the CV error of small training sets (arcsine,
-  alpha 0.1: 4.2 vs 5.6 at 24 rows source->target, 4.0 vs 6.7 at 28 rows
-  target->source); DTW labels cost accuracy (arcsine, full set: ground truth 2.30, DTW 3.54,
-  the 25 keyposes alone 5.42 source->target; 2.31, 2.91, 5.24 target->source).
+  alpha 0.1: 4.2 vs 5.4 at 24 rows source->target, 3.9 vs 6.8 at 28 rows
+  target->source); DTW labels cost accuracy (arcsine, full set: ground truth 2.45, DTW 3.72,
+  the 25 keyposes alone 4.81 source->target; 2.36, 2.92, 4.44 target->source).
 - fig. 9 (body-frame meshes, so limb placement errors count: larger numbers): whole body
-  11.3 vs parts 14.0 source->target, 12.7 vs 13.9 target->source at 0.1; 6.8 vs 7.6 and
-  12.1 vs 11.9 at 0.01. Parts do not beat the whole body here, unlike the paper.
+  11.7 vs parts 14.5 source->target, 13.0 vs 14.1 target->source at 0.1; 7.1 vs 8.1 and
+  12.3 vs 12.0 at 0.01. Parts do not beat the whole body here, unlike the paper.
 
 Run ``python examples/plot_learning_curves.py --output learning_curves.png``
 (``--quick`` for small subjects, three motions and three fractions: well under a minute).
