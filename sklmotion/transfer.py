@@ -162,7 +162,7 @@ class MotionTransfer(BaseEstimator):
         2-61%) and beat a whole-body ridge on all of them (``asv_bench/RESULTS.md``).
         On data whose predicted bands are reliable the band re-attachment can still be
         better (three of the five novel motions of ``make_transfer_dataset(0)``: upstairs
-        and downstairs by 7-8 mm, run_to_walk by 0.3 mm). Source and target limbs
+        and downstairs by 5-6 mm, run_to_walk by 0.3 mm). Source and target limbs
         correspond by part name.
     limb_band_weight : "auto" or float in [0, 1], default="auto"
         With ``child_placement="joint"``, how far each limb's regressed placement is
@@ -177,7 +177,7 @@ class MotionTransfer(BaseEstimator):
         that weight on every limb and frame; ``0`` keeps the regressed placement alone.
         Why ``"auto"``: on the synthetic demo's novel motions, whose bands the
         predicted shapes place well, it lowered the shape error against the regressed
-        placement alone on four of five (duck 22.9 -> 20.6 mm, upstairs 38.7 -> 31.5,
+        placement alone on four of five (duck 22.9 -> 20.6 mm, upstairs 34.6 -> 28.9,
         run_to_walk 14.9 -> 11.9; push 26.6 -> 27.1); on the realistic pairs, where the
         band estimate fails on unseen poses, the gate keeps most of the regressed
         placement's gains (with both changes, 17 of 20 unseen motion/direction cases
