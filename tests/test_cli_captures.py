@@ -334,3 +334,11 @@ def test_warnings_show_once_on_one_line(captures, capsys, tmp_path, monkeypatch)
     assert code == 0
     assert err.splitlines() == ["sklmotion transfer: warning: UserWarning: part 'torso': 4 "
                                 "triangles were degenerate"]
+
+
+def test_python_dash_m_sklmotion_runs_the_command():
+    import subprocess
+
+    done = subprocess.run([sys.executable, "-m", "sklmotion", "transfer", "--help"],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0 and "usage: sklmotion transfer" in done.stdout
