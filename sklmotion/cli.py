@@ -255,7 +255,11 @@ def run_inspect(args: argparse.Namespace) -> int:
     source = load_sequence(args.input, fps=args.fps)
     truth = load_sequence(args.truth, fps=args.truth_fps)
     _note_assumed_fps(source, args.input, "give --fps")
-    _note_assumed_fps(truth, args.truth, "give --truth-fps")
+    if truth.metadata.get("fps_from") == "default":  # the target's training frame rate
+        truth.fps = model.target_fps_
+        print(f"note: {args.truth} stores no frame rate; assuming {truth.fps:g} fps, the "
+              "target's in the model's training captures (give --truth-fps if that is "
+              "wrong)", file=sys.stderr, flush=True)
     n_target = model.target_parts_.n_vertices_
     if truth.n_vertices != n_target or not np.array_equal(truth.faces, model.target_faces_):
         raise UsageError(f"{args.truth}: the truth is not on the target mesh of {args.model} "
@@ -362,7 +366,8 @@ def build_parser() -> argparse.ArgumentParser:
     ins.add_argument("--fps", type=_positive_float,
                      help="frame rate of the input, when it stores none (default 25)")
     ins.add_argument("--truth-fps", type=_positive_float,
-                     help="frame rate of the truth, when it stores none (default 25)")
+                     help="frame rate of the truth, when it stores none (default: the "
+                          "target's frame rate in the model's training captures)")
     ins.add_argument("--frame-map", help=".npy or text file: the (fractional) target frame "
                      "of every source frame; default: by the two frame rates")
     ins.add_argument("--scale", type=float, default=1.0,

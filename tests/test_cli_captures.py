@@ -131,9 +131,12 @@ def test_inspect_maps_frames_by_the_given_frame_rates(captures, capsys, tmp_path
     note = "frame map: by the frame rates (25 -> 50 fps; the input lasts 0.96 s, the truth 0.96 s)"
     assert by_rate.splitlines()[-1].startswith(note) and "--frame-map" in by_rate
     assert by_rate.splitlines()[:-1] == by_map.splitlines()
-    code, assumed, err = _run(args, capsys)  # both assumed 25 fps: said, and it differs
-    assert "thomas/duck stores no frame rate" in err and "--truth-fps" in err
-    assert assumed != by_rate
+    # without the rates: the input assumed 25 fps, the truth at the model's target rate
+    code, assumed, err = _run(args, capsys)
+    assert "dan/duck stores no frame rate; assuming 25 fps" in err
+    assert ("thomas/duck stores no frame rate; assuming 50 fps, the target's in the "
+            "model's training captures (give --truth-fps") in err
+    assert code == 0 and assumed == by_rate
 
 
 @pytest.mark.parametrize("keypose, who, frame", [([30, 46], "source", 30),
