@@ -35,7 +35,7 @@ def _load_segmentation(spec, base: Path, n_vertices: int, faces, where: str):
         path = _resolve(base, spec, where)
         where = f"{where} {path}"
         try:
-            spec = json.loads(path.read_text())
+            spec = json.loads(path.read_text(encoding="utf-8-sig"))
         except (OSError, json.JSONDecodeError) as exc:
             raise UsageError(f"{where}: cannot read JSON ({exc})") from None
     if not isinstance(spec, dict) or "parents" not in spec or not (
@@ -117,7 +117,7 @@ def load_pairs_file(path: str | os.PathLike) -> dict:
 
     path = Path(path)
     try:
-        spec = json.loads(path.read_text())
+        spec = json.loads(path.read_text(encoding="utf-8-sig"))
     except OSError as exc:
         raise UsageError(f"cannot read {path}: {exc.strerror}") from None
     except json.JSONDecodeError as exc:

@@ -345,3 +345,18 @@ def test_python_dash_m_sklmotion_runs_the_command():
     done = subprocess.run([sys.executable, "-m", "sklmotion", "transfer", "--help"],
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 0 and "usage: sklmotion transfer" in done.stdout
+
+
+def test_pairs_and_segmentation_files_saved_with_a_byte_order_mark_load(captures, capsys,
+                                                                         tmp_path):
+    """Windows editors save UTF-8 JSON with a byte order mark."""
+    root = captures
+    for name in ("train_pairs.json", "dan_parts.json"):
+        text = (root / name).read_text(encoding="utf-8")
+        (root / f"bom_{name}").write_text("\ufeff" + text, encoding="utf-8")
+    spec = json.loads((root / "bom_train_pairs.json").read_text(encoding="utf-8-sig"))
+    spec["source_segmentation"] = "bom_dan_parts.json"
+    (root / "bom_train_pairs.json").write_text("\ufeff" + json.dumps(spec), encoding="utf-8")
+    code, _, err = _run(["fit", root / "bom_train_pairs.json", "--model", tmp_path / "m.skops",
+                         "--n-components", "3"], capsys)
+    assert code == 0, err
