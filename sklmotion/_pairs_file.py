@@ -36,7 +36,7 @@ def _load_segmentation(spec, base: Path, n_vertices: int, faces, where: str):
         where = f"{where} {path}"
         try:
             spec = json.loads(path.read_text(encoding="utf-8-sig"))
-        except (OSError, json.JSONDecodeError) as exc:
+        except (OSError, ValueError) as exc:  # JSONDecodeError, UnicodeDecodeError
             raise UsageError(f"{where}: cannot read JSON ({exc})") from None
     if not isinstance(spec, dict) or "parents" not in spec or not (
             "curves" in spec or "labels" in spec):
@@ -122,6 +122,9 @@ def load_pairs_file(path: str | os.PathLike) -> dict:
         raise UsageError(f"cannot read {path}: {exc.strerror}") from None
     except json.JSONDecodeError as exc:
         raise UsageError(f"{path} is not valid JSON: {exc}") from None
+    except UnicodeDecodeError:
+        raise UsageError(f"{path} is not a JSON text file (it is not UTF-8 text; a model "
+                         "or a capture given instead of the pairs file?)") from None
     pairs = spec.get("pairs") if isinstance(spec, dict) else None
     if not isinstance(pairs, list) or not pairs:
         raise UsageError(f"{path}: needs a non-empty list 'pairs' of "

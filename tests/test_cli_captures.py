@@ -360,3 +360,9 @@ def test_pairs_and_segmentation_files_saved_with_a_byte_order_mark_load(captures
     code, _, err = _run(["fit", root / "bom_train_pairs.json", "--model", tmp_path / "m.skops",
                          "--n-components", "3"], capsys)
     assert code == 0, err
+
+
+def test_a_binary_file_given_as_the_pairs_file_is_named(captures, capsys, tmp_path):
+    root = captures
+    code, _, err = _run(["fit", root / "model.skops", "--model", tmp_path / "m.skops"], capsys)
+    assert code == 2 and f"{root / 'model.skops'} is not a JSON text file" in err
