@@ -72,6 +72,16 @@ class BodyPartPCA(TransformerMixin, BaseEstimator):
         (:func:`sklmotion.limbs.joint_features`): the rotation's continuous 6-D form and
         the joint's offset, the joint centre being the pivot of the training frames
         (:func:`sklmotion.limbs.fit_joint_centre`, started from the band's centre).
+    child_alignment_radius : float or None, default=None
+        Only with ``part_alignment="rigid"``: how each non-root part (a limb) is aligned.
+        ``None``: every vertex counts the same (the paper), so a bent limb's rotation lies
+        between its upper and its lower segment. A number ``r``: vertex weights
+        ``exp(-(d / (r * L))**2)``, ``d`` a vertex's distance from the centre of the
+        part's overlap band with its parent on the reference, ``L`` the largest such
+        distance; the alignment (and the ``"placement:<child>"`` block) then follows the
+        segment next to the joint more than the far end, and how the limb is bent goes
+        into its shape coefficients. ``1.0`` weighs the far end about a third of the
+        joint.
     rigid_columns : int, default=6
         Number of leading columns of ``X`` passed through unchanged as the ``"rigid"``
         block: 6 for the output of ``RigidDisplacementEncoder``, 0 when ``X`` holds only
@@ -94,6 +104,9 @@ class BodyPartPCA(TransformerMixin, BaseEstimator):
     references_ : dict
         Part name -> reference shape ``(n_part_vertices, 3)`` the part is aligned to
         (``part_alignment="rigid"`` only; empty otherwise).
+    alignment_weights_ : dict
+        Part name -> vertex weights of its alignment, or ``None`` for equal weights (see
+        ``child_alignment_radius``; ``part_alignment="rigid"`` only).
     blocks_ : dict
         Block name -> ``slice`` of the output columns, in output order: ``"rigid"``
         (when ``rigid_columns > 0``), then each part name in segmentation order, then
@@ -142,6 +155,7 @@ class BodyPartPCA(TransformerMixin, BaseEstimator):
         n_components: int | dict = 20,
         part_alignment: str = "rigid",
         child_placement: bool | str = False,
+        child_alignment_radius: float | None = None,
         rigid_columns: int = 6,
         svd_solver: str = "auto",
         random_state=None,
@@ -150,6 +164,7 @@ class BodyPartPCA(TransformerMixin, BaseEstimator):
         self.n_components = n_components
         self.part_alignment = part_alignment
         self.child_placement = child_placement
+        self.child_alignment_radius = child_alignment_radius
         self.rigid_columns = rigid_columns
         self.svd_solver = svd_solver
         self.random_state = random_state
@@ -181,12 +196,15 @@ class BodyPartPCA(TransformerMixin, BaseEstimator):
         self.segmentation_ = seg
         self.n_vertices_ = n_vertices
         self.references_, self.pcas_, self.n_components_ = {}, {}, {}
+        self.alignment_weights_ = {}
         alignments = {}
         for name in seg.names:
             part = vertices[:, seg.parts[name]]
             if self.part_alignment == "rigid":
                 self.references_[name] = generalized_procrustes(part)
-                alignments[name] = rigid_align(part, self.references_[name])
+                weights = self._alignment_weights(seg, name)
+                self.alignment_weights_[name] = weights
+                alignments[name] = rigid_align(part, self.references_[name], weights=weights)
                 part = apply_rigid(part, *alignments[name])
             k = _capped_components(k_requested[name], n_frames, part[0].size, name)
             pca = PCA(n_components=k, svd_solver=self.svd_solver,
@@ -201,6 +219,21 @@ class BodyPartPCA(TransformerMixin, BaseEstimator):
         self.blocks_ = self._make_blocks(seg)
         self._n_features_out = next(reversed(self.blocks_.values())).stop
         return self
+
+    def _alignment_weights(self, seg: Segmentation, name: str) -> np.ndarray | None:
+        """Vertex weights of a part's alignment (``child_alignment_radius``)."""
+        if self.child_alignment_radius is None or name == seg.root or not len(
+                seg.bands.get(name, ())):
+            return None
+        ref = self.references_[name]
+        band = np.searchsorted(seg.parts[name], seg.bands[name])
+        distance = np.linalg.norm(ref - ref[band].mean(axis=0), axis=1)
+        scale = self.child_alignment_radius * max(float(distance.max()), 1e-12)
+        return np.exp(-((distance / scale) ** 2))
+
+    def _weights_of(self, name: str) -> np.ndarray | None:
+        # absent in a model saved before the weighted alignment: equal weights, as then
+        return getattr(self, "alignment_weights_", {}).get(name)
 
     def _fit_joint_centres(self, seg: Segmentation, alignments: dict) -> dict:
         centres = {}
@@ -228,6 +261,7 @@ class BodyPartPCA(TransformerMixin, BaseEstimator):
     _param_rules = {
         "part_alignment": [Options("rigid", "none")],
         "child_placement": [Bool(), Options("joint")],
+        "child_alignment_radius": [None, Interval(numbers.Real, 0, None, closed="neither")],
         "rigid_columns": [Interval(numbers.Integral, 0)],
         "segmentation": [None, InstanceOf(Segmentation, "a sklmotion Segmentation")],
     }
@@ -330,7 +364,8 @@ class BodyPartPCA(TransformerMixin, BaseEstimator):
             part = vertices[:, seg.parts[name]]
             pca = self.pcas_[name]
             if self.part_alignment == "rigid":
-                alignments[name] = rigid_align(part, self.references_[name])
+                alignments[name] = rigid_align(part, self.references_[name],
+                                               weights=self._weights_of(name))
                 Z[:, self.blocks_[name]] = _project_moved(pca, part, *alignments[name])
             else:
                 Z[:, self.blocks_[name]] = (part.reshape(n_frames, -1) - pca.mean_) @ \

@@ -186,6 +186,19 @@ class MotionTransfer(BaseEstimator):
         weights it chose are in ``limb_band_weights_``. It adds one exact GP per root,
         limb and limb placement block and training motion to the fit (on at most 1500
         training pairs).
+    child_alignment_radius : float or None, default=1.0
+        With ``part_alignment="rigid"``, how each limb is aligned to its reference
+        (:class:`~sklmotion.parts.BodyPartPCA`): vertex weights falling off from the joint
+        as ``exp(-(d / (r * L))**2)`` (``L``: the limb's length from its joint), so that
+        its placement follows the segment next to the joint (upper arm, thigh) more than
+        the far end, and how the limb is bent goes into its shape coefficients;
+        ``None``: every vertex counts the same (the paper). Why ``1.0``: on three
+        realistic pairs (MakeHuman bodies posed by CMU motion capture, both directions,
+        28 unseen motion/direction cases) it lowered the shape error on every case, by
+        5% on average (up to 13%, ``asv_bench/RESULTS.md``); narrower weights gain more
+        there (``0.4``: 11% on average) but lose on the synthetic push, whose target
+        raises its arms as the source does while it swings them in its own style when
+        it walks.
     kernel : Kernel, dict or None, default=None
         GP kernel (None: ``ConstantKernel * ArcSine``, the paper's); see
         :class:`MotionTransferRegressor`.
@@ -326,6 +339,7 @@ class MotionTransfer(BaseEstimator):
         "part_alignment": [Options("rigid", "none")],
         "child_placement": [Bool(), Options("joint")],
         "limb_band_weight": [Interval(numbers.Real, 0, 1, closed="both"), Options("auto")],
+        "child_alignment_radius": [None, Interval(numbers.Real, 0, None, closed="neither")],
         "alpha": [Interval(numbers.Real, 0, None, closed="neither"), Options("learn")],
         "max_run": [None, Interval(numbers.Integral, 1)],
         "keypose_tolerance": [Interval(numbers.Integral, 0)],
@@ -364,6 +378,7 @@ class MotionTransfer(BaseEstimator):
         method: str = "auto",
         n_inducing: int = 300,
         limb_band_weight="auto",
+        child_alignment_radius: float | None = 1.0,
     ):
         self.n_components = n_components
         self.part_alignment = part_alignment
@@ -388,6 +403,7 @@ class MotionTransfer(BaseEstimator):
         self.method = method
         self.n_inducing = n_inducing
         self.limb_band_weight = limb_band_weight
+        self.child_alignment_radius = child_alignment_radius
 
     # ------------------------------------------------------------------ fit
     def _child_placement(self):
@@ -401,6 +417,7 @@ class MotionTransfer(BaseEstimator):
         parts = BodyPartPCA(segmentation=seg, n_components=self.n_components,
                             part_alignment=self.part_alignment,
                             child_placement=self._child_placement(),
+                            child_alignment_radius=self.child_alignment_radius,
                             random_state=self.random_state).fit(Z)
         return X, lengths, rigid, Z, parts
 

@@ -148,6 +148,68 @@ def test_round_trip_exact_with_child_placement(tube):
     np.testing.assert_allclose(merged, placed, atol=1e-8)
 
 
+def test_weighted_child_alignment_weights_fall_off_from_the_joint(tube):
+    seg, frames = tube
+    est = fit_quiet(BodyPartPCA(seg, n_components=5, rigid_columns=0,
+                                child_alignment_radius=1.0), flat(frames))
+    assert est.alignment_weights_["torso"] is None  # the root keeps equal weights
+    for child in ("top", "bottom"):
+        w = est.alignment_weights_[child]
+        ref = est.references_[child]
+        band = np.searchsorted(seg.parts[child], seg.bands[child])
+        d = np.linalg.norm(ref - ref[band].mean(axis=0), axis=1)
+        order = np.argsort(d)
+        assert np.all(np.diff(w[order]) <= 1e-12)  # heaviest at the joint, then falling
+        assert w[band].min() > 0.7 and w.min() == pytest.approx(np.exp(-1.0))
+    none = fit_quiet(BodyPartPCA(seg, n_components=5, rigid_columns=0), flat(frames))
+    assert all(w is None for w in none.alignment_weights_.values())
+
+
+@pytest.mark.parametrize("radius", [0, -1.0, "wide"])
+def test_weighted_child_alignment_radius_must_be_positive(tube, radius):
+    seg, frames = tube
+    with pytest.raises((ValueError, TypeError), match="child_alignment_radius"):
+        BodyPartPCA(seg, rigid_columns=0, child_alignment_radius=radius).fit(flat(frames))
+
+
+@pytest.mark.parametrize("child_placement", [True, "joint"])
+def test_round_trip_exact_with_weighted_child_alignment(tube, child_placement):
+    seg, frames = tube
+    X = flat(frames)
+    est = fit_quiet(BodyPartPCA(seg, n_components=N_FRAMES, rigid_columns=0,
+                                child_placement=child_placement, child_alignment_radius=0.5,
+                                svd_solver="full"), X)
+    parts = est.inverse_transform_parts(est.transform(X))
+    R, t = rigid_align(frames[:, seg.parts["torso"]], est.references_["torso"])
+    placed = apply_rigid(frames, R, t)
+    for name, idx in seg.parts.items():
+        np.testing.assert_allclose(parts[name], placed[:, idx], atol=1e-8)
+
+
+def test_weighted_child_alignment_follows_the_segment_next_to_the_joint():
+    # a limb whose far half bends while the half at the joint stays put: with weights
+    # around the joint its placement hardly moves, and the bend goes into its shape
+    vertices, _, seg = three_part_tube(16, 8)
+    z = vertices[:, 2]
+    top = z[seg.parts["top"]]
+    knee = (top.min() + top.max()) / 2  # the far half of the top limb bends about here
+    ramp = np.clip((z - knee) / 0.3, 0, 1)
+    frames = []
+    for angle in np.linspace(-0.8, 0.8, 12):
+        R = Rotation.from_rotvec(np.outer(angle * ramp, [1.0, 0.0, 0.0])).as_matrix()
+        pivot = np.array([0.0, 0.0, knee])
+        frames.append(np.einsum("nab,nb->na", R, vertices - pivot) + pivot)
+    frames = np.stack(frames)
+    X = flat(frames)
+    turn = {}
+    for radius in (None, 0.4):
+        est = fit_quiet(BodyPartPCA(seg, n_components=5, rigid_columns=0,
+                                    child_placement=True, child_alignment_radius=radius), X)
+        rotvec = est.transform(X)[:, est.blocks_["placement:top"]][:, 3:]
+        turn[radius] = np.ptp(np.linalg.norm(rotvec - rotvec.mean(axis=0), axis=1))
+    assert turn[0.4] < 0.5 * turn[None]
+
+
 @pytest.mark.parametrize("alignment", ["rigid", "none"])
 def test_error_falls_monotonically_with_n_components(tube, alignment):
     seg, frames = tube

@@ -302,3 +302,17 @@ def test_a_grounded_placement_instance_is_cloned_with_its_parameters(data, model
     assert np.abs(out.vertices - default.vertices).max() > 1e-4
     with pytest.raises(ValueError, match="placement"):
         _fit(data, placement="floating")
+
+
+def test_limbs_are_aligned_with_weights_toward_the_joint(model):
+    # the default weighs each limb's vertices toward its joint; the root keeps equal weights
+    for parts in (model.source_parts_, model.target_parts_):
+        seg = parts.segmentation_
+        assert parts.child_alignment_radius == model.child_alignment_radius == 1.0
+        assert parts.alignment_weights_[seg.root] is None
+        for name in seg.names:
+            if name != seg.root:
+                w = parts.alignment_weights_[name]
+                assert w.shape == (len(seg.parts[name]),) and 0 < w.min() < w.max() <= 1
+    params = MotionTransfer(child_alignment_radius=None).get_params()
+    assert params["child_alignment_radius"] is None
