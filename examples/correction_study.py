@@ -29,24 +29,25 @@ Measured (random_state=0; duck, push, upstairs, downstairs, run_to_walk; RMSE m 
 =====================================  ======= ======= ======= ======= =======  =============
 variant                                duck    push    upst.   downst. r->w     mean
 =====================================  ======= ======= ======= ======= =======  =============
-raw                                    .0213   .0329   .0249   .0277   .0120    .0238/.0097
-old order (align on corrected bands)   .0241   .0336   .0246   .0237   .0112    .0234/.0080
-default (align on predicted bands)     .0221   .0334   .0239   .0265   .0116    .0235/.0082
-keep_bands                             .0214   .0331   .0243   .0262   .0116    .0233/.0085
-prediction_weight=0.5                  .0215   .0331   .0244   .0271   .0118    .0236/.0078
-keep_bands, prediction_weight=0.5      .0213   .0330   .0245   .0269   .0118    .0235/.0082
+raw                                    .0212   .0331   .0262   .0297   .0120    .0244/.0098
+old order (align on corrected bands)   .0241   .0338   .0252   .0243   .0112    .0237/.0081
+default (align on predicted bands)     .0220   .0336   .0252   .0284   .0117    .0242/.0082
+keep_bands                             .0213   .0332   .0255   .0279   .0117    .0239/.0085
+prediction_weight=0.5                  .0214   .0333   .0257   .0290   .0118    .0242/.0079
+keep_bands, prediction_weight=0.5      .0211   .0331   .0257   .0287   .0118    .0241/.0082
 =====================================  ======= ======= ======= ======= =======  =============
 
 The correction raises the shape RMSE on duck and push and lowers it on the other three.
-The old order's mean is 0.0001 m below the default's, from downstairs (.0237 against
-.0265) and run_to_walk; it is worse on duck, push and upstairs. keep_bands has the lowest
-mean. n_neighbors 1 and 8 change the default row by at most 0.0003 m (neighbour
-weighting, the Poisson reference geometry and centroid vs rigid placement changed it by at
-most 0.0003 m, measured before the 2026-12-15 change of the synthetic motions). The
+The old order's mean is 0.0005 m below the default's, from downstairs (.0243 against
+.0284) and run_to_walk; it is worse on duck and push, equal on upstairs. It has the lowest
+mean, keep_bands the next. n_neighbors 1 and 8 change the default row by at most 0.0004 m
+(neighbour weighting, the Poisson reference geometry and centroid vs rigid placement
+changed it by at most 0.0003 m, measured before the 2026-12-15 change of the synthetic
+motions). The
 oracle correction beats the prediction on every part (no Poisson drift); the nearest
-training mesh has a larger edge error than the prediction in 16 of 25 cells (the
+training mesh has a larger edge error than the prediction in 15 of 25 cells (the
 neighbours' local shape is the limit on novel poses); hung from its hip band, the leg's
-error grows from 3 mm near the band to 33 mm at the foot (5 mm when
+error grows from 2 mm near the band to 33 mm at the foot (5 mm when
 aligned on all its vertices): the lever arm to the foot.
 
 Run: ``python examples/correction_study.py`` (about 2 minutes on one core).

@@ -21,8 +21,8 @@ goes away with it. The same table is printed by ``sklmotion inspect MODEL SOURCE
 Run ``python examples/plot_error_budget.py --output error_budget.png`` (about half a
 minute).
 
-Measured (seed 0, duck): band re-attachment 31.5 mm corrected, floor 6.7 mm, limb
-placement share 88%; joint-centred placement 21.9 mm, floor 3.3 mm, share 82%.
+Measured (seed 0, duck): band re-attachment 31.1 mm corrected, floor 6.7 mm, limb
+placement share 88%; joint-centred placement 21.8 mm, floor 3.3 mm, share 82%.
 """
 
 # %%

@@ -18,8 +18,8 @@ settings: they pass through the search as fit parameters.
 
 Small subjects (900 and 1400 vertices) and four motion kinds keep this example fast
 (about a minute of CPU). Measured (seed 0, 4 / 8 components): regressing the limb
-placements, about the joints (29.1 / 28.5 mm) or as 6-number blocks (26.2 / 25.8 mm),
-beats re-attaching them on the bands (41.3 / 41.7 mm) on held-out kinds of these small
+placements, about the joints (28.4 / 27.7 mm) or as 6-number blocks (25.8 / 25.2 mm),
+beats re-attaching them on the bands (41.4 / 41.6 mm) on held-out kinds of these small
 meshes; the PCA size barely matters.
 """
 

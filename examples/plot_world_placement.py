@@ -23,8 +23,8 @@ motion:
 Run ``python examples/plot_world_placement.py --output world_placement.png`` (about ten
 seconds).
 
-Measured (seed 0, duck): both 21.9 mm shape RMSE; grounded 96 mm placed, feet skating
-0.034 m/s, floor error 0 mm; integrated (paper) 352 mm placed, 0.78 m/s, 196 mm.
+Measured (seed 0, duck): both 21.8 mm shape RMSE; grounded 96 mm placed, feet skating
+0.034 m/s, floor error 0 mm; integrated (paper) 352 mm placed, 0.79 m/s, 196 mm.
 """
 
 # %%

@@ -161,9 +161,9 @@ class MotionTransfer(BaseEstimator):
         placement lowered the shape error on all 20 unseen motion/direction cases (by
         2-61%) and beat a whole-body ridge on all of them (``asv_bench/RESULTS.md``).
         On data whose predicted bands are reliable the band re-attachment can still be
-        better (three of the five novel motions of ``make_transfer_dataset(0)``: upstairs
-        and downstairs by 5-6 mm, run_to_walk by 0.3 mm). Source and target limbs
-        correspond by part name.
+        better (three of the five novel motions of ``make_transfer_dataset(0)``:
+        downstairs by 4 mm, upstairs and run_to_walk by 0.1-0.2 mm). Source and target
+        limbs correspond by part name.
     limb_band_weight : "auto" or float in [0, 1], default="auto"
         With ``child_placement="joint"``, how far each limb's regressed placement is
         pulled toward the placement its predicted overlap band implies (the paper's
@@ -177,15 +177,14 @@ class MotionTransfer(BaseEstimator):
         that weight on every limb and frame; ``0`` keeps the regressed placement alone.
         Why ``"auto"``: on the synthetic demo's novel motions, whose bands the
         predicted shapes place well, it lowered the shape error against the regressed
-        placement alone on four of five (duck 22.9 -> 20.6 mm, upstairs 34.6 -> 28.9,
-        run_to_walk 14.9 -> 11.9; push 26.6 -> 27.1); on the realistic pairs, where the
-        band estimate fails on unseen poses, the gate keeps most of the regressed
-        placement's gains (with both changes, 17 of 20 unseen motion/direction cases
-        improve on the joint placement without them, by up to 38%; the worst case is 9%
-        worse; ``asv_bench/RESULTS.md``). The
-        weights it chose are in ``limb_band_weights_``. It adds one exact GP per root,
-        limb and limb placement block and training motion to the fit (on at most 1500
-        training pairs).
+        placement alone on all five (duck 22.1 -> 20.1 mm, push 27.3 -> 27.0, upstairs
+        26.8 -> 25.4, downstairs 35.0 -> 32.4, run_to_walk 14.6 -> 11.8); on the
+        realistic pairs, where the band estimate fails on unseen poses, the gate keeps
+        most of the regressed placement's gains (with both changes, 17 of 20 unseen
+        motion/direction cases improve on the joint placement without them, by up to
+        38%; the worst case is 9% worse; ``asv_bench/RESULTS.md``). The weights it chose
+        are in ``limb_band_weights_``. It adds one exact GP per root, limb and limb
+        placement block and training motion to the fit (on at most 1500 training pairs).
     child_alignment_radius : float or None, default=1.0
         With ``part_alignment="rigid"``, how each limb is aligned to its reference
         (:class:`~sklmotion.parts.BodyPartPCA`): vertex weights falling off from the joint
