@@ -338,6 +338,33 @@ def _path_mismatch(P, Q, groups) -> float:
     return float(np.sqrt(squared / len(P)))
 
 
+def _group_rates(fps, groups) -> dict:
+    """Frame rate of each training pair: one for all, or one per pair (``groups`` label
+    the pairs ``0 .. n - 1``)."""
+    labels = np.unique(groups)
+    rates = np.atleast_1d(np.asarray(fps, dtype=float))
+    if rates.size == 1:
+        rates = np.full(int(labels.max()) + 1 if len(labels) else 1, float(rates[0]))
+    if rates.ndim != 1 or (len(labels) and rates.size <= labels.max()):
+        raise ValueError(f"fps must be one frame rate or one per training pair "
+                         f"({int(labels.max()) + 1 if len(labels) else 0}); got {rates.size}")
+    if not np.all(np.isfinite(rates) & (rates > 0)):
+        raise ValueError(f"fps must be positive finite frame rates; got {rates.tolist()}")
+    return {int(k): float(rates[int(k)]) for k in labels}
+
+
+def _steps(groups, rates: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Half-second steps ``(a, b)`` between matched rows of the same training pair (rows
+    of a pair are consecutive), with the source frame rate of each step."""
+    a, b, rate = [], [], []
+    for k, fps in rates.items():
+        rows = np.flatnonzero(groups == k)
+        lag = max(1, int(round(fps / 2)))
+        n = max(len(rows) - lag, 0)
+        a.append(rows[:n]), b.append(rows[lag:lag + n]), rate.append(np.full(n, fps))
+    return np.concatenate(a).astype(int), np.concatenate(b).astype(int), np.concatenate(rate)
+
+
 def _shrunk_scale(a, b, prior: float, weight: float) -> float:
     """Least-squares ``s`` in ``a ~ s b`` shrunk towards ``prior``."""
     a, b = np.ravel(a), np.ravel(b)
@@ -482,8 +509,10 @@ class GroundedPlacement(BaseEstimator):
         source_rows, target_rows, groups : array-like of shape (n_pairs,)
             Matched training frames (rows of the stacked frames) and the training pair of
             each match, in order of source frame within each pair.
-        fps : float
-            Frame rate of the source training motions (for contact detection).
+        fps : float or array-like of shape (n_training_pairs,)
+            Frame rate of the source training motions (the travel is fitted over
+            half-second steps): one for all, or one per training pair (``groups`` label
+            the pairs ``0 .. n - 1``).
         source_root, target_root : array-like of int, optional
             Vertices of each subject's root part (the torso): its orientation is the
             body's orientation. Default: all vertices.
@@ -560,15 +589,13 @@ class GroundedPlacement(BaseEstimator):
         # scales from the lengths of the paths over half-second steps: per frame, the
         # correspondence's stalls (a target frame repeated) and the subjects' different
         # sway would dominate
-        lag = max(1, int(round(fps / 2)))
-        b = np.flatnonzero(g[lag:] == g[:-lag]) + lag
-        a = b - lag
+        a, b, rate = _steps(g, _group_rates(fps, g))
         ds = local(yaw_s, self.source_up_, rs[a], Ts[rs[b]] - Ts[rs[a]])
         dt = local(yaw_t, self.target_up_, rt[a], Tt[rt[b]] - Tt[rt[a]])
         # target step length = (a + b * source speed) * source step length: a target
         # with another gait covers other ratios walking and running
         ls, lt = np.linalg.norm(ds, axis=1), np.linalg.norm(dt, axis=1)
-        speed = ls * fps / lag / self.source_height_
+        speed = ls * rate / (b - a) / self.source_height_
         F = np.stack([ls, ls * speed], axis=1)
         lam = self.prior_weight * max(float(ls @ ls), 1e-12)
         coef = np.linalg.solve(F.T @ F + lam * np.eye(2), F.T @ lt + lam * np.array([prior, 0]))

@@ -520,7 +520,7 @@ class MotionTransfer(BaseEstimator):
                 source_reference=self.source_rigid_.reference_,
                 target_reference=self.target_rigid_.reference_,
                 source_rows=first_s[dense.pair] + dense.source_frame, target_rows=rows,
-                groups=dense.pair, fps=src[0].fps,
+                groups=dense.pair, fps=[s.fps for s in src],
                 source_root=seg_s.parts[seg_s.root], target_root=seg_t.parts[seg_t.root],
                 source_attachments=[seg_s.bands[c] for c in seg_s.children(seg_s.root)],
                 target_attachments=[seg_t.bands[c] for c in seg_t.children(seg_t.root)])

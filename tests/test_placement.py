@@ -209,3 +209,45 @@ def test_bad_parameters_are_named(data):
         _fit(data, plant_weight=-1)
     with pytest.raises(ValueError, match="floor"):
         _fit(data, floor=(0.0, 0.0, 0.0))
+
+
+def test_travel_fitted_at_each_training_pair_s_own_frame_rate(data):
+    # the same training motions, one of them exported at half the rate (every other source
+    # frame): with each pair's own rate the travel fit hardly changes, with the first
+    # pair's rate for all it reads that pair's half-second steps as one-second ones
+    pairs = data.train
+    full = _fit(data)
+    slow = 1
+    Vs, rs, rt, g, fps, offset = [], [], [], [], [], 0
+    Xt, lt = stack_sequences([p.target for p in pairs])
+    offs_t = np.concatenate([[0], np.cumsum(lt)[:-1]])
+    for k, p in enumerate(pairs):
+        keep = np.arange(0, p.source.n_frames, 2 if k == slow else 1)
+        Vs.append(p.source.vertices[keep])
+        rs.append(offset + np.arange(len(keep)))
+        rt.append(offs_t[k] + p.correspondence[keep])
+        g.append(np.full(len(keep), k))
+        fps.append(p.source.fps / (2 if k == slow else 1))
+        offset += len(keep)
+    Vs, rs, rt, g = np.concatenate(Vs), np.concatenate(rs), np.concatenate(rt), np.concatenate(g)
+    Vt = Xt.reshape(len(Xt), -1, 3)
+    seg_s, seg_t = data.source.segmentation, data.target.segmentation
+
+    def fit(rate):
+        return GroundedPlacement().fit(
+            Vs, Vt, source_faces=data.source.faces, target_faces=data.target.faces,
+            source_reference=full.source_reference_, target_reference=full.target_reference_,
+            source_rows=rs, target_rows=rt, groups=g, fps=rate,
+            source_root=seg_s.parts[seg_s.root], target_root=seg_t.parts[seg_t.root],
+            source_attachments=[seg_s.bands[c] for c in seg_s.children(seg_s.root)],
+            target_attachments=[seg_t.bands[c] for c in seg_t.children(seg_t.root)])
+
+    own, first = fit(fps), fit(fps[0])
+    speeds = np.array([0.3, 0.8])
+    assert np.abs(own.travel_ratio(speeds) - full.travel_ratio(speeds)).max() < 0.02
+    assert np.abs(first.travel_ratio(speeds) - full.travel_ratio(speeds)).max() > \
+        2 * np.abs(own.travel_ratio(speeds) - full.travel_ratio(speeds)).max()
+    with pytest.raises(ValueError, match="one per training pair"):
+        fit(fps[:-1])
+    with pytest.raises(ValueError, match="positive finite"):
+        fit([0.0] * len(fps))
