@@ -194,7 +194,9 @@ class MotionTransfer(BaseEstimator):
         ``None``: every vertex counts the same (the paper). Why ``1.0``: on three
         realistic pairs (MakeHuman bodies posed by CMU motion capture, both directions,
         28 unseen motion/direction cases) it lowered the shape error on every case, by
-        5% on average (up to 13%, ``asv_bench/RESULTS.md``); narrower weights gain more
+        5% on average (up to 13%, ``asv_bench/RESULTS.md``); on a fourth pair built
+        afterwards to check it, it is neutral on average (5 of 8 cases better, one 28%
+        worse). Narrower weights gain more
         there (``0.4``: 11% on average) but lose on the synthetic push, whose target
         raises its arms as the source does while it swings them in its own style when
         it walks.
