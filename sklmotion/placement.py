@@ -438,8 +438,16 @@ class GroundedPlacement(BaseEstimator):
         on half-second steps of the training pairs (:meth:`travel_ratio`).
     heading_scale_, height_scale_ : float
     start_offset_ : ndarray of shape (3,)
-        Mean horizontal offset of the target's root point from the source's at the
+        Mean horizontal offset of the target's start point from the source's at the
         start of the training motions, in the source's heading frame.
+    start_point_ : str
+        The point the start is placed by (``"pelvis"`` or ``"torso"``, whatever
+        ``root_point_`` follows): the one whose start offset varies least over the
+        training pairs. A new motion starts in a pose of its own, and the torso's centroid
+        moves with the pose (on a captured pair the torso start put a sitting start 17 cm
+        off), a pelvis whose skin follows the thighs with the legs.
+    source_start_anchor_, target_start_anchor_ : ndarray of shape (3,)
+        Each subject's start point on its reference.
     root_point_ : str
         The root point used (``root_point``, or the one ``"auto"`` chose).
     root_point_mismatch_ : dict
@@ -583,9 +591,22 @@ class GroundedPlacement(BaseEstimator):
             d = np.einsum("nba,nb->na", _heading(yaw[a], up), vec)
             return d - np.outer(d @ up, up)
 
-        # where the target starts relative to the source (first match of each pair)
-        self.start_offset_ = local(yaw_s, self.source_up_, rs[first],
-                                   Tt[rt[first]] - Ts[rs[first]]).mean(axis=0)
+        # where the target starts relative to the source (first match of each pair), at
+        # the point whose offset the training starts agree on best: the torso's
+        # centroid moves with the pose (a crouch, a lean), a pelvis whose skin follows
+        # the thighs with the legs, and a new motion starts in a pose of its own
+        spread, offsets = {}, {}
+        for point, (anchor_s, anchor_t) in self._start_candidates.items():
+            start_s = self._root_path(Vs[rs[first]], "source", point, anchor_s)[1]
+            start_t = self._root_path(Vt[rt[first]], "target", point, anchor_t)[1]
+            each = local(yaw_s, self.source_up_, rs[first], start_t - start_s)
+            offsets[point] = each.mean(axis=0)
+            spread[point] = float(np.sqrt(np.mean(np.sum((each - offsets[point]) ** 2, 1))))
+        self.start_point_ = min(spread, key=spread.get)
+        self.source_start_anchor_, self.target_start_anchor_ = \
+            self._start_candidates.pop(self.start_point_)
+        del self._start_candidates
+        self.start_offset_ = offsets[self.start_point_]
         # scales from the lengths of the paths over half-second steps: per frame, the
         # correspondence's stalls (a target frame repeated) and the subjects' different
         # sway would dominate
@@ -652,6 +673,7 @@ class GroundedPlacement(BaseEstimator):
             name = names[-1] if self.root_point == "auto" else self.root_point
         self.root_point_ = name
         self.source_anchor_, self.target_anchor_ = cand_s[name], cand_t[name]
+        self._start_candidates = {n: (cand_s[n], cand_t[n]) for n in names}
 
     def _root_path(self, frames, who: str, point: str, anchor):
         """:func:`_root_path` of ``frames`` for root point ``point`` at ``anchor``."""
@@ -660,6 +682,13 @@ class GroundedPlacement(BaseEstimator):
             self.anchor_radius * getattr(self, f"{who}_height_")
         return _root_path(getattr(self, f"{who}_reference_")[root],
                           np.asarray(frames, dtype=float)[:, root], anchor, radius)
+
+    def _start_points(self, frames, who: str) -> np.ndarray:
+        """Where the start point (``start_point_``) of each frame is."""
+        point = getattr(self, "start_point_", None)
+        if point is None:  # a model saved before the start point: the root point
+            return self._root_pose(frames, who)[1]
+        return self._root_path(frames, who, point, getattr(self, f"{who}_start_anchor_"))[1]
 
     def _root_pose(self, frames, who: str) -> tuple[np.ndarray, np.ndarray]:
         """Rotation of the root part of each frame relative to the subject's reference,
@@ -736,8 +765,10 @@ class GroundedPlacement(BaseEstimator):
                              mode="nearest")
         velocity = np.einsum("nab,nb->na", H_t[:-1], d) * self.travel_ratio(
             np.linalg.norm(step, axis=1) * fps / self.source_height_)[:, None]
-        if initial_translation is None:
-            start = Ts[0] + H_t[0] @ self.start_offset_
+        if initial_translation is None:  # the start points placed apart by the offset
+            start_t = R[0] @ self._start_points(A[:1], "target")[0] - centre[0]
+            start = self._start_points(Vs[:1], "source")[0] + H_t[0] @ self.start_offset_ \
+                - start_t
         else:
             start = np.asarray(initial_translation, dtype=float)
         contacts = self.source_contacts(Vs, fps)

@@ -251,3 +251,29 @@ def test_travel_fitted_at_each_training_pair_s_own_frame_rate(data):
         fit(fps[:-1])
     with pytest.raises(ValueError, match="positive finite"):
         fit([0.0] * len(fps))
+
+
+def test_the_start_is_placed_by_the_point_the_training_starts_agree_on(data, placement):
+    import copy
+
+    assert placement.start_point_ in ("pelvis", "torso")
+    assert placement.start_offset_.shape == (3,)
+    pair = data.test[0]
+    shapes = pair.target.vertices[pair.correspondence]
+    R, T, _ = placement.place(pair.source.vertices, shapes, pair.source.fps)
+    # the start follows the source: the source moved on the floor, the target moves as far
+    shift = np.array([0.7, -0.4, 0.0])
+    R2, T2, _ = placement.place(pair.source.vertices + shift, shapes, pair.source.fps)
+    np.testing.assert_allclose(R2, R, atol=1e-9)
+    np.testing.assert_allclose(T2, T + shift, atol=1e-6)
+    # the start point is the root point's twin when they coincide, and a model saved
+    # before the start point (no start attributes) places by its root point, as it did
+    old = copy.deepcopy(placement)
+    for name in ("start_point_", "source_start_anchor_", "target_start_anchor_"):
+        delattr(old, name)
+    same = copy.deepcopy(placement)
+    same.start_point_ = same.root_point_
+    same.source_start_anchor_, same.target_start_anchor_ = same.source_anchor_, same.target_anchor_
+    np.testing.assert_allclose(old.place(pair.source.vertices, shapes, pair.source.fps)[1],
+                               same.place(pair.source.vertices, shapes, pair.source.fps)[1],
+                               atol=1e-9)
