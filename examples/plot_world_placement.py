@@ -23,7 +23,7 @@ motion:
 Run ``python examples/plot_world_placement.py --output world_placement.png`` (about ten
 seconds).
 
-Measured (seed 0, duck): both 21.8 mm shape RMSE; grounded 96 mm placed, feet skating
+Measured (seed 0, duck): both 21.8 mm shape RMSE; grounded 98 mm placed, feet skating
 0.034 m/s, floor error 0 mm; integrated (paper) 352 mm placed, 0.79 m/s, 196 mm.
 """
 
