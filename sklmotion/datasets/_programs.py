@@ -56,11 +56,6 @@ def _flight(u, start: float, end: float, height: float):
     return height * 4.0 * x * (1.0 - x)
 
 
-def _stairs(x):
-    """A soft staircase: flat at the integers, rising between them."""
-    return x - np.sin(2.0 * np.pi * x) / (2.0 * np.pi)
-
-
 def _add(ch: dict, key: str, value) -> None:
     ch[key] = ch.get(key, 0.0) + value
 
@@ -169,8 +164,9 @@ def _gait_angle(u, cycles_rate):
 
 # ------------------------------------------------------------------------ the programs
 # Each program maps the phase u (n,) to channels (degrees) and root terms: "travel" (m,
-# cumulative forward distance), "heading" (degrees, positive turns left), "flight" (m) and
-# "floor" (m). `leg` is the subject's leg length in metres.
+# cumulative forward distance), "heading" (degrees, positive turns left), "flight" (m) and,
+# for stairs, "stairs" (tread, rise, steps) with "<side>_ankle_path" footprints in place
+# of the leg channels. `leg` is the subject's leg length in metres.
 
 
 def _walk(u, st, leg):

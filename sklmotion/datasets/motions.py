@@ -4,7 +4,7 @@ Each motion kind is a procedural program over a *phase* ``u`` in ``[0, 1]``, the
 progress of the motion (the same ``u`` means the same moment of a walk for every subject).
 The program gives joint-angle channels (hip/knee/ankle flexion, arm swing at shoulder and
 elbow, spine bend, pelvis tilt and twist, in degrees) and a root trajectory (forward
-travel, heading, flight height, floor height). The pelvis height then follows from the legs:
+travel, heading, flight height, stairs). The pelvis height then follows from the legs:
 every frame is lifted so that the lowest sole vertex stands on the floor (plus the flight
 height while airborne), which gives the vertical bob of a gait for free; and the body
 is shifted horizontally so that the sole vertices touching the ground do not slide (the
@@ -403,9 +403,8 @@ def make_motion(
         path = root[:, :2] + skeleton.rest_positions[skeleton.index("pelvis"), :2]
         support = [_stair_support(_along_path(vertices[:, f, :2].mean(axis=1), path),
                                   ch["stairs"]) for f in feet]
-    else:
-        floor = np.broadcast_to(np.asarray(ch.get("floor", 0.0), float), (n,)).copy()
-        support = [floor, floor]
+    else:  # flat ground
+        support = [np.zeros(n), np.zeros(n)]
     # lifted so that the foot lowest above its ground stands on it (plus any flight)
     clearance = np.min([vertices[:, f, 2].min(axis=1) - g for f, g in
                         zip(feet, support, strict=True)], axis=0)
