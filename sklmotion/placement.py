@@ -553,7 +553,8 @@ class GroundedPlacement(BaseEstimator):
         self.target_root_ = np.arange(n_t) if target_root is None else np.asarray(target_root)
         rs, rt = np.asarray(source_rows), np.asarray(target_rows)
         g = np.asarray(groups)
-        self._choose_root_point(Vs, Vt, rs, rt, g, source_attachments, target_attachments)
+        candidates = self._choose_root_point(Vs, Vt, rs, rt, g, source_attachments,
+                                             target_attachments)
         (Q_s, Ts), (Q_t, Tt) = self._root_pose(Vs, "source"), self._root_pose(Vt, "target")
 
         def mean_foot(V, Q, feet):  # each foot's mean place in the body (root) frame
@@ -596,16 +597,14 @@ class GroundedPlacement(BaseEstimator):
         # centroid moves with the pose (a crouch, a lean), a pelvis whose skin follows
         # the thighs with the legs, and a new motion starts in a pose of its own
         spread, offsets = {}, {}
-        for point, (anchor_s, anchor_t) in self._start_candidates.items():
+        for point, (anchor_s, anchor_t) in candidates.items():
             start_s = self._root_path(Vs[rs[first]], "source", point, anchor_s)[1]
             start_t = self._root_path(Vt[rt[first]], "target", point, anchor_t)[1]
             each = local(yaw_s, self.source_up_, rs[first], start_t - start_s)
             offsets[point] = each.mean(axis=0)
             spread[point] = float(np.sqrt(np.mean(np.sum((each - offsets[point]) ** 2, 1))))
         self.start_point_ = min(spread, key=spread.get)
-        self.source_start_anchor_, self.target_start_anchor_ = \
-            self._start_candidates.pop(self.start_point_)
-        del self._start_candidates
+        self.source_start_anchor_, self.target_start_anchor_ = candidates[self.start_point_]
         self.start_offset_ = offsets[self.start_point_]
         # scales from the lengths of the paths over half-second steps: per frame, the
         # correspondence's stalls (a target frame repeated) and the subjects' different
@@ -649,7 +648,8 @@ class GroundedPlacement(BaseEstimator):
 
     def _choose_root_point(self, Vs, Vt, rs, rt, groups, source_attachments,
                            target_attachments):
-        """Set ``root_point_`` and the two anchors (see ``root_point``)."""
+        """Set ``root_point_`` and the two anchors (see ``root_point``); return every
+        candidate point both subjects have, name -> (source anchor, target anchor)."""
         cand_s = _root_points(self.source_reference_, self.source_root_, source_attachments,
                               self.source_up_)
         cand_t = _root_points(self.target_reference_, self.target_root_, target_attachments,
@@ -673,7 +673,7 @@ class GroundedPlacement(BaseEstimator):
             name = names[-1] if self.root_point == "auto" else self.root_point
         self.root_point_ = name
         self.source_anchor_, self.target_anchor_ = cand_s[name], cand_t[name]
-        self._start_candidates = {n: (cand_s[n], cand_t[n]) for n in names}
+        return {n: (cand_s[n], cand_t[n]) for n in names}
 
     def _root_path(self, frames, who: str, point: str, anchor):
         """:func:`_root_path` of ``frames`` for root point ``point`` at ``anchor``."""
