@@ -232,12 +232,17 @@ def test_bad_types_raise(pair):
         make_motion(np.zeros((3, 3)), "walk")
 
 
+def _sole_feet(rest):
+    """Left and right sole vertices of a rest mesh (within 5 cm of its lowest vertex)."""
+    soles = np.flatnonzero(rest[:, 2] < rest[:, 2].min() + 0.05)
+    return [soles[rest[soles, 0] < 0], soles[rest[soles, 0] >= 0]]
+
+
 @pytest.mark.parametrize("kind", ["walk", "jog", "bend_pick_up"])
 def test_standing_foot_does_not_slide(motions, pair, kind):
     seq = motions["source", kind]
     rest = pair[0].vertices
-    soles = np.flatnonzero(rest[:, 2] < rest[:, 2].min() + 0.05)
-    feet = [soles[rest[soles, 0] < 0], soles[rest[soles, 0] >= 0]]
+    feet = _sole_feet(rest)
     v = seq.vertices
     height = v[:, :, 2] - seq.metadata["floor_height"][:, None] - rest[:, 2].min()
     slips = []
@@ -270,8 +275,7 @@ def test_a_foot_on_a_stair_stands_still(motions, pair, kind, who):
     seq = motions[who, kind]
     subject = pair[0] if who == "source" else pair[1]
     rest = subject.vertices
-    soles = np.flatnonzero(rest[:, 2] < rest[:, 2].min() + 0.05)
-    feet = [soles[rest[soles, 0] < 0], soles[rest[soles, 0] >= 0]]
+    feet = _sole_feet(rest)
     rise = 0.17  # the one staircase of the stair motions
     v = seq.vertices
     standing, levels = np.zeros(seq.n_frames - 1, bool), []
