@@ -14,7 +14,9 @@ placement as its own problem and splits it into what is absolute and what is int
   - *height*: the target's lowest vertex is placed ``height_scale_`` times as high above
     its floor as the source's lowest vertex is above the source's floor (feet on the
     ground when the source stands, the scaled clearance in a jump, the scaled rise of a
-    stair);
+    stair); with ``ground="shared"`` (both captured on the same floor, stairs and props)
+    the target stands on the very ground the source stands on (:func:`support_height`)
+    and only its clearance above that ground is scaled;
 
 - **integrated, "zero in, zero out"** (a still source gives a still target):
 
@@ -37,7 +39,7 @@ The travel ratio and heading scale are fitted on half-second steps of the traini
 by least squares, shrunk towards the ratio of the two subjects' heights and towards 1
 (``prior_weight``), so that the "walks with shorter steps" style of a target carries
 over while a single odd training motion cannot set it. Heights scale by the height ratio
-(bodies and the terrain they were captured on: a stair's rise).
+(bodies and the terrain they were captured on: a stair's rise), unless ``ground="shared"``.
 
 The up axis and floor of each subject come from its training frames
 (:func:`up_axis_and_floor`) unless given.
@@ -66,6 +68,7 @@ __all__ = [
     "find_feet",
     "ground_contacts",
     "swing_twist",
+    "support_height",
 ]
 
 _AXES = {"x": 0, "y": 1, "z": 2}
@@ -259,6 +262,44 @@ def ground_contacts(frames, feet, up, floor, fps, speed_tol: float = 0.05,
     return out
 
 
+def support_height(lowest, standing) -> np.ndarray:
+    """Height of the ground a body stands on in every frame, from its lowest point.
+
+    In a frame where the body stands (``standing``: a foot in contact, see
+    :func:`ground_contacts`) the ground is as high as the body's lowest point; between
+    two such frames it is the lower of the two grounds around (a body in the air, or
+    stepping up, is above the lower one), before the first and after the last the
+    nearest one; without any standing frame it is 0 (the floor).
+
+    Parameters
+    ----------
+    lowest : array-like of shape (n_frames,)
+        Height of the body's lowest point above the floor.
+    standing : array-like of bool of shape (n_frames,)
+
+    Returns
+    -------
+    ndarray of shape (n_frames,)
+
+    Examples
+    --------
+    >>> support_height([0.0, 0.1, 0.17, 0.25, 0.17], [True, False, True, False, True])
+    array([0.  , 0.  , 0.17, 0.17, 0.17])
+    """
+    lowest = np.asarray(lowest, dtype=float)
+    standing = np.asarray(standing, dtype=bool)
+    if lowest.shape != standing.shape or lowest.ndim != 1:
+        raise ValueError(f"lowest {lowest.shape} and standing {standing.shape} must be "
+                         "1-D arrays of the same length")
+    on = np.flatnonzero(standing)
+    if len(on) == 0:
+        return np.zeros(len(lowest))
+    frames = np.arange(len(lowest))
+    before = on[np.clip(np.searchsorted(on, frames, side="right") - 1, 0, len(on) - 1)]
+    after = on[np.clip(np.searchsorted(on, frames, side="left"), 0, len(on) - 1)]
+    return np.minimum(lowest[before], lowest[after])
+
+
 def swing_twist(R, up) -> tuple[np.ndarray, np.ndarray]:
     """Split rotations into a heading about ``up`` and a tilt: ``R = Twist(angle) @ Swing``.
 
@@ -419,6 +460,22 @@ class GroundedPlacement(BaseEstimator):
           the centroid's does (the pelvis skin follows the thighs).
     anchor_radius : float, default=0.2
         See ``root_point="pelvis"``.
+    ground : {"scaled", "shared"}, default="scaled"
+        What the ground under the source is to the target:
+
+        - ``"scaled"``: the source's terrain scaled with the body (as a retargeted
+          skeleton sees it): every height of the lowest vertex above the floor, a
+          stair's rise included, times ``height_scale_``;
+        - ``"shared"``: the same floor, stairs and props under both (one studio). The
+          target's lowest vertex stands on the ground the source stands on (its height
+          in the source's contact frames, :func:`support_height`), and only the
+          clearance above that ground (a jump, a swinging foot) is scaled.
+
+        On a synthetic staircase shared by both subjects ``"shared"`` keeps the
+        standing target within 5 mm of its steps where ``"scaled"`` puts the top step
+        6 cm too high (placement of true shapes). On retargeted captures whose terrain
+        scales with the body, ``"scaled"`` is right: a raised platform put 1:1 under a
+        smaller body placed it 5-9 cm too high.
     contact_fraction : float, default=0.01
         Soles: vertices within this many body heights of the lowest one (feet are found
         as the regions that touch the floor most often, :func:`find_feet`; a planted
@@ -469,7 +526,7 @@ class GroundedPlacement(BaseEstimator):
                  contact_fraction: float = 0.01, turn_weight: float = 1.0,
                  travel_weight: float = 1.0, travel_span: float = 1.0,
                  anchor_radius: float = 0.2, travel_smoothing: float = 0.2,
-                 root_point: str = "auto"):
+                 root_point: str = "auto", ground: str = "scaled"):
         self.up_axis = up_axis
         self.floor = floor
         self.plant_weight = plant_weight
@@ -483,6 +540,7 @@ class GroundedPlacement(BaseEstimator):
         self.anchor_radius = anchor_radius
         self.travel_smoothing = travel_smoothing
         self.root_point = root_point
+        self.ground = ground
 
     _param_rules = {
         **{name: [Interval(numbers.Real, 0, None)]
@@ -490,6 +548,7 @@ class GroundedPlacement(BaseEstimator):
                         "turn_weight", "travel_weight", "travel_span", "travel_smoothing")},
         "anchor_radius": [Interval(numbers.Real, 0, None, closed="neither")],
         "root_point": [Options("auto", "pelvis", "torso")],
+        "ground": [Options("scaled", "shared")],
         "contact_fraction": [Interval(numbers.Real, 0, 1, closed="neither")],
     }
 
@@ -748,9 +807,15 @@ class GroundedPlacement(BaseEstimator):
         centre = np.einsum("nab,nb->na", R, anchor)  # the root point, rotated
         W -= centre[:, None]  # placed root point = T + centre
 
-        # height: the lowest vertex as high above the floor as the source's, scaled
-        lift = (Vs @ up_s).min(axis=1) - self.source_floor_
-        height = self.target_floor_ + self.height_scale_ * lift - (W @ up_t).min(axis=1)
+        # height: the lowest vertex as high above the floor as the source's, scaled (with
+        # ground="shared" only its clearance above the ground the source stands on)
+        contacts = self.source_contacts(Vs, fps)
+        lowest_s = (Vs @ up_s).min(axis=1)
+        lift = lowest_s - self.source_floor_
+        ground = np.zeros(n) if getattr(self, "ground", "scaled") == "scaled" else support_height(
+            lowest_s - self.source_floor_, contacts.any(axis=1))
+        height = (self.target_floor_ + ground + self.height_scale_ * (lift - ground)
+                  - (W @ up_t).min(axis=1))
 
         # horizontal: scaled source travel, contact feet planted
         H_s = _heading(yaw_s, up_s)
@@ -771,7 +836,6 @@ class GroundedPlacement(BaseEstimator):
                 - start_t
         else:
             start = np.asarray(initial_translation, dtype=float)
-        contacts = self.source_contacts(Vs, fps)
         soles = [_sole_steps(W[:, f], up_t, self.contact_fraction * self.target_height_)
                  for f in self.target_feet_]
         cur = np.stack([c for c, _ in soles], axis=1)

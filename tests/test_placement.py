@@ -5,11 +5,13 @@ import pytest
 from _datasets import small_transfer_dataset
 from scipy.spatial.transform import Rotation
 
+from sklmotion.datasets import make_transfer_dataset
 from sklmotion.metrics import floor_error, foot_skating
 from sklmotion.placement import (
     GroundedPlacement,
     check_up_axis,
     find_feet,
+    support_height,
     swing_twist,
     up_axis_and_floor,
 )
@@ -277,3 +279,36 @@ def test_the_start_is_placed_by_the_point_the_training_starts_agree_on(data, pla
     np.testing.assert_allclose(old.place(pair.source.vertices, shapes, pair.source.fps)[1],
                                same.place(pair.source.vertices, shapes, pair.source.fps)[1],
                                atol=1e-9)
+
+
+def test_support_height_holds_the_ground_the_body_last_and_next_stands_on():
+    lowest = np.array([0.3, 0.0, 0.1, 0.17, 0.25, 0.17, 0.4])
+    standing = np.array([False, True, False, True, False, True, False])
+    np.testing.assert_allclose(support_height(lowest, standing),
+                               [0.0, 0.0, 0.0, 0.17, 0.17, 0.17, 0.17])
+    np.testing.assert_array_equal(support_height(lowest, np.zeros(7, bool)), np.zeros(7))
+    with pytest.raises(ValueError, match="same length"):
+        support_height(lowest, standing[:-1])
+
+
+@pytest.fixture(scope="module")
+def stairs(data):
+    """Both subjects of ``data`` up and down one shared staircase."""
+    return make_transfer_dataset(0, subjects=(data.source, data.target), train_kinds=("walk",),
+                                 test_kinds=("upstairs", "downstairs")).test
+
+
+def test_shared_ground_puts_the_target_on_the_source_s_steps(data, stairs):
+    # one staircase for both: with ground="shared" the target stands on the very steps
+    # the source stands on; "scaled" (the default) lifts them by the height ratio
+    for ground, worst in (("shared", 0.01), ("scaled", None)):
+        placement = _fit(data, ground=ground)
+        for pair in stairs:
+            out, truth, contacts = _place_truth(placement, pair)
+            standing = contacts.any(axis=1)
+            assert standing.mean() > 0.5
+            off = np.abs(out[..., 2].min(axis=1) - truth[..., 2].min(axis=1))[standing]
+            if worst is None:
+                assert off.max() > 0.04, (pair.kind, off.max())
+            else:
+                assert off.max() < worst, (pair.kind, off.max())
