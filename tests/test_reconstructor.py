@@ -172,6 +172,26 @@ def test_pickle_joblib_clone_and_parallel(subject, fitted, tmp_path):
     assert clone(fitted).get_params() == fitted.get_params()
 
 
+
+def test_model_file_holds_each_part_training_frame_once(subject, tmp_path):
+    # The correctors keep every training mesh of every part in float64 (any of them can be
+    # a neighbour), and nothing else per training frame: the arrays their neighbour
+    # search derives from them, as large again, are rebuilt on load, not stored.
+    from sklmotion.persistence import save_model
+
+    X, F, seg = subject
+    one_copy = 3 * 8 * sum(len(seg.parts[n]) for n in seg.names)  # bytes per frame
+    more = np.concatenate([X, X[::-1] * 1.01])  # as many frames again, all distinct
+
+    def sizes(frames):
+        rec = MeshReconstructor().fit(frames, F, seg)
+        path = save_model(rec, tmp_path / f"rec{len(frames)}.skops")
+        return np.array([len(pickle.dumps(rec)), path.stat().st_size])
+
+    ratio = (sizes(more) - sizes(X)) / len(X) / one_copy  # pickle, skops file
+    assert np.all((0.95 < ratio) & (ratio < 1.05)), ratio  # the file's fixed part varies
+
+
 def test_as_sequence_and_flat_input(subject):
     X, F, seg = subject
     rec = MeshReconstructor(correction=False).fit(X.reshape(len(X), -1), F, seg)
