@@ -22,12 +22,13 @@ def _resolve(base: Path, value, what: str) -> Path:
 
 
 def _load_segmentation(spec, base: Path, n_vertices: int, faces, where: str):
-    """A segmentation from the pairs file: inline dict or a path to a JSON file.
+    """A segmentation from the pairs file: inline dict or a path to a JSON file (see
+    :func:`sklmotion.io.load_segmentation`).
 
     ``where`` (``"PAIRS.json: source_segmentation"``) starts every error message; the
     segmentation file's path is added when it is one.
     """
-    from sklmotion.segmentation import segment_from_curves, segment_from_labels
+    from sklmotion.io import segmentation_from_spec
 
     if spec is None:
         return None
@@ -38,24 +39,8 @@ def _load_segmentation(spec, base: Path, n_vertices: int, faces, where: str):
             spec = json.loads(path.read_text(encoding="utf-8-sig"))
         except (OSError, ValueError) as exc:  # JSONDecodeError, UnicodeDecodeError
             raise UsageError(f"{where}: cannot read JSON ({exc})") from None
-    if not isinstance(spec, dict) or "parents" not in spec or not (
-            "curves" in spec or "labels" in spec):
-        raise UsageError(f"{where} needs 'parents' and 'curves' or 'labels'")
     try:
-        if "curves" in spec:
-            if not isinstance(spec["curves"], dict):
-                raise ValueError("'curves' must map each limb to [parent-side loop, "
-                                 "child-side loop]")
-            curves = {}
-            for c, loops in spec["curves"].items():
-                if not isinstance(loops, list) or len(loops) != 2:
-                    raise ValueError(f"curves[{c!r}] must be [parent-side loop, child-side "
-                                     "loop] (two lists of vertex ids)")
-                curves[c] = tuple(np.asarray(loop, np.int64) for loop in loops)
-            return segment_from_curves(n_vertices, faces, spec["parents"], curves)
-        width = {"band_width": spec["band_width"]} if "band_width" in spec else {}
-        return segment_from_labels(n_vertices, faces, spec["labels"], spec["parents"],
-                                   **width)
+        return segmentation_from_spec(spec, n_vertices, faces)
     except (TypeError, ValueError) as exc:
         raise UsageError(f"{where}: {exc}") from None
 

@@ -220,6 +220,53 @@ def run_transfer(args: argparse.Namespace) -> int:
     return 0
 
 
+def _read_topology(path: str) -> tuple[int, np.ndarray]:
+    """Vertex count and triangles of a mesh file or of any sequence (its first frame)."""
+    from sklmotion.io import MESH_SUFFIXES, load_sequence, read_mesh
+
+    if Path(path).is_file() and Path(path).suffix.lower() in MESH_SUFFIXES:
+        vertices, faces = read_mesh(path)
+        return len(vertices), faces
+    sequence = load_sequence(path)
+    return sequence.n_vertices, sequence.faces
+
+
+def run_segment(args: argparse.Namespace) -> int:
+    from sklmotion.io import read_labels, save_segmentation
+    from sklmotion.segmentation import parents_from_labels, segment_from_labels
+
+    out = Path(args.out)
+    _check_outputs([("--out", out, "file")], [Path(args.mesh), Path(args.labels)],
+                   args.overwrite)
+    n_vertices, faces = _read_topology(args.mesh)
+    names = None if args.names is None else [n.strip() for n in args.names.split(",")]
+    try:
+        labels = read_labels(args.labels, key=args.key)
+        parents = parents_from_labels(n_vertices, faces, labels, root=args.root, names=names)
+        if labels.dtype.kind != "U":  # ids -> names: the order of the tree does not matter
+            labels = np.asarray(names)[labels]
+        width = {} if args.band_width is None else {"band_width": args.band_width}
+        seg = segment_from_labels(n_vertices, faces, labels, parents, **width)
+    except ValueError as exc:
+        message = str(exc)
+        if not message.startswith(str(args.labels)):
+            message = f"{args.labels}: {message}"
+        raise UsageError(f"{message} (mesh {args.mesh}, {n_vertices} vertices)") from None
+    root = seg.root
+    how = "given" if args.root else "the largest part; --root to change it"
+    print(f"{args.mesh}: {n_vertices} vertices, {len(seg.names)} parts; root {root} ({how})")
+    for name in seg.names:
+        if name == root:
+            continue
+        a, b = seg.loops[name]
+        print(f"  {name} (parent {seg.parents[name]}): {len(seg.parts[name])} vertices, band "
+              f"{len(seg.bands[name])} vertices between loops of {len(a)} and {len(b)}")
+    save_segmentation(seg, out, overwrite=args.overwrite)
+    print(f"wrote {out}: give it as \"source_segmentation\" or \"target_segmentation\" in "
+          "the pairs file of 'sklmotion fit'")
+    return 0
+
+
 def _read_frame_map(path: str | None, source, truth) -> np.ndarray:
     """The target frame of every source frame: from a .npy/.txt file, or by frame rate."""
     if path is None:  # the same motion, both captures started together
@@ -353,6 +400,31 @@ def build_parser() -> argparse.ArgumentParser:
                          "pickle file. Loading such a file runs any code its author put in "
                          "it: only for files from a source you trust")
     tr.set_defaults(func=run_transfer)
+
+    seg = sub.add_parser(
+        "segment", help="body parts from painted per-vertex labels, for 'sklmotion fit'",
+        description="Build a subject's segmentation (part tree, overlap bands around each "
+                    "joint) from painted part labels and write the JSON file 'sklmotion "
+                    "fit' reads as source_segmentation or target_segmentation. The part "
+                    "tree is read from which painted parts touch, rooted at the largest "
+                    "part (--root to change it).")
+    seg.add_argument("mesh", help="the subject's mesh: an OBJ/PLY/OFF file (e.g. its rest "
+                                  "pose) or one of its captures (folder of frames, .npz, "
+                                  ".pc2); only the vertex numbering and triangles are used")
+    seg.add_argument("labels", help="part label per vertex (or per triangle), in vertex "
+                     "order: a text file (names or integer ids, one per line or separated "
+                     "by spaces or commas), .json list, .npy array or .npz array (--key)")
+    seg.add_argument("--out", required=True, help="segmentation file to write (.json)")
+    seg.add_argument("--names", help="comma-separated part names of integer labels 0, 1, "
+                     "...: both subjects' parts are matched by name (torso,left_arm,...)")
+    seg.add_argument("--root", help="root part of the tree (default: the part painted on "
+                     "the most vertices, the torso of a body)")
+    seg.add_argument("--band-width", type=_positive_float,
+                     help="edge rings each overlap band reaches into each side of the "
+                          "painted boundary (default 3)")
+    seg.add_argument("--key", help="array of an .npz label file holding the labels")
+    seg.add_argument("--overwrite", action="store_true", help="replace an existing file")
+    seg.set_defaults(func=run_segment)
 
     ins = sub.add_parser(
         "inspect", help="error budget: which stage a transfer's error comes from",

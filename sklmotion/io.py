@@ -41,6 +41,12 @@ existing target is only replaced with ``overwrite=True`` (``FileExistsError`` ot
 A killed process cannot remove its temporary files (``.<name>.<8 characters>.tmp``): the
 next save to the same place removes those older than the current run.
 :func:`check_sequence_target` raises, before any work, what a save would raise.
+
+Body parts: :func:`read_labels` reads painted part labels (one per vertex or face, from
+``.npy``, ``.npz``, ``.json`` or text); :func:`save_segmentation` and
+:func:`load_segmentation` write and read the segmentation file ``sklmotion fit`` takes
+(``{"n_vertices": ..., "parents": {...}, "curves": {limb: [parent-side loop, child-side
+loop]}}``, or painted ``"labels"``).
 """
 
 from __future__ import annotations
@@ -68,11 +74,18 @@ from sklmotion._io_mesh import _obj_bytes as _obj_bytes
 from sklmotion._io_mesh import _ply_bytes as _ply_bytes
 from sklmotion._io_npz import _load_npz, _npz_bytes
 from sklmotion._io_pc2 import _load_pc2, _save_pc2
+from sklmotion._io_segmentation import (
+    load_segmentation,
+    read_labels,
+    save_segmentation,
+    segmentation_from_spec,
+)
 from sklmotion.sequence import MeshSequence
 
 __all__ = ["load_sequence", "save_sequence", "read_mesh", "natural_sort_key",
            "check_sequence_target", "check_file_target", "atomic_write",
-           "SequenceFormatError", "MESH_SUFFIXES", "SIDECAR_NAME"]
+           "SequenceFormatError", "MESH_SUFFIXES", "SIDECAR_NAME", "read_labels",
+           "save_segmentation", "load_segmentation", "segmentation_from_spec"]
 
 # Each format and the atomic writes live in a private module (_io_mesh: one mesh file;
 # _io_folder: folders of frames; _io_npz; _io_pc2; _io_atomic: atomic writes, overwrite

@@ -16,9 +16,11 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra
 
+from sklmotion._io_segmentation import parents_from_labels
 from sklmotion._mesh import edge_face_pairs, edge_ids, mesh_edges, order_loop
 
-__all__ = ["Segmentation", "segment_from_curves", "segment_from_labels", "mesh_edges"]
+__all__ = ["Segmentation", "segment_from_curves", "segment_from_labels", "mesh_edges",
+           "parents_from_labels"]
 
 
 @dataclass(frozen=True, eq=False)
