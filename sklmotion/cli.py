@@ -116,6 +116,22 @@ def _note_assumed_fps(sequence, what: str, remedy: str) -> None:
               "if that is wrong)", file=sys.stderr, flush=True)
 
 
+def _source_fps_from_model(source, model, what: str) -> None:
+    """A source motion storing no frame rate is taken at the rate of the model's training
+    source motions (the travel is placed per frame, so the rate changes the motion), and
+    the command says so."""
+    if source.metadata.get("fps_from") != "default":
+        return
+    fps = getattr(model, "source_fps_", None)  # models fitted before it was recorded
+    if fps is None:
+        _note_assumed_fps(source, what, "give --fps")
+        return
+    source.fps = float(fps)
+    print(f"note: {what} stores no frame rate; assuming {source.fps:g} fps, the source's in "
+          "the model's training captures (give --fps if that is wrong)", file=sys.stderr,
+          flush=True)
+
+
 def _check_outputs(outputs: list[tuple[str, Path, str]], inputs: list[Path],
                    overwrite: bool, sequence_format: str | None = None) -> None:
     """Refuse, before any work, every output that could not be written.
@@ -201,7 +217,7 @@ def run_transfer(args: argparse.Namespace) -> int:
     if not isinstance(model, MotionTransfer):
         raise UsageError(f"{args.model} holds a {type(model).__name__}, not a MotionTransfer")
     source = load_sequence(args.input, fps=args.fps)
-    _note_assumed_fps(source, args.input, "give --fps")
+    _source_fps_from_model(source, model, args.input)
     out = model.transfer(source, raw=args.raw)
     std = out.metadata.pop("posterior_std")
     blocks = out.metadata.pop("blocks")
@@ -301,7 +317,7 @@ def run_inspect(args: argparse.Namespace) -> int:
         raise UsageError(f"{args.model} holds a {type(model).__name__}, not a MotionTransfer")
     source = load_sequence(args.input, fps=args.fps)
     truth = load_sequence(args.truth, fps=args.truth_fps)
-    _note_assumed_fps(source, args.input, "give --fps")
+    _source_fps_from_model(source, model, args.input)
     if truth.metadata.get("fps_from") == "default":  # the target's training frame rate
         truth.fps = model.target_fps_
         print(f"note: {args.truth} stores no frame rate; assuming {truth.fps:g} fps, the "
@@ -389,8 +405,9 @@ def build_parser() -> argparse.ArgumentParser:
                          ".obj frames)")
     tr.add_argument("--fps", type=_positive_float,
                     help="frame rate of the input, for captures that store none (frame "
-                         "folders without sequence.json; default 25) or to override it; "
-                         "the output has the input's frame rate")
+                         "folders without sequence.json; default: the frame rate of the "
+                         "model's training source motions) or to override it; the output "
+                         "has the input's frame rate")
     tr.add_argument("--preview", help="also draw input and output frames into this .png")
     tr.add_argument("--raw", action="store_true",
                     help="skip part correction and stitching (the paper's raw output)")
@@ -436,7 +453,8 @@ def build_parser() -> argparse.ArgumentParser:
     ins.add_argument("input", help="source motion (folder of frames, .npz or .pc2)")
     ins.add_argument("truth", help="the same motion captured on the target subject")
     ins.add_argument("--fps", type=_positive_float,
-                     help="frame rate of the input, when it stores none (default 25)")
+                     help="frame rate of the input, when it stores none (default: the "
+                          "frame rate of the model's training source motions)")
     ins.add_argument("--truth-fps", type=_positive_float,
                      help="frame rate of the truth, when it stores none (default: the "
                           "target's frame rate in the model's training captures)")

@@ -291,6 +291,10 @@ class MotionTransfer(BaseEstimator):
         source's body frame (the default start of :meth:`transfer`).
     target_faces_ : ndarray
     target_fps_ : float
+        Frame rate of the first training target motion.
+    source_fps_ : float
+        Frame rate of the first training source motion (``sklmotion transfer`` takes it
+        for an input that stores none).
     source_fingerprint_ : MeshFingerprint
         Topology of the source mesh (:func:`~sklmotion.fingerprint.mesh_fingerprint`):
         :meth:`transfer` refuses a sequence on another mesh, or on this mesh with its
@@ -546,6 +550,7 @@ class MotionTransfer(BaseEstimator):
         ).fit(Zt[:, N_RIGID:], tgt[0].faces, seg_t)
         self.target_faces_ = tgt[0].faces
         self.target_fps_ = tgt[0].fps
+        self.source_fps_ = src[0].fps
         self.n_source_vertices_ = src[0].n_vertices
         self.source_fingerprint_ = mesh_fingerprint(src[0].faces, src[0].n_vertices)
         return self

@@ -366,3 +366,34 @@ def test_a_binary_file_given_as_the_pairs_file_is_named(captures, capsys, tmp_pa
     root = captures
     code, _, err = _run(["fit", root / "model.skops", "--model", tmp_path / "m.skops"], capsys)
     assert code == 2 and f"{root / 'model.skops'} is not a JSON text file" in err
+
+
+def test_an_input_storing_no_frame_rate_is_taken_at_the_training_source_rate(
+        captures, capsys, tmp_path):
+    """A model fitted on 30 fps source folders transferred a folder of the same studio at
+    25 fps (the loader's default): the output's header said 25 fps and the placed travel
+    moved (1 cm on a realistic 3 s motion)."""
+    root = captures
+    spec = json.loads((root / "train_pairs.json").read_text())
+    spec = {**spec, "source_fps": 30,
+            "pairs": [{**p, "source": f"{root}/{p['source']}", "target": f"{root}/{p['target']}"}
+                      for p in spec["pairs"]],
+            "source_segmentation": str(root / "dan_parts.json"),
+            "target_segmentation": str(root / "thomas_parts.json")}
+    (tmp_path / "pairs.json").write_text(json.dumps(spec))
+    code, _, err = _run(["fit", tmp_path / "pairs.json", "--model", tmp_path / "m.skops",
+                         "--n-components", "3"], capsys)
+    assert code == 0, err
+    args = ["transfer", tmp_path / "m.skops", root / "dan" / "duck"]
+    code, out, err = _run(args + ["--out", tmp_path / "a.npz"], capsys)
+    assert code == 0, err
+    assert "assuming 30 fps, the source's in the model's training captures" in err
+    assert "at 30 fps" in out and load_sequence(tmp_path / "a.npz").fps == 30.0
+    code, _, err = _run(args + ["--out", tmp_path / "b.npz", "--fps", "30"], capsys)
+    assert code == 0 and "note:" not in err
+    np.testing.assert_array_equal(load_sequence(tmp_path / "a.npz").vertices,
+                                  load_sequence(tmp_path / "b.npz").vertices)
+    code, out, err = _run(["inspect", tmp_path / "m.skops", root / "dan" / "duck",
+                           root / "thomas" / "duck"], capsys)
+    assert code == 0, err
+    assert "assuming 30 fps, the source's" in err and "(30 -> 50 fps" in out
