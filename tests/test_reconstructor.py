@@ -236,6 +236,28 @@ def test_degenerate_prediction_stays_finite(subject, fitted):
     assert np.all(np.isfinite(out))
 
 
+def test_degenerate_triangles_warned_once_per_part_for_the_whole_motion(subject):
+    """A realistic 91-frame transfer printed 14 warnings (5 parts x 3 chunks of 32
+    frames, with each chunk's count); now one per part with the motion's count."""
+    import warnings
+
+    X, F, seg = subject
+    parts = parts_of(np.repeat(X[:1], 6, axis=0), seg)
+    parts["high"][:, :30] = parts["high"][:, :1]  # collapsed in every frame
+
+    def messages(chunk_size):
+        model = MeshReconstructor(chunk_size=chunk_size).fit(X, F, seg)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            model.reconstruct(parts)
+        return [str(w.message) for w in caught if "degenerate" in str(w.message)]
+
+    one_chunk, chunked = messages(6), messages(2)
+    assert len(one_chunk) == 1 and "part 'high'" in one_chunk[0]
+    assert "over 6 frame(s)" in one_chunk[0]
+    assert chunked == one_chunk
+
+
 # --------------------------------------------------------------------------- end to end
 def _e2e_metrics(mesh, truth, edges):
     aligned = apply_rigid(mesh, *rigid_align(mesh, truth))

@@ -445,7 +445,7 @@ class PartCorrector(BaseEstimator):
         return sq, R
 
     # ------------------------------------------------------------------------------------
-    def correct(self, X, return_n_degenerate: bool = False):
+    def correct(self, X, return_n_degenerate: bool = False, warn: bool | None = None):
         """Correct predicted part meshes.
 
         Parameters
@@ -455,6 +455,11 @@ class PartCorrector(BaseEstimator):
             frame), in part coordinates.
         return_n_degenerate : bool, default=False
             Also return the number of (frame, triangle) pairs that were regularised.
+        warn : bool or None, default=None
+            Whether to warn about regularised triangles in this call; None follows
+            ``warn_degenerate``. A caller correcting one motion in several calls passes
+            False and warns once with the summed count
+            (:meth:`warn_degenerate_triangles`).
 
         Returns
         -------
@@ -471,15 +476,20 @@ class PartCorrector(BaseEstimator):
             sl = slice(start, start + self.batch_size)
             out[sl], bad = self._correct_batch(P[sl])
             n_bad += bad
-        if n_bad and self.warn_degenerate:
-            warnings.warn(
-                f"{self._label}: {n_bad} predicted triangle(s) over {len(P)} frame(s) were "
-                "degenerate (near-zero area) or flipped relative to their training "
-                "neighbours; their rotation was replaced by the neighbour's rigid rotation",
-                DegenerateTriangleWarning,
-                stacklevel=2,
-            )
+        if n_bad and (self.warn_degenerate if warn is None else warn):
+            self.warn_degenerate_triangles(n_bad, len(P), stacklevel=3)
         return (out, n_bad) if return_n_degenerate else out
+
+    def warn_degenerate_triangles(self, n_bad: int, n_frames: int, stacklevel: int = 2):
+        """Issue the :class:`DegenerateTriangleWarning` of ``n_bad`` regularised
+        (frame, triangle) pairs over ``n_frames`` frames of this part."""
+        warnings.warn(
+            f"{self._label}: {n_bad} predicted triangle(s) over {n_frames} frame(s) were "
+            "degenerate (near-zero area) or flipped relative to their training "
+            "neighbours; their rotation was replaced by the neighbour's rigid rotation",
+            DegenerateTriangleWarning,
+            stacklevel=stacklevel,
+        )
 
     def _correct_batch(self, P: np.ndarray) -> tuple[np.ndarray, int]:
         n_b = len(P)

@@ -300,7 +300,11 @@ class MeshReconstructor(BaseEstimator):
             self.stitcher_.factorize()  # once, not in every thread
             pieces = Parallel(n_jobs=self.n_jobs, prefer="threads")(
                 delayed(self._reconstruct_chunk)(c, align) for c in chunks)
-        out = np.concatenate(pieces, axis=0)
+        out = np.concatenate([mesh for mesh, _ in pieces], axis=0)
+        for name, corrector in getattr(self, "correctors_", {}).items():
+            n_bad = sum(bad.get(name, 0) for _, bad in pieces)
+            if n_bad and corrector.warn_degenerate:  # once per motion, not per chunk
+                corrector.warn_degenerate_triangles(n_bad, n_frames, stacklevel=3)
         if self.placement and rigid is not None:
             out = self._place(out, rigid, initial_rotation, initial_translation,
                               sequence_lengths)
@@ -310,20 +314,25 @@ class MeshReconstructor(BaseEstimator):
             return MeshSequence(out, self.faces_, fps=fps)
         return out
 
-    def _reconstruct_chunk(self, parts: dict, align: bool = True) -> np.ndarray:
+    def _reconstruct_chunk(self, parts: dict, align: bool = True) -> tuple[np.ndarray, dict]:
+        """The chunk's meshes and, per corrected part, its count of regularised
+        triangles (warned about once for all chunks by :meth:`reconstruct`)."""
         stitcher = self.stitcher_ if align == self.stitcher_.align_children else \
             self.stitcher_.without_alignment()
         if not self.correction:
             if self.stitching:
-                return stitcher.stitch(parts)
-            return raw_merge(stitcher.place(parts), self.segmentation_)
+                return stitcher.stitch(parts), {}
+            return raw_merge(stitcher.place(parts), self.segmentation_), {}
         # children placed on the predicted bands, then corrected (the correction keeps a
         # part where it is), then merged without aligning again
         placed = stitcher.place(parts)
-        placed = {n: self.correctors_[n].correct(p) for n, p in placed.items()}
+        bad = {}
+        for n, p in placed.items():
+            placed[n], bad[n] = self.correctors_[n].correct(p, return_n_degenerate=True,
+                                                            warn=False)
         if self.stitching:
-            return self.stitcher_.without_alignment().stitch(placed)
-        return raw_merge(placed, self.segmentation_)
+            return self.stitcher_.without_alignment().stitch(placed), bad
+        return raw_merge(placed, self.segmentation_), bad
 
     def _place(self, out, rigid, initial_rotation, initial_translation, sequence_lengths):
         from sklmotion.rigid import RigidDisplacementEncoder
