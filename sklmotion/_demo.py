@@ -70,7 +70,7 @@ def _write_text_atomic(path: Path, text: str, overwrite: bool) -> None:
 
 
 def _step_write_dataset(ctx: DemoContext) -> None:
-    from sklmotion.io import save_sequence
+    from sklmotion.io import save_segmentation, save_sequence
 
     ds = ctx.dataset
     root = ctx.out / "dataset"
@@ -98,12 +98,8 @@ def _step_write_dataset(ctx: DemoContext) -> None:
     ctx.written.append(pairs_path)
     # The same training data in the format `sklmotion fit` reads (see load_pairs_file).
     for who, subject in (("source", ds.source), ("target", ds.target)):
-        seg = subject.segmentation
-        seg_spec = {"parents": seg.parents,
-                    "curves": {c: [a.tolist(), b.tolist()] for c, (a, b) in seg.loops.items()}}
-        seg_path = root / f"{who}_segmentation.json"
-        _write_text_atomic(seg_path, json.dumps(seg_spec), ctx.overwrite)
-        ctx.written.append(seg_path)
+        ctx.written.append(save_segmentation(subject.segmentation,
+                                             root / f"{who}_segmentation.json", ctx.overwrite))
     fit_spec = {"pairs": [{"source": f"source/{p.kind}.npz", "target": f"target/{p.kind}.npz",
                            "keyposes": p.keyposes.tolist()} for p in ds.train],
                 "source_segmentation": "source_segmentation.json",

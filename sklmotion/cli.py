@@ -345,6 +345,23 @@ def run_inspect(args: argparse.Namespace) -> int:
 # ----------------------------------------------------------------------------- parser
 
 
+_PAIRS_FILE_HELP = """\
+the pairs file (paths relative to it; other keys are refused):
+  {"pairs": [{"source": "dan/walk/", "target": "thomas/walk/",
+              "keyposes": [[3, 11], [20, 47]]}, ...],
+   "source_fps": 25, "target_fps": 50,
+   "source_segmentation": "dan_parts.json",
+   "target_segmentation": "thomas_parts.json"}
+  source, target   a folder of OBJ/PLY/OFF frames, .npz or .pc2 (+ .obj)
+  keyposes         [source frame, target frame] pairs, frames counted from 0 in
+                   natural file order (walk_0001.obj is frame 0)
+  *_fps            frame rates of folders of frames, which store none (default
+                   25); also allowed inside a pair, for its own sequences
+  *_segmentation   body parts of each subject, both or neither: a file written by
+                   'sklmotion segment' from painted labels, or an inline object
+The up axis is found from the training frames (--up-axis to set it)."""
+
+
 def build_parser() -> argparse.ArgumentParser:
     from sklmotion import __version__
 
@@ -370,7 +387,8 @@ def build_parser() -> argparse.ArgumentParser:
     fit = sub.add_parser(
         "fit", help="fit a transfer model on your own paired captures",
         description="Fit a MotionTransfer model from a JSON file of training pairs "
-                    "(see sklmotion.cli.load_pairs_file) and save it in the skops format.")
+                    "(see sklmotion.cli.load_pairs_file) and save it in the skops format.",
+        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=_PAIRS_FILE_HELP)
     fit.add_argument("pairs", help="JSON file listing the training pairs and keyposes")
     fit.add_argument("--model", required=True,
                      help="where to write the model: a .skops file (safe to share); a "

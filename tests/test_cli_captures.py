@@ -397,3 +397,12 @@ def test_an_input_storing_no_frame_rate_is_taken_at_the_training_source_rate(
                            root / "thomas" / "duck"], capsys)
     assert code == 0, err
     assert "assuming 30 fps, the source's" in err and "(30 -> 50 fps" in out
+
+
+def test_fit_help_describes_the_pairs_file(capsys):
+    """`sklmotion fit --help` only pointed at a Python function for the file it reads."""
+    assert main(["fit", "--help"]) == 0
+    out = capsys.readouterr().out
+    for needed in ('"keyposes": [[3, 11]', "frames counted from 0", "source_fps",
+                   "sklmotion segment", "--up-axis"):
+        assert needed in out
