@@ -125,8 +125,13 @@ def load_pairs_file(path: str | os.PathLike) -> dict:
         _check_keys(pair, _PAIR_KEYS, f"{path}: pairs[{k}]")
         for who in ("source", "target"):
             fps = _frame_rate(pair.get(f"{who}_fps"), f"{path}: pairs[{k}].{who}_fps")
-            seq = load_sequence(_resolve(base, pair[who], f"{path}: pairs[{k}].{who}"),
-                                fps=default_fps[who] if fps is None else fps)
+            where = _resolve(base, pair[who], f"{path}: pairs[{k}].{who}")
+            if not where.exists():
+                raise UsageError(
+                    f"{path}: pairs[{k}].{who} {pair[who]!r}: no such file or folder "
+                    f"{where} (paths in a pairs file are relative to its folder, "
+                    f"{base.resolve()})")
+            seq = load_sequence(where, fps=default_fps[who] if fps is None else fps)
             first = out[who][0] if out[who] else seq
             if seq.n_vertices != first.n_vertices:
                 raise UsageError(

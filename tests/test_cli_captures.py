@@ -406,3 +406,20 @@ def test_fit_help_describes_the_pairs_file(capsys):
     for needed in ('"keyposes": [[3, 11]', "frames counted from 0", "source_fps",
                    "sklmotion segment", "--up-axis"):
         assert needed in out
+
+
+def test_a_missing_capture_names_the_entry_and_what_paths_are_relative_to(
+        captures, capsys, tmp_path, monkeypatch):
+    """A pairs file moved out of the captures' folder: the paths still existed from the
+    working directory, and the error named only the path."""
+    root = captures
+    monkeypatch.chdir(root)  # dan/walk exists from here, not beside the pairs file
+    spec = json.loads((root / "train_pairs.json").read_text())
+    spec["source_segmentation"] = str(root / "dan_parts.json")
+    spec["target_segmentation"] = str(root / "thomas_parts.json")
+    (tmp_path / "pairs.json").write_text(json.dumps(spec))
+    code, _, err = _run(["fit", tmp_path / "pairs.json", "--model", tmp_path / "m.skops"],
+                        capsys)
+    assert code == 2
+    assert "pairs[0].source 'dan/walk': no such file or folder" in err
+    assert f"relative to its folder, {tmp_path.resolve()}" in err
