@@ -132,6 +132,22 @@ def _source_fps_from_model(source, model, what: str) -> None:
           flush=True)
 
 
+def _check_source_mesh(source, model, what: str, model_path: str) -> None:
+    """Refuse, naming the input, a motion that is not on the model's source mesh; a
+    capture of the target subject is said to be one (a model transfers one way)."""
+    n_source = getattr(model, "n_source_vertices_", None)
+    if n_source is None or source.n_vertices == n_source:
+        return  # the model's own check compares the connectivity too
+    if source.n_vertices == model.target_parts_.n_vertices_ and np.array_equal(
+            source.faces, model.target_faces_):
+        raise UsageError(f"{what} is a motion of the target subject of {model_path} (its "
+                         f"mesh, {source.n_vertices} vertices): give a motion of the source "
+                         f"subject ({n_source} vertices); a model transfers one way, fit "
+                         "another with source and target swapped for the other")
+    raise UsageError(f"{what} has {source.n_vertices} vertices; the source subject of "
+                     f"{model_path} has {n_source} (a capture of another person?)")
+
+
 def _check_outputs(outputs: list[tuple[str, Path, str]], inputs: list[Path],
                    overwrite: bool, sequence_format: str | None = None) -> None:
     """Refuse, before any work, every output that could not be written.
@@ -217,6 +233,7 @@ def run_transfer(args: argparse.Namespace) -> int:
     if not isinstance(model, MotionTransfer):
         raise UsageError(f"{args.model} holds a {type(model).__name__}, not a MotionTransfer")
     source = load_sequence(args.input, fps=args.fps)
+    _check_source_mesh(source, model, args.input, args.model)
     _source_fps_from_model(source, model, args.input)
     out = model.transfer(source, raw=args.raw)
     std = out.metadata.pop("posterior_std")
@@ -316,6 +333,7 @@ def run_inspect(args: argparse.Namespace) -> int:
     if not isinstance(model, MotionTransfer):
         raise UsageError(f"{args.model} holds a {type(model).__name__}, not a MotionTransfer")
     source = load_sequence(args.input, fps=args.fps)
+    _check_source_mesh(source, model, args.input, args.model)
     truth = load_sequence(args.truth, fps=args.truth_fps)
     _source_fps_from_model(source, model, args.input)
     if truth.metadata.get("fps_from") == "default":  # the target's training frame rate

@@ -423,3 +423,18 @@ def test_a_missing_capture_names_the_entry_and_what_paths_are_relative_to(
     assert code == 2
     assert "pairs[0].source 'dan/walk': no such file or folder" in err
     assert f"relative to its folder, {tmp_path.resolve()}" in err
+
+
+@pytest.mark.parametrize("command", ["transfer", "inspect"])
+def test_a_motion_of_the_target_subject_given_as_input_is_named_as_such(captures, capsys,
+                                                                        tmp_path, command):
+    """Was "sequence 'duck' has 142 vertices; the source subject ... has 98": neither the
+    path given nor that it is the other subject's capture."""
+    root = captures
+    args = [command, root / "model.skops", root / "thomas" / "duck"]
+    args += [root / "thomas" / "duck"] if command == "inspect" else ["--out", tmp_path / "o.npz"]
+    code, _, err = _run(args, capsys)
+    assert code == 2
+    assert f"{root / 'thomas' / 'duck'} is a motion of the target subject" in err
+    assert "give a motion of the source subject (98 vertices)" in err
+    assert not (tmp_path / "o.npz").exists()
