@@ -178,6 +178,27 @@ def _check_outputs(outputs: list[tuple[str, Path, str]], inputs: list[Path],
             claimed[file.resolve()] = f"the output of {option}"
 
 
+#: Heights (tallest extent, median over frames) outside this range are not people
+#: captured in metres; the method's defaults (GP hyperparameter bounds, placement
+#: thresholds) are set for metres: the same realistic captures in millimetres transferred
+#: 50 mm RMS differently in shape.
+_METRE_HEIGHTS = (0.2, 5.0)
+
+
+def _note_units(sequences, who: str) -> None:
+    """Say on stderr when a subject is not 0.2-5 units tall: not metres."""
+    heights = [np.median(np.ptp(s.vertices, axis=1).max(axis=1)) for s in sequences]
+    height = float(np.median(heights))
+    low, high = _METRE_HEIGHTS
+    if not low <= height <= high:
+        unit = "millimetres" if height > 100 else "centimetres" if height > high else \
+            "another unit"
+        print(f"note: the {who} captures are {height:.4g} units tall; sklmotion expects "
+              f"metres (a person 1-2 units tall) and these look like {unit}: convert them to "
+              "metres, or the transfer differs from the same captures in metres",
+              file=sys.stderr, flush=True)
+
+
 def run_fit(args: argparse.Namespace) -> int:
     from sklmotion.persistence import PICKLE_SUFFIXES, save_model
     from sklmotion.transfer import MotionTransfer
@@ -189,6 +210,7 @@ def run_fit(args: argparse.Namespace) -> int:
         for seq in data[who]:
             _note_assumed_fps(seq, f"{who} {seq.metadata['source']}",
                               f"give \"{who}_fps\" in {args.pairs}")
+        _note_units(data[who], who)
     print(f"fitting on {len(data['source'])} training pairs (source "
           f"{data['source'][0].fps:g} fps, target {data['target'][0].fps:g} fps) ...",
           flush=True)

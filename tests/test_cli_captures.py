@@ -438,3 +438,29 @@ def test_a_motion_of_the_target_subject_given_as_input_is_named_as_such(captures
     assert f"{root / 'thomas' / 'duck'} is a motion of the target subject" in err
     assert "give a motion of the source subject (98 vertices)" in err
     assert not (tmp_path / "o.npz").exists()
+
+
+def test_fit_notes_captures_that_are_not_in_metres(captures, capsys, tmp_path):
+    """The same realistic captures in millimetres transferred 50 mm RMS differently in
+    shape (the GP hyperparameters and placement thresholds assume metres); fit was
+    silent."""
+    root = captures
+    spec = json.loads((root / "train_pairs.json").read_text())
+    pairs = []
+    for k, pair in enumerate(spec["pairs"]):
+        for who in ("source", "target"):
+            seq = load_sequence(root / pair[who], fps=spec[f"{who}_fps"])
+            mm = MeshSequence(seq.vertices * 1000, seq.faces, fps=seq.fps)
+            save_sequence(mm, tmp_path / f"{who}{k}.npz")
+        pairs.append({**pair, "source": f"source{k}.npz", "target": f"target{k}.npz"})
+    for who in ("dan", "thomas"):
+        (tmp_path / f"{who}_parts.json").write_text((root / f"{who}_parts.json").read_text())
+    (tmp_path / "pairs.json").write_text(json.dumps({**spec, "pairs": pairs}))
+    code, _, err = _run(["fit", tmp_path / "pairs.json", "--model", tmp_path / "m.skops",
+                         "--n-components", "3"], capsys)
+    assert code == 0, err
+    notes = [line for line in err.splitlines() if "units tall" in line]
+    assert len(notes) == 2 and "look like millimetres" in notes[0]
+    code, _, err = _run(["fit", root / "train_pairs.json", "--model", tmp_path / "m2.skops",
+                         "--n-components", "3"], capsys)
+    assert code == 0 and "units tall" not in err  # the tubes are 3 m tall
