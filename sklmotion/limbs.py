@@ -60,6 +60,7 @@ __all__ = [
     "placement_from_joint_features",
     "fit_limb_priors",
     "apply_limb_priors",
+    "shrink_corrections",
     "band_placements",
     "placement_inputs",
     "blend_placements",
@@ -249,6 +250,73 @@ def apply_limb_priors(X: np.ndarray, Y: np.ndarray, priors: dict, sign: float) -
     Y = np.array(Y, dtype=float, copy=True)
     for src, tgt, xm, ym, W in priors.values():
         Y[:, tgt] += sign * (ym + (X[:, src] - xm) @ W)
+    return Y
+
+
+def shrink_corrections(Y: np.ndarray, std: np.ndarray, regressor, blocks,
+                       scale: float | None) -> np.ndarray:
+    """Shrink the regressed corrections of ``blocks`` towards their training mean where
+    the posterior is wide.
+
+    A block's correction (the regressor's prediction in its columns, e.g. a limb
+    placement's residual on the copy-the-source prior, :func:`apply_limb_priors`) is
+    treated as a Gaussian of the regressor's posterior std ``s`` and combined with a
+    prior belief that it lies within ``scale`` training spreads of its training mean::
+
+        Y_b <- y_mean + (Y_b - y_mean) / (1 + (s / (scale * y_scale))**2)
+
+    (``y_mean``, ``y_scale``: the block's training mean and spread, the regressor's
+    normalisation). Near the training poses ``s`` is a small part of the spread and
+    nothing changes; far from them the arc-sine kernel's prior variance is hundreds of
+    times the spread, the posterior mean may run far beyond any training correction,
+    and the shrinkage brings it back towards "copy the source limb plus the mean
+    correction".
+
+    Parameters
+    ----------
+    Y : ndarray of shape (n_rows, n_targets)
+        Predictions in the regressor's target layout.
+    std : ndarray of shape (n_rows, len(blocks))
+        Their posterior standard deviations in target units, one column per block of
+        ``blocks`` (as :meth:`MotionTransferRegressor.predict` with ``return_std`` and
+        :func:`held_out_predictions` give them).
+    regressor : MotionTransferRegressor
+        Fitted; gives the blocks' columns and normalisation.
+    blocks : list of str
+        Names of the blocks to shrink.
+    scale : float or None
+        The prior's width in training spreads; ``None``: no shrinkage.
+
+    Returns
+    -------
+    ndarray
+        A copy of ``Y``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklmotion.regression import MotionTransferRegressor
+    >>> rng = np.random.default_rng(0)
+    >>> X = rng.normal(size=(30, 2)); Y = np.sin(X) + 0.01 * rng.normal(size=(30, 2))
+    >>> gp = MotionTransferRegressor(random_state=0).fit(X, Y)  # one block, "body"
+    >>> mean, std = gp.predict([[0.1, 0.2], [40.0, -40.0]], return_std=True)
+    >>> (std / gp.y_scale_[0]).round(2).ravel().tolist()  # near, far from the data
+    [0.02, 2.16]
+    >>> shrunk = shrink_corrections(mean, std, gp, ["body"], scale=3.0)
+    >>> ((shrunk - gp.y_mean_[0]) / (mean - gp.y_mean_[0])).round(3)
+    array([[1.   , 1.   ],
+           [0.659, 0.659]])
+    """
+    Y = np.array(Y, dtype=float, copy=True)
+    if scale is None:
+        return Y
+    std = np.asarray(std, dtype=float)
+    names = list(regressor.block_names_)
+    for k, name in enumerate(blocks):
+        b = names.index(name)
+        cols = _columns(regressor.target_slices_[b])
+        keep = 1.0 / (1.0 + (std[:, k] / (float(scale) * regressor.y_scale_[b])) ** 2)
+        Y[:, cols] = regressor.y_mean_[b] + (Y[:, cols] - regressor.y_mean_[b]) * keep[:, None]
     return Y
 
 

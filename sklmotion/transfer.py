@@ -36,6 +36,7 @@ from sklmotion.limbs import (
     fit_limb_band_weights,
     fit_limb_priors,
     placement_inputs,
+    shrink_corrections,
 )
 from sklmotion.parts import BodyPartPCA
 from sklmotion.placement import GroundedPlacement
@@ -200,6 +201,24 @@ class MotionTransfer(BaseEstimator):
         there (``0.4``: 11% on average) but lose on the synthetic push, whose target
         raises its arms as the source does while it swings them in its own style when
         it walks.
+    limb_correction_scale : float or None, default=3.0
+        With ``child_placement="joint"``, how far a limb placement's learned correction
+        (on top of "copy the source limb's rotation") may go where the regressor is
+        unsure: the correction is shrunk towards its training mean by
+        ``1 / (1 + (s / (scale * spread))**2)``, with ``s`` the block's posterior std and
+        ``spread`` the training corrections' (:func:`sklmotion.limbs.shrink_corrections`).
+        Near the training poses ``s`` is a few percent of the spread and nothing
+        changes; far from them the arc-sine kernel's prior variance is hundreds of times
+        the spread and its posterior mean can run far beyond any training correction.
+        ``None``: the corrections as regressed. Why ``3.0``: on the synthetic push with
+        exact keyposes (``keypose_tolerance=0``) an arm's correction came out 7 times
+        larger than any in training (posterior std 30 times the training one) and the
+        shape error was 89.6 mm; with the shrinkage 52.1. With the defaults it lowers
+        push on all three synthetic seeds (27.0 -> 26.2, 31.0 -> 25.0, 30.4 -> 28.2
+        mm); on four realistic pairs (36 unseen motion/direction cases) it is neutral
+        on average (shape 0.997 of the unshrunk, from 6% better on the hardest case,
+        leg_high, to 2% worse). ``1.0`` shrinks harder: better on push, worse on
+        realistic motions whose corrections were right (up to 14%).
     kernel : Kernel, dict or None, default=None
         GP kernel (None: ``ConstantKernel * ArcSine``, the paper's); see
         :class:`MotionTransferRegressor`.
@@ -345,6 +364,7 @@ class MotionTransfer(BaseEstimator):
         "child_placement": [Bool(), Options("joint")],
         "limb_band_weight": [Interval(numbers.Real, 0, 1, closed="both"), Options("auto")],
         "child_alignment_radius": [None, Interval(numbers.Real, 0, None, closed="neither")],
+        "limb_correction_scale": [None, Interval(numbers.Real, 0, None, closed="neither")],
         "alpha": [Interval(numbers.Real, 0, None, closed="neither"), Options("learn")],
         "max_run": [None, Interval(numbers.Integral, 1)],
         "keypose_tolerance": [Interval(numbers.Integral, 0)],
@@ -384,6 +404,7 @@ class MotionTransfer(BaseEstimator):
         n_inducing: int = 300,
         limb_band_weight="auto",
         child_alignment_radius: float | None = 1.0,
+        limb_correction_scale: float | None = 3.0,
     ):
         self.n_components = n_components
         self.part_alignment = part_alignment
@@ -409,6 +430,7 @@ class MotionTransfer(BaseEstimator):
         self.n_inducing = n_inducing
         self.limb_band_weight = limb_band_weight
         self.child_alignment_radius = child_alignment_radius
+        self.limb_correction_scale = limb_correction_scale
 
     # ------------------------------------------------------------------ fit
     def _child_placement(self):
@@ -592,11 +614,16 @@ class MotionTransfer(BaseEstimator):
         X = self.source_parts_.transform(Z)
         if self._child_placement() != "joint":
             return self.regressor_.predict(X, return_std=return_std)
-        out = self.regressor_.predict(X, return_std=return_std)
-        Y = apply_limb_priors(X, out[0] if return_std else out, self.limb_priors_, 1.0)
+        Y, std = self.regressor_.predict(X, return_std=True)
+        blocks = list(self.limb_priors_)
+        names = list(self.regressor_.block_names_)
+        # absent in a model saved before the shrinkage: the corrections as regressed
+        Y = shrink_corrections(Y, std[:, [names.index(b) for b in blocks]], self.regressor_,
+                               blocks, getattr(self, "limb_correction_scale", None))
+        Y = apply_limb_priors(X, Y, self.limb_priors_, 1.0)
         # absent in a model saved before the band blend: the joint estimate alone
         Y = apply_band_weights(self.target_parts_, Y, getattr(self, "limb_band_weights_", {}))
-        return (Y, out[1]) if return_std else Y
+        return (Y, std) if return_std else Y
 
     def transfer(
         self,

@@ -20,6 +20,7 @@ from sklmotion.limbs import (
     placement_from_joint_features,
     rotation_from_6d,
     rotation_to_6d,
+    shrink_corrections,
 )
 from sklmotion.parts import BodyPartPCA
 from sklmotion.procrustes import apply_rigid, rigid_align
@@ -216,6 +217,29 @@ def test_held_out_predictions_condition_on_the_other_groups_only():
     assert np.abs(mean2[groups != 0] - mean[groups != 0]).max() > 0.1
 
 
+def test_shrink_corrections_pulls_far_predictions_to_the_training_mean():
+    from sklmotion.regression import MotionTransferRegressor
+
+    rng = np.random.default_rng(3)
+    X = rng.normal(size=(60, 4))
+    Y = np.column_stack([np.sin(X[:, :2]), 2.0 + np.sin(X[:, 2:])])
+    blocks = {"a": slice(0, 2), "b": slice(2, 4)}
+    reg = MotionTransferRegressor(source_blocks=blocks, target_blocks=blocks,
+                                  random_state=0).fit(X, Y)
+    query = np.vstack([X[:5], 30.0 * rng.normal(size=(5, 4))])  # near, then far away
+    mean, std = reg.predict(query, return_std=True)
+    out = shrink_corrections(mean, std[:, [1]], reg, ["b"], scale=2.0)
+    # the formula, written out for block "b"
+    keep = 1.0 / (1.0 + (std[:, 1] / (2.0 * reg.y_scale_[1])) ** 2)
+    expected = reg.y_mean_[1] + (mean[:, 2:] - reg.y_mean_[1]) * keep[:, None]
+    np.testing.assert_allclose(out[:, 2:], expected)
+    np.testing.assert_array_equal(out[:, :2], mean[:, :2])  # block "a" is left alone
+    # near the training rows nothing changes; far away the correction shrinks
+    assert np.all(keep[:5] > 0.99) and np.all(keep[5:] < 0.9)
+    assert np.all(np.abs(out[5:, 2:] - reg.y_mean_[1]) < np.abs(mean[5:, 2:] - reg.y_mean_[1]))
+    np.testing.assert_array_equal(shrink_corrections(mean, std[:, [1]], reg, ["b"], None), mean)
+
+
 def test_bad_child_placement_is_named(subject_frames):
     subject, Z = subject_frames
     with pytest.raises(ValueError, match="child_placement"):
@@ -273,7 +297,11 @@ def test_the_facade_mixes_regressed_and_band_placements(transfer_data, joint_mod
                for w in weights.values())
     assert any(w["weight"] > 0 for w in weights.values())
     X = src.transform(model.source_rigid_.transform(seq.to_X()))
-    regressed = apply_limb_priors(X, reg.predict(X), model.limb_priors_, 1.0)
+    mean, std = reg.predict(X, return_std=True)
+    blocks = list(model.limb_priors_)
+    mean = shrink_corrections(mean, std[:, [reg.block_names_.index(b) for b in blocks]], reg,
+                              blocks, model.limb_correction_scale)
+    regressed = apply_limb_priors(X, mean, model.limb_priors_, 1.0)
     mixed = model.predict_features(seq)
     alone = copy.copy(model)
     alone.limb_band_weights_ = {c: {"weight": 0.0, "scale": 1.0} for c in weights}
@@ -314,3 +342,19 @@ def test_an_unseen_limb_pose_follows_the_source(transfer_data, joint_model):
     # how far the target arm turned when the source arm turned by 1.3 rad
     angle = Rotation.from_matrix(after @ before.transpose(0, 2, 1)).magnitude().mean()
     assert abs(angle - 1.3) < 0.15
+    # that far from the training poses the arm's learned correction is shrunk towards
+    # its training mean (limb_correction_scale); near them (the walk) it is as regressed
+    import copy
+
+    unshrunk = copy.copy(model)
+    unshrunk.limb_correction_scale = None
+    block = model.target_parts_.blocks_["placement:left_arm"]
+    prior = apply_limb_priors(model.source_parts_.transform(
+        model.source_rigid_.transform(raised.to_X())), np.zeros_like(model.predict_features(
+            raised)), model.limb_priors_, 1.0)[:, block]
+    far_default = np.abs(model.predict_features(raised)[:, block] - prior).mean()
+    far_unshrunk = np.abs(unshrunk.predict_features(raised)[:, block] - prior).mean()
+    assert far_default < 0.9 * far_unshrunk
+    walk = MeshSequence(seq.vertices[:10], seq.faces, fps=seq.fps)
+    np.testing.assert_allclose(model.predict_features(walk)[:, block],
+                               unshrunk.predict_features(walk)[:, block], atol=0.02)
