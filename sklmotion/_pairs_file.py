@@ -56,6 +56,31 @@ def _frame_rate(value, what: str) -> float | None:
     return float(value)
 
 
+def _keyposes(value, where: str) -> np.ndarray:
+    """The ``(n, 2)`` integer keyposes of a pair; whole numbers written as ``12.0`` (as
+    some tools write JSON numbers) are frame indices too."""
+    shape_error = UsageError(f"{where} must be a list of [source frame, target frame] "
+                             "integer pairs")
+    if isinstance(value, list) and not value:
+        raise UsageError(f"{where} is empty: give at least one [source frame, target frame] "
+                         "pair (the start, the end and the extremes between work best)")
+    try:
+        keys = np.asarray(value)
+    except ValueError:  # ragged lists
+        raise shape_error from None
+    if keys.ndim != 2 or keys.shape[1] != 2 or keys.dtype.kind not in "iuf":
+        raise shape_error
+    if keys.dtype.kind == "f":
+        fractional = np.flatnonzero(~np.all(np.isfinite(keys) & (keys == np.round(keys)),
+                                            axis=1))
+        if fractional.size:
+            j = int(fractional[0])
+            raise UsageError(f"{where}[{j}] {keys[j].tolist()}: frames are whole numbers "
+                             "(indices counted from 0)")
+        keys = keys.astype(np.int64)
+    return keys
+
+
 _PAIRS_FILE_KEYS = ("pairs", "source_fps", "target_fps", "source_segmentation",
                     "target_segmentation")
 
@@ -139,10 +164,7 @@ def load_pairs_file(path: str | os.PathLike) -> dict:
                     f"pairs[0].{who} {pairs[0][who]} has {first.n_vertices}: every {who} "
                     "capture must be one mesh of the same person")
             out[who].append(seq)
-        keys = np.asarray(pair["keyposes"])
-        if keys.ndim != 2 or keys.shape[1] != 2 or not np.issubdtype(keys.dtype, np.integer):
-            raise UsageError(f"{path}: pairs[{k}].keyposes must be a list of [source frame, "
-                             "target frame] integer pairs")
+        keys = _keyposes(pair["keyposes"], f"{path}: pairs[{k}].keyposes")
         for column, who in enumerate(("source", "target")):
             n_frames = out[who][-1].n_frames
             outside = np.flatnonzero((keys[:, column] < 0) | (keys[:, column] >= n_frames))

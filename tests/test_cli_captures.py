@@ -464,3 +464,33 @@ def test_fit_notes_captures_that_are_not_in_metres(captures, capsys, tmp_path):
     code, _, err = _run(["fit", root / "train_pairs.json", "--model", tmp_path / "m2.skops",
                          "--n-components", "3"], capsys)
     assert code == 0 and "units tall" not in err  # the tubes are 3 m tall
+
+
+@pytest.mark.parametrize("keyposes, message", [
+    ([], "pairs[0].keyposes is empty: give at least one"),
+    ([[0, 0], [12.5, 24]], "pairs[0].keyposes[1] [12.5, 24.0]: frames are whole numbers"),
+    ([[0, 0], [12, 24, 3]], "pairs[0].keyposes must be a list of [source frame, target"),
+    ([{"source": 0, "target": 0}], "pairs[0].keyposes must be a list of [source frame"),
+], ids=["empty", "fractional", "ragged", "objects"])
+def test_bad_keyposes_are_named(captures, capsys, tmp_path, keyposes, message):
+    root = captures
+    spec = json.loads((root / "train_pairs.json").read_text())
+    spec["pairs"][0]["keyposes"] = keyposes
+    pairs = root / "bad_keyposes.json"
+    pairs.write_text(json.dumps(spec))
+    code, _, err = _run(["fit", pairs, "--model", tmp_path / "m.skops"], capsys)
+    assert code == 2 and message in err, err
+
+
+def test_keyposes_written_as_whole_floats_are_frame_indices(captures, tmp_path):
+    """Some tools write every JSON number as 12.0; such keyposes were refused."""
+    from sklmotion.cli import load_pairs_file
+
+    root = captures
+    spec = json.loads((root / "train_pairs.json").read_text())
+    spec["pairs"][0]["keyposes"] = [[float(a), float(b)] for a, b in KEYPOSES]
+    pairs = root / "float_keyposes.json"
+    pairs.write_text(json.dumps(spec))
+    keys = load_pairs_file(pairs)["keyposes"][0]
+    assert keys.dtype.kind == "i"
+    np.testing.assert_array_equal(keys, KEYPOSES)
