@@ -6,8 +6,10 @@ A segmentation file is the JSON object ``sklmotion fit`` reads as ``source_segme
 / ``target_segmentation``: ``{"n_vertices": 7000, "parents": {"torso": null, "left_arm":
 "torso", ...}, "curves": {"left_arm": [[parent-side loop], [child-side loop]], ...}}`` (the
 loops are vertex ids counted from 0), or ``{"parents": ..., "labels": [...],
-"band_width": 3}`` for painted labels segmented when the file is read. ``n_vertices`` is
-optional; when present, a file given for the other subject's mesh is named as such.
+"band_width": 3}`` for painted labels segmented when the file is read. ``n_vertices`` and
+``mesh_digest`` (:func:`~sklmotion.fingerprint.mesh_fingerprint` of the mesh) are
+optional; when present, a file given for the other subject's mesh, or for this mesh with
+its vertices renumbered, is named as such.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from sklmotion._io_atomic import atomic_write
+from sklmotion.fingerprint import mesh_fingerprint
 
 __all__ = ["read_labels", "parents_from_labels", "save_segmentation", "load_segmentation",
            "segmentation_from_spec"]
@@ -284,6 +287,11 @@ def segmentation_from_spec(spec, n_vertices: int, faces):
     if stored is not None and stored != n_vertices:
         raise ValueError(f"written for a mesh of {stored} vertices; this mesh has "
                          f"{n_vertices} (the other subject's segmentation?)")
+    digest = spec.get("mesh_digest")
+    if digest is not None and digest != mesh_fingerprint(faces, n_vertices).digest:
+        raise ValueError("written for a mesh with the same vertex count but other triangles "
+                         "or another vertex numbering (a mesh re-exported with its vertices "
+                         "reordered?): segment a capture of this subject as it is")
     if "curves" in spec:
         if not isinstance(spec["curves"], dict):
             raise ValueError("'curves' must map each limb to [parent-side loop, "
@@ -335,8 +343,10 @@ def load_segmentation(path: str | os.PathLike, n_vertices: int, faces):
 def save_segmentation(segmentation, path: str | os.PathLike, overwrite: bool = False) -> Path:
     """Write a segmentation as the JSON file ``sklmotion fit`` reads.
 
-    The file holds the vertex count, the part tree and each limb's two loops (vertex ids
-    from 0, in loop order), so reading it back rebuilds the same parts and bands with
+    The file holds the vertex count, a digest of the mesh's triangles
+    (:func:`~sklmotion.fingerprint.mesh_fingerprint`), the part tree and each limb's two
+    loops (vertex ids from 0, in loop order), so reading it back rebuilds the same parts
+    and bands with
     :func:`~sklmotion.segmentation.segment_from_curves`, whichever way the segmentation
     was made. Written atomically; an existing file is replaced only with ``overwrite``.
 
@@ -346,6 +356,8 @@ def save_segmentation(segmentation, path: str | os.PathLike, overwrite: bool = F
         The file written.
     """
     spec = {"n_vertices": int(segmentation.n_vertices),
+            "mesh_digest": mesh_fingerprint(segmentation.faces,
+                                            segmentation.n_vertices).digest,
             "parents": dict(segmentation.parents),
             "curves": {c: [np.asarray(a).tolist(), np.asarray(b).tolist()]
                        for c, (a, b) in segmentation.loops.items()}}

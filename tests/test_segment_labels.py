@@ -147,6 +147,11 @@ def test_saved_segmentation_reads_back_the_same_parts_and_bands(subject, tmp_pat
     _same_segmentation(load_segmentation(path, subject.n_vertices, subject.faces), seg)
     with pytest.raises(FileExistsError):
         save_segmentation(seg, path)
+    order = np.random.default_rng(0).permutation(subject.n_vertices)  # a re-export
+    renumbered = np.argsort(order)[subject.faces]
+    with pytest.raises(ValueError, match="same vertex count but other triangles or another "
+                                         "vertex numbering"):
+        load_segmentation(path, subject.n_vertices, renumbered)
     other = make_subject(800, random_state=2)
     with pytest.raises(ValueError, match="written for a mesh of 900 vertices; this mesh "
                                          "has 800 .the other subject's segmentation"):
