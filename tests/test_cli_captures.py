@@ -494,3 +494,18 @@ def test_keyposes_written_as_whole_floats_are_frame_indices(captures, tmp_path):
     keys = load_pairs_file(pairs)["keyposes"][0]
     assert keys.dtype.kind == "i"
     np.testing.assert_array_equal(keys, KEYPOSES)
+
+
+def test_an_input_in_another_unit_than_the_training_captures_is_refused(captures, capsys,
+                                                                       tmp_path):
+    """The source's duck exported in millimetres for a model fitted in metres passed
+    every check (same mesh) and came out as garbage."""
+    root = captures
+    duck = load_sequence(root / "dan" / "duck", fps=25)
+    save_sequence(MeshSequence(duck.vertices * 1000, duck.faces, fps=25), tmp_path / "mm.npz")
+    code, _, err = _run(["transfer", root / "model.skops", tmp_path / "mm.npz", "--out",
+                         tmp_path / "o.npz"], capsys)
+    assert code == 2 and "times the size of the source captures" in err
+    ratio = float(err.split(" is ")[1].split(" times")[0])
+    assert 500 < ratio < 2000  # the longest extent against the training height
+    assert "another unit" in err and not (tmp_path / "o.npz").exists()
