@@ -182,7 +182,10 @@ def error_budget(model, source_sequence: MeshSequence, target_truth: MeshSequenc
             not np.array_equal(target_truth.faces, model.target_faces_):
         raise ValueError(f"target_truth {target_truth.name!r} does not have the target "
                          f"subject's mesh ({target_truth.n_vertices} vertices)")
-    truth = _truth_frames(target_truth, frame_map, source_sequence.n_frames)
+    # the fitted stages work in model units (MotionTransfer unit_scale); the errors are
+    # reported in the captures' own
+    scale = getattr(model, "target_unit_scale_", 1.0)
+    truth = _truth_frames(target_truth, frame_map, source_sequence.n_frames) * scale
     n = len(truth)
     enc, rec = model.target_parts_, model.reconstructor_
     seg = enc.segmentation_
@@ -194,8 +197,8 @@ def error_budget(model, source_sequence: MeshSequence, target_truth: MeshSequenc
     Z_true = model.target_rigid_.transform(truth.reshape(n, -1))
     Y_true = enc.transform(Z_true)
     out_sequence = model.transfer(source_sequence)
-    out = out_sequence.vertices
-    raw_out = model.transfer(source_sequence, raw=True).vertices
+    out = out_sequence.vertices * scale
+    raw_out = model.transfer(source_sequence, raw=True).vertices * scale
 
     def aligned(Y, limbs=()):
         parts = enc.inverse_transform_parts(Y)
@@ -211,8 +214,8 @@ def error_budget(model, source_sequence: MeshSequence, target_truth: MeshSequenc
     rows = []
 
     def add(name, what, mesh, placed=None):
-        rows.append({"name": name, "what": what, "shape": shape_rmse(truth, mesh),
-                     "placed": np.nan if placed is None else vertex_rmse(truth, placed)})
+        rows.append({"name": name, "what": what, "shape": shape_rmse(truth, mesh) / scale,
+                     "placed": np.nan if placed is None else vertex_rmse(truth, placed) / scale})
 
     add("raw", "prediction, no correction or stitching", raw_out, raw_out)
     add("corrected", "prediction, as transfer() returns it", out, out)
@@ -247,7 +250,7 @@ def error_budget(model, source_sequence: MeshSequence, target_truth: MeshSequenc
     elif children:
         rows.append({**rows[-1], "name": "placements"})
     return ErrorBudget(rows, list(seg.names), children,
-                       placement_metrics(model, out_sequence, truth))
+                       placement_metrics(model, out_sequence, truth / scale))
 
 
 def placement_metrics(model, transferred: MeshSequence, truth, frames=None) -> dict:
@@ -281,9 +284,10 @@ def placement_metrics(model, transferred: MeshSequence, truth, frames=None) -> d
     contacts = transferred.metadata["contacts"]
     rows = np.arange(transferred.n_frames) if frames is None else np.asarray(frames)
     up = gp.target_up_
+    floor = gp.target_floor_ / getattr(model, "target_unit_scale_", 1.0)  # captures' units
     return {"foot_skating": foot_skating(transferred.vertices, gp.target_feet_,
                                          transferred.fps, contacts=contacts, up_axis=up,
-                                         floor=gp.target_floor_),
+                                         floor=floor),
             "floor_error": floor_error(transferred.vertices[rows], contacts[rows].any(axis=1),
                                        up_axis=up,
                                        floor=(np.asarray(truth, dtype=float) @ up).min(axis=1)),

@@ -48,7 +48,7 @@ from sklmotion.segmentation import Segmentation
 from sklmotion.sequence import MeshSequence, stack_sequences
 from sklmotion.subsampling import subsample_by_time
 
-__all__ = ["MotionTransfer"]
+__all__ = ["MotionTransfer", "unit_scale_for", "PERSON_HEIGHT"]
 
 N_RIGID = 6
 # Training rows the held-out choice of the limb band weights conditions on, at most.
@@ -61,6 +61,44 @@ def _check_finite_sequence(seq: MeshSequence, where: str) -> None:
         frame, vertex = (int(k) for k in np.argwhere(bad.any(axis=-1))[0])
         raise ValueError(f"{where} ({seq.name!r}), frame {frame}: vertex {vertex} is not "
                          "finite (NaN or inf)")
+
+
+#: Height of the people the defaults were set for, in the captures' units (metres).
+PERSON_HEIGHT = 1.7
+
+
+def unit_scale_for(sequences) -> float:
+    """Power of ten that brings a subject's captures to the size of a person in metres.
+
+    The subject's height is the largest extent of the first frame of each sequence
+    (median over the sequences); the result is ``10 ** -k`` for the integer ``k``
+    nearest ``log10(height / PERSON_HEIGHT)``: 1 for anything 0.54 to 5.4 units tall
+    (people in metres are left exactly as they are), 0.01 for centimetres, 0.001 for
+    millimetres.
+
+    Examples
+    --------
+    >>> from sklmotion.datasets import make_subject
+    >>> from sklmotion.sequence import MeshSequence
+    >>> person = make_subject(800, random_state=0)
+    >>> unit_scale_for([MeshSequence(person.vertices, person.faces)])
+    1.0
+    >>> unit_scale_for([MeshSequence(person.vertices * 1000, person.faces)])  # millimetres
+    0.001
+    """
+    heights = [float(np.ptp(np.asarray(seq.vertices[0], dtype=float), axis=0).max())
+               for seq in sequences]
+    height = float(np.median(heights))
+    if not np.isfinite(height) or height <= 0:
+        return 1.0
+    return float(10.0 ** -np.round(np.log10(height / PERSON_HEIGHT)))
+
+
+def _scaled(seq: MeshSequence, scale: float) -> MeshSequence:
+    if scale == 1.0:
+        return seq
+    return MeshSequence(seq.vertices * scale, seq.faces, fps=seq.fps, name=seq.name,
+                        metadata=dict(seq.metadata))
 
 
 def _check_subject_sequences(sequences, role: str) -> list[MeshSequence]:
@@ -219,6 +257,20 @@ class MotionTransfer(BaseEstimator):
         on average (shape 0.997 of the unshrunk, from 6% better on the hardest case,
         leg_high, to 2% worse). ``1.0`` shrinks harder: better on push, worse on
         realistic motions whose corrections were right (up to 14%).
+    unit_scale : "auto" or float, default="auto"
+        Factor from the captures' length unit to the model's, applied to each subject's
+        vertices on the way in (``fit``, ``transfer``, ``predict_features``) and undone on
+        the way out, so that outputs are in the target captures' own units. The
+        defaults were set on people in metres, and some stages are not unit-free (a
+        block of features mixes rotations and lengths); the same captures in
+        millimetres transferred 58 mm RMS differently without it. ``"auto"``: per
+        subject, the power of ten that makes its height 0.54-5.4 units
+        (:func:`unit_scale_for`; 1 for people in metres, who are left exactly as they
+        are; 0.01 for centimetres, 0.001 for millimetres). A number: that factor for
+        both subjects (``1.0``: as given). Lengths given to the model (``floor``,
+        ``initial_translation``) are in the captures' units; the fitted stages
+        (``placement_``, ``reconstructor_``, ...) work in model units
+        (:meth:`in_model_units`).
     kernel : Kernel, dict or None, default=None
         GP kernel (None: ``ConstantKernel * ArcSine``, the paper's); see
         :class:`MotionTransferRegressor`.
@@ -285,6 +337,8 @@ class MotionTransfer(BaseEstimator):
 
     Attributes
     ----------
+    source_unit_scale_, target_unit_scale_ : float
+        The factor each subject's captures were multiplied by (``unit_scale``).
     source_rigid_, target_rigid_ : RigidDisplacementEncoder
     source_parts_, target_parts_ : BodyPartPCA
     densifier_ : DTWDensifier
@@ -365,6 +419,7 @@ class MotionTransfer(BaseEstimator):
         "limb_band_weight": [Interval(numbers.Real, 0, 1, closed="both"), Options("auto")],
         "child_alignment_radius": [None, Interval(numbers.Real, 0, None, closed="neither")],
         "limb_correction_scale": [None, Interval(numbers.Real, 0, None, closed="neither")],
+        "unit_scale": [Options("auto"), Interval(numbers.Real, 0, None, closed="neither")],
         "alpha": [Interval(numbers.Real, 0, None, closed="neither"), Options("learn")],
         "max_run": [None, Interval(numbers.Integral, 1)],
         "keypose_tolerance": [Interval(numbers.Integral, 0)],
@@ -405,6 +460,7 @@ class MotionTransfer(BaseEstimator):
         limb_band_weight="auto",
         child_alignment_radius: float | None = 1.0,
         limb_correction_scale: float | None = 3.0,
+        unit_scale="auto",
     ):
         self.n_components = n_components
         self.part_alignment = part_alignment
@@ -431,6 +487,7 @@ class MotionTransfer(BaseEstimator):
         self.limb_band_weight = limb_band_weight
         self.child_alignment_radius = child_alignment_radius
         self.limb_correction_scale = limb_correction_scale
+        self.unit_scale = unit_scale
 
     # ------------------------------------------------------------------ fit
     def _child_placement(self):
@@ -487,6 +544,11 @@ class MotionTransfer(BaseEstimator):
                             "then holds motion pairs)")
         src = _check_subject_sequences(source_sequences, "source")
         tgt = _check_subject_sequences(target_sequences, "target")
+        for who, seqs in (("source", src), ("target", tgt)):
+            setattr(self, f"{who}_unit_scale_", unit_scale_for(seqs)
+                    if self.unit_scale == "auto" else float(self.unit_scale))
+        src = [_scaled(q, self.source_unit_scale_) for q in src]
+        tgt = [_scaled(q, self.target_unit_scale_) for q in tgt]
         if len(src) != len(tgt):
             raise ValueError(f"{len(src)} source and {len(tgt)} target training motions: "
                              "give them in matching pairs")
@@ -542,6 +604,12 @@ class MotionTransfer(BaseEstimator):
                 clone(self.placement)
             placer.set_params(**{k: v for k, v in (("up_axis", self.up_axis),
                                                    ("floor", self.floor)) if v is not None})
+            if placer.floor is not None:  # given in the captures' units
+                floors = placer.floor if isinstance(placer.floor, tuple | list) \
+                    else (placer.floor,) * 2
+                if len(floors) == 2:
+                    placer.set_params(floor=(floors[0] * self.source_unit_scale_,
+                                             floors[1] * self.target_unit_scale_))
             self.placement_ = placer.fit(
                 Xs.reshape(len(Xs), -1, 3), Xt.reshape(len(Xt), -1, 3),
                 source_faces=src[0].faces, target_faces=tgt[0].faces,
@@ -610,6 +678,18 @@ class MotionTransfer(BaseEstimator):
                 raise ValueError(f"sequence {sequence.name!r} is not on the source mesh this "
                                  f"model was trained on: {'; '.join(diffs)}")
         _check_finite_sequence(sequence, "sequence")
+        return self._features(self.in_model_units(sequence, "source"), return_std)
+
+    def in_model_units(self, sequence: MeshSequence, subject: str = "source") -> MeshSequence:
+        """``sequence`` of the ``subject`` (``"source"`` or ``"target"``) in the units
+        the fitted stages work in: its vertices times ``<subject>_unit_scale_``."""
+        check_is_fitted(self, "regressor_")
+        if subject not in ("source", "target"):
+            raise ValueError(f"subject must be 'source' or 'target'; got {subject!r}")
+        return _scaled(sequence, getattr(self, f"{subject}_unit_scale_", 1.0))
+
+    def _features(self, sequence: MeshSequence, return_std: bool):
+        """Target features of a source sequence already in model units."""
         Z = self.source_rigid_.transform(sequence.to_X())
         X = self.source_parts_.transform(Z)
         if self._child_placement() != "joint":
@@ -658,6 +738,11 @@ class MotionTransfer(BaseEstimator):
             model's own estimate of how far each pose is from what it was trained on.
         """
         Y, std = self.predict_features(sequence, return_std=True)
+        name = sequence.name
+        sequence = self.in_model_units(sequence, "source")
+        scale = getattr(self, "target_unit_scale_", 1.0)
+        if initial_translation is not None:
+            initial_translation = np.asarray(initial_translation, dtype=float) * scale
         reconstructor = self.reconstructor_
         if raw:  # same fitted state, stages off: a shallow copy with other parameters
             reconstructor = copy.copy(reconstructor)
@@ -679,7 +764,10 @@ class MotionTransfer(BaseEstimator):
                 sequence.vertices, aligned, sequence.fps, initial_rotation, initial_translation)
             out = MeshSequence(apply_rigid(aligned, R, T), self.target_faces_, fps=sequence.fps)
             out.metadata["contacts"] = contacts
-        out.name = f"{sequence.name} -> target" if sequence.name else "transferred"
+        if scale != 1.0:  # back in the target captures' units
+            out = MeshSequence(out.vertices / scale, out.faces, fps=out.fps,
+                               metadata=out.metadata)
+        out.name = f"{name} -> target" if name else "transferred"
         out.metadata["posterior_std"] = std
         out.metadata["blocks"] = list(self.regressor_.block_names_)
         return out

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from _datasets import small_transfer_dataset
 
+from sklmotion.evaluation import error_budget
 from sklmotion.metrics import shape_rmse
 from sklmotion.persistence import load_model, save_model
 from sklmotion.sequence import MeshSequence
@@ -316,3 +317,46 @@ def test_limbs_are_aligned_with_weights_toward_the_joint(model):
                 assert w.shape == (len(seg.parts[name]),) and 0 < w.min() < w.max() <= 1
     params = MotionTransfer(child_alignment_radius=None).get_params()
     assert params["child_alignment_radius"] is None
+
+
+def _in(seq, k):
+    return MeshSequence(seq.vertices * k, seq.faces, fps=seq.fps, name=seq.name)
+
+
+def test_captures_in_millimetres_transfer_as_in_metres(data, model):
+    # the same captures in mm: found to be mm, transferred as in metres, output in mm
+    mm = _fit_scaled(data, 1000.0)
+    assert (mm.source_unit_scale_, mm.target_unit_scale_) == (0.001, 0.001)
+    assert (model.source_unit_scale_, model.target_unit_scale_) == (1.0, 1.0)
+    pair = data.test[0]
+    out_m = model.transfer(pair.source)
+    out_mm = mm.transfer(_in(pair.source, 1000.0))
+    np.testing.assert_allclose(out_mm.vertices / 1000.0, out_m.vertices, atol=1e-9)
+    # lengths given in the captures' units: the start
+    start = np.array([0.5, -0.25, 0.0])
+    np.testing.assert_allclose(
+        mm.transfer(_in(pair.source, 1000.0), initial_translation=1000 * start).vertices / 1000,
+        model.transfer(pair.source, initial_translation=start).vertices, atol=1e-9)
+    # the error budget reports in the captures' units
+    b_m = error_budget(model, pair.source, pair.target, pair.correspondence)
+    b_mm = error_budget(mm, _in(pair.source, 1000.0), _in(pair.target, 1000.0),
+                        pair.correspondence)
+    for r_m, r_mm in zip(b_m.rows, b_mm.rows, strict=True):
+        assert r_mm["shape"] == pytest.approx(1000 * r_m["shape"], rel=1e-6)
+        assert r_mm["placed"] == pytest.approx(1000 * r_m["placed"], rel=1e-6, nan_ok=True)
+    assert b_mm.placement["floor_error"] == pytest.approx(
+        1000 * b_m.placement["floor_error"], rel=1e-6, abs=1e-6)
+    # without the conversion the same millimetres give another transfer
+    as_given = _fit_scaled(data, 1000.0, unit_scale=1.0)
+    off = np.abs(as_given.transfer(_in(pair.source, 1000.0)).vertices / 1000 - out_m.vertices)
+    assert off.max() > 1e-3
+
+
+def _fit_scaled(data, k, **kw):
+    kw.setdefault("n_components", 8)
+    kw.setdefault("random_state", 0)
+    return MotionTransfer(**kw).fit(
+        [_in(p.source, k) for p in data.train], [_in(p.target, k) for p in data.train],
+        [p.keyposes for p in data.train],
+        source_segmentation=data.source.segmentation,
+        target_segmentation=data.target.segmentation)
