@@ -86,12 +86,15 @@ def unit_scale_for(sequences) -> float:
     >>> unit_scale_for([MeshSequence(person.vertices * 1000, person.faces)])  # millimetres
     0.001
     """
-    heights = [float(np.ptp(np.asarray(seq.vertices[0], dtype=float), axis=0).max())
-               for seq in sequences]
-    height = float(np.median(heights))
+    height = float(np.median([_height(seq) for seq in sequences]))
     if not np.isfinite(height) or height <= 0:
         return 1.0
     return float(10.0 ** -np.round(np.log10(height / PERSON_HEIGHT)))
+
+
+def _height(seq: MeshSequence) -> float:
+    """Largest extent of the first frame."""
+    return float(np.ptp(np.asarray(seq.vertices[0], dtype=float), axis=0).max())
 
 
 def _scaled(seq: MeshSequence, scale: float) -> MeshSequence:
@@ -339,6 +342,9 @@ class MotionTransfer(BaseEstimator):
     ----------
     source_unit_scale_, target_unit_scale_ : float
         The factor each subject's captures were multiplied by (``unit_scale``).
+    source_size_ : float
+        Median largest extent of the source's first training frames, in model units: a
+        motion to transfer 5 or more times larger or smaller is refused (other units).
     source_rigid_, target_rigid_ : RigidDisplacementEncoder
     source_parts_, target_parts_ : BodyPartPCA
     densifier_ : DTWDensifier
@@ -549,6 +555,7 @@ class MotionTransfer(BaseEstimator):
                     if self.unit_scale == "auto" else float(self.unit_scale))
         src = [_scaled(q, self.source_unit_scale_) for q in src]
         tgt = [_scaled(q, self.target_unit_scale_) for q in tgt]
+        self.source_size_ = float(np.median([_height(q) for q in src]))
         if len(src) != len(tgt):
             raise ValueError(f"{len(src)} source and {len(tgt)} target training motions: "
                              "give them in matching pairs")
@@ -678,6 +685,15 @@ class MotionTransfer(BaseEstimator):
                 raise ValueError(f"sequence {sequence.name!r} is not on the source mesh this "
                                  f"model was trained on: {'; '.join(diffs)}")
         _check_finite_sequence(sequence, "sequence")
+        size = getattr(self, "source_size_", None)  # None: older model file
+        if size:
+            ratio = _height(sequence) * getattr(self, "source_unit_scale_", 1.0) / size
+            if not 0.2 < ratio < 5:
+                raise ValueError(
+                    f"sequence {sequence.name!r} is {ratio:.3g} times the size of the source "
+                    f"captures this model was trained on: the same person in other units "
+                    f"(e.g. millimetres for a model fitted on metres)? Give it in the units "
+                    f"of the training captures")
         return self._features(self.in_model_units(sequence, "source"), return_std)
 
     def in_model_units(self, sequence: MeshSequence, subject: str = "source") -> MeshSequence:

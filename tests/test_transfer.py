@@ -346,6 +346,9 @@ def test_captures_in_millimetres_transfer_as_in_metres(data, model):
         assert r_mm["placed"] == pytest.approx(1000 * r_m["placed"], rel=1e-6, nan_ok=True)
     assert b_mm.placement["floor_error"] == pytest.approx(
         1000 * b_m.placement["floor_error"], rel=1e-6, abs=1e-6)
+    # a motion in other units than the training captures is named, not transferred
+    with pytest.raises(ValueError, match="1e\\+03 times the size.*other units"):
+        model.transfer(_in(pair.source, 1000.0))
     # without the conversion the same millimetres give another transfer
     as_given = _fit_scaled(data, 1000.0, unit_scale=1.0)
     off = np.abs(as_given.transfer(_in(pair.source, 1000.0)).vertices / 1000 - out_m.vertices)
