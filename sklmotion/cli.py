@@ -141,11 +141,12 @@ def _check_source_size(source, model, what: str, model_path: str) -> None:
     if not trained:
         return
     size = float(np.median(np.ptp(source.vertices, axis=1).max(axis=1)))
-    ratio = size / trained
+    ratio = size * getattr(model, "source_unit_scale_", 1.0) / trained  # in metres
+    size_trained = trained / getattr(model, "source_unit_scale_", 1.0)  # training units
     if not 0.2 <= ratio <= 5.0:
         raise UsageError(f"{what} is {ratio:.4g} times the size of the source captures "
                          f"{model_path} was fitted on ({size:.4g} units tall against "
-                         f"{trained:.4g}): the same capture in another unit? Convert it "
+                         f"{size_trained:.4g}): the same capture in another unit? Convert it "
                          "to the unit of the training captures")
 
 
@@ -196,25 +197,19 @@ def _check_outputs(outputs: list[tuple[str, Path, str]], inputs: list[Path],
             claimed[file.resolve()] = f"the output of {option}"
 
 
-#: Heights (tallest extent, median over frames) outside this range are not people
-#: captured in metres; the method's defaults (GP hyperparameter bounds, placement
-#: thresholds) are set for metres: the same realistic captures in millimetres transferred
-#: 50 mm RMS differently in shape.
-_METRE_HEIGHTS = (0.2, 5.0)
+_UNIT_NAMES = {1e-3: "millimetres", 1e-2: "centimetres", 1e-1: "decimetres"}
 
 
-def _note_units(sequences, who: str) -> None:
-    """Say on stderr when a subject is not 0.2-5 units tall: not metres."""
-    heights = [np.median(np.ptp(s.vertices, axis=1).max(axis=1)) for s in sequences]
-    height = float(np.median(heights))
-    low, high = _METRE_HEIGHTS
-    if not low <= height <= high:
-        unit = "millimetres" if height > 100 else "centimetres" if height > high else \
-            "another unit"
-        print(f"note: the {who} captures are {height:.4g} units tall; sklmotion expects "
-              f"metres (a person 1-2 units tall) and these look like {unit}: convert them to "
-              "metres, or the transfer differs from the same captures in metres",
-              file=sys.stderr, flush=True)
+def _note_unit_scale(model) -> None:
+    """Say how the model brought each subject's captures to metres, when it did."""
+    for who in ("source", "target"):
+        scale = getattr(model, f"{who}_unit_scale_", 1.0)
+        if scale != 1.0:
+            unit = next((n for s, n in _UNIT_NAMES.items() if np.isclose(scale, s)),
+                        "another unit")
+            print(f"  {who} captures read as {unit}: the model works on them times "
+                  f"{scale:g} (a person in metres); outputs are in the target captures' "
+                  "units", flush=True)
 
 
 def run_fit(args: argparse.Namespace) -> int:
@@ -228,7 +223,6 @@ def run_fit(args: argparse.Namespace) -> int:
         for seq in data[who]:
             _note_assumed_fps(seq, f"{who} {seq.metadata['source']}",
                               f"give \"{who}_fps\" in {args.pairs}")
-        _note_units(data[who], who)
     print(f"fitting on {len(data['source'])} training pairs (source "
           f"{data['source'][0].fps:g} fps, target {data['target'][0].fps:g} fps) ...",
           flush=True)
@@ -241,6 +235,7 @@ def run_fit(args: argparse.Namespace) -> int:
         target_segmentation=data["target_segmentation"])
     print(f"  {len(model.dense_)} dense frame pairs, fitted in "
           f"{time.perf_counter() - t0:.1f} s", flush=True)
+    _note_unit_scale(model)
     placement = model.placement_
     if placement is not None:
         how = "given" if args.up_axis is not None else "found from the training frames; " \

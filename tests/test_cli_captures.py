@@ -440,10 +440,10 @@ def test_a_motion_of_the_target_subject_given_as_input_is_named_as_such(captures
     assert not (tmp_path / "o.npz").exists()
 
 
-def test_fit_notes_captures_that_are_not_in_metres(captures, capsys, tmp_path):
-    """The same realistic captures in millimetres transferred 50 mm RMS differently in
-    shape (the GP hyperparameters and placement thresholds assume metres); fit was
-    silent."""
+def test_fit_says_how_it_read_captures_in_millimetres(captures, capsys, tmp_path):
+    """The model brings millimetre captures to metres (unit_scale); fit says so, and a
+    transfer of the same subject in millimetres is accepted and comes out in millimetres
+    (the size check compares sizes in the training captures' units)."""
     root = captures
     spec = json.loads((root / "train_pairs.json").read_text())
     pairs = []
@@ -456,14 +456,24 @@ def test_fit_notes_captures_that_are_not_in_metres(captures, capsys, tmp_path):
     for who in ("dan", "thomas"):
         (tmp_path / f"{who}_parts.json").write_text((root / f"{who}_parts.json").read_text())
     (tmp_path / "pairs.json").write_text(json.dumps({**spec, "pairs": pairs}))
-    code, _, err = _run(["fit", tmp_path / "pairs.json", "--model", tmp_path / "m.skops",
-                         "--n-components", "3"], capsys)
+    code, out, err = _run(["fit", tmp_path / "pairs.json", "--model", tmp_path / "m.skops",
+                           "--n-components", "3"], capsys)
     assert code == 0, err
-    notes = [line for line in err.splitlines() if "units tall" in line]
-    assert len(notes) == 2 and "look like millimetres" in notes[0]
-    code, _, err = _run(["fit", root / "train_pairs.json", "--model", tmp_path / "m2.skops",
-                         "--n-components", "3"], capsys)
-    assert code == 0 and "units tall" not in err  # the tubes are 3 m tall
+    assert "source captures read as millimetres: the model works on them times 0.001" in out
+    assert "target captures read as millimetres" in out
+    duck = load_sequence(root / "dan" / "duck", fps=25)
+    save_sequence(MeshSequence(duck.vertices * 1000, duck.faces, fps=25), tmp_path / "mm.npz")
+    code, _, err = _run(["transfer", tmp_path / "m.skops", tmp_path / "mm.npz", "--out",
+                         tmp_path / "o.npz"], capsys)
+    assert code == 0, err
+    height = np.ptp(load_sequence(tmp_path / "o.npz").vertices[0], axis=0).max()
+    assert height > 100  # millimetres, as the target captures
+    code, out, err = _run(["fit", root / "train_pairs.json", "--model", tmp_path / "m2.skops",
+                           "--n-components", "3"], capsys)
+    assert code == 0 and "read as" not in out  # the tubes, in metres, are left as they are
+    code, _, err = _run(["transfer", tmp_path / "m.skops", root / "dan" / "duck", "--out",
+                         tmp_path / "o2.npz"], capsys)
+    assert code == 2 and "times the size of the source captures" in err
 
 
 @pytest.mark.parametrize("keyposes, message", [
