@@ -346,6 +346,13 @@ def test_captures_in_millimetres_transfer_as_in_metres(data, model):
         assert r_mm["placed"] == pytest.approx(1000 * r_m["placed"], rel=1e-6, nan_ok=True)
     assert b_mm.placement["floor_error"] == pytest.approx(
         1000 * b_m.placement["floor_error"], rel=1e-6, abs=1e-6)
+    # a floor given in the captures' units reaches the placement in model units
+    from sklmotion.placement import GroundedPlacement
+
+    floored = _fit_scaled(data, 1000.0, placement=GroundedPlacement(floor=(5.0, -20.0)))
+    assert floored.placement_.source_floor_ == pytest.approx(0.005)
+    assert floored.placement_.target_floor_ == pytest.approx(-0.020)
+    assert floored.placement.floor == (5.0, -20.0)  # the user's estimator is not touched
     # a motion in other units than the training captures is named, not transferred
     with pytest.raises(ValueError, match="1e\\+03 times the size.*other units"):
         model.transfer(_in(pair.source, 1000.0))
