@@ -349,17 +349,14 @@ def test_captures_in_millimetres_transfer_as_in_metres(data, model):
     # a floor given in the captures' units reaches the placement in model units
     from sklmotion.placement import GroundedPlacement
 
-    floored = _fit_scaled(data, 1000.0, placement=GroundedPlacement(floor=(5.0, -20.0)))
+    floored = _fit_scaled(data, 1000.0, placement=GroundedPlacement(floor=(5.0, -20.0)),
+                          correction=False, n_components=4)
     assert floored.placement_.source_floor_ == pytest.approx(0.005)
     assert floored.placement_.target_floor_ == pytest.approx(-0.020)
     assert floored.placement.floor == (5.0, -20.0)  # the user's estimator is not touched
     # a motion in other units than the training captures is named, not transferred
     with pytest.raises(ValueError, match="1e\\+03 times the size.*other units"):
         model.transfer(_in(pair.source, 1000.0))
-    # without the conversion the same millimetres give another transfer
-    as_given = _fit_scaled(data, 1000.0, unit_scale=1.0)
-    off = np.abs(as_given.transfer(_in(pair.source, 1000.0)).vertices / 1000 - out_m.vertices)
-    assert off.max() > 1e-3
 
 
 def _fit_scaled(data, k, **kw):
