@@ -63,9 +63,13 @@ def up_axis_and_floor(frames, up_axis=None, floor=None) -> tuple[np.ndarray, flo
     """Up direction and floor height of a subject, from its training frames.
 
     Automatic up axis: the coordinate axis along which the body is tallest (median over
-    frames of each frame's extent); its sign is the one along which the lowest vertices
-    stay flattest over the frames (median frame-to-frame change: feet on the floor; the
-    top of the body moves more).
+    frames of each frame's extent); its sign points away from the *flat* end: the end
+    whose vertices within 2% of the height of the extreme spread widest across the axis
+    (median over frames). Standing on the floor, those are the two soles; at the top they
+    are the crown of the head. (How much each extreme moves from frame to frame is no
+    guide: on captured walks the lowest vertex, passing from heel to toe and from foot to
+    foot, moves more per frame than the top of the head; 6 of 8 captured bodies' walks
+    were turned upside down by it.)
     Automatic floor: the median over frames of each frame's lowest vertex height (most
     frames of a capture have a foot on the floor; a single sunken or noisy frame does
     not move the median).
@@ -85,10 +89,15 @@ def up_axis_and_floor(frames, up_axis=None, floor=None) -> tuple[np.ndarray, flo
     Examples
     --------
     >>> import numpy as np
-    >>> body = np.random.default_rng(0).uniform([-.2, -.1, 0], [.2, .1, 1.7], (2, 50, 3))
-    >>> up, floor = up_axis_and_floor(body)
+    >>> rng = np.random.default_rng(0)
+    >>> feet = rng.uniform([-.2, -.12, 0], [.2, .12, .01], (2, 40, 3))  # two soles' worth
+    >>> head = rng.uniform([-.05, -.05, 1.6], [.05, .05, 1.7], (2, 40, 3))
+    >>> body = rng.uniform([-.2, -.1, 0], [.2, .1, 1.7], (2, 200, 3))
+    >>> up, floor = up_axis_and_floor(np.concatenate([feet, body, head], axis=1))
     >>> up.tolist(), round(floor, 3)
-    ([0.0, 0.0, 1.0], 0.003)
+    ([0.0, 0.0, 1.0], 0.0)
+    >>> up_axis_and_floor(-np.concatenate([feet, body, head], axis=1))[0].tolist()
+    [-0.0, -0.0, -1.0]
     """
     F = np.asarray(frames, dtype=float)
     if F.ndim != 3 or F.shape[2] != 3 or F.shape[0] < 1:
@@ -97,18 +106,26 @@ def up_axis_and_floor(frames, up_axis=None, floor=None) -> tuple[np.ndarray, flo
     if up is None:
         lo, hi = F.min(axis=1), F.max(axis=1)  # (n_frames, 3)
         axis = int(np.argmax(np.median(hi - lo, axis=0)))
-        # the floor end is the one whose extreme moves least from frame to frame (median:
-        # a jump or a step down moves it a lot, but in few frames)
-        def wobble(x):
-            return np.median(np.abs(np.diff(x))) if len(x) > 1 else 0.0
-
-        sign = 1.0 if wobble(lo[:, axis]) <= wobble(hi[:, axis]) else -1.0
-        up = sign * np.eye(3)[axis]
+        h = F[..., axis]
+        tol = 0.02 * float(np.median(hi[:, axis] - lo[:, axis]))
+        across = np.delete(F, axis, axis=2)  # (n_frames, n_vertices, 2)
+        low = _end_spread(across, h <= lo[:, axis, None] + tol)
+        high = _end_spread(across, h >= hi[:, axis, None] - tol)
+        up = (1.0 if low >= high else -1.0) * np.eye(3)[axis]
     if floor is None:
         floor = float(np.median((F @ up).min(axis=1)))
     elif not np.isfinite(floor):
         raise ValueError(f"floor must be a finite number; got {floor!r}")
     return up, float(floor)
+
+
+def _end_spread(across: np.ndarray, near: np.ndarray) -> float:
+    """Median over frames of the RMS spread, across the up axis, of the ``near`` vertices."""
+    w = near.astype(float)
+    count = np.maximum(w.sum(axis=1), 1.0)
+    mean = np.einsum("fv,fva->fa", w, across) / count[:, None]
+    var = np.einsum("fv,fv->f", w, np.sum((across - mean[:, None]) ** 2, axis=2)) / count
+    return float(np.median(np.sqrt(var)))
 
 
 def horizontal_basis(up: np.ndarray) -> np.ndarray:

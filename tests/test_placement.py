@@ -79,6 +79,24 @@ def test_up_axis_floor_and_feet_found_from_the_data(data, placement):
         check_up_axis("w")
 
 
+def test_up_axis_sign_from_the_flat_soles_not_from_the_jitter_of_the_lowest_point(data):
+    # a capture whose lowest vertices jitter from frame to frame more than the top of the
+    # head moves (as on captured walks, where the lowest point passes from heel to toe
+    # and from foot to foot): the soles still say where the floor is
+    walk = data.train[0].target.vertices.copy()
+    h = walk[..., 2]
+    soles = h <= h.min(axis=1, keepdims=True) + 0.02
+    jitter = np.random.default_rng(0).normal(0.0, 0.004, len(walk))
+    walk[..., 2] += np.where(soles, jitter[:, None], 0.0)
+    lo, hi = walk[..., 2].min(axis=1), walk[..., 2].max(axis=1)
+    assert np.median(np.abs(np.diff(lo))) > np.median(np.abs(np.diff(hi)))  # the trap
+    for turn in (np.eye(3), Rotation.from_rotvec([-np.pi / 2, 0, 0]).as_matrix()):
+        up, _ = up_axis_and_floor(walk @ turn.T)
+        np.testing.assert_allclose(up, turn @ [0, 0, 1.0], atol=1e-12)
+        down, _ = up_axis_and_floor(-(walk @ turn.T))
+        np.testing.assert_allclose(down, -(turn @ [0, 0, 1.0]), atol=1e-12)
+
+
 def test_swing_twist_round_trip():
     R = Rotation.random(20, random_state=0)
     angle, swing = swing_twist(R.as_matrix(), [0, 0, 1])
