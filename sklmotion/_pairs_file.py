@@ -28,17 +28,18 @@ def _load_segmentation(spec, base: Path, n_vertices: int, faces, where: str):
     ``where`` (``"PAIRS.json: source_segmentation"``) starts every error message; the
     segmentation file's path is added when it is one.
     """
-    from sklmotion.io import segmentation_from_spec
+    from sklmotion.io import load_segmentation, segmentation_from_spec
 
     if spec is None:
         return None
     if isinstance(spec, str):
         path = _resolve(base, spec, where)
-        where = f"{where} {path}"
-        try:
-            spec = json.loads(path.read_text(encoding="utf-8-sig"))
-        except (OSError, ValueError) as exc:  # JSONDecodeError, UnicodeDecodeError
-            raise UsageError(f"{where}: cannot read JSON ({exc})") from None
+        try:  # its errors start with the path
+            return load_segmentation(path, n_vertices, faces)
+        except OSError as exc:  # a missing file included
+            raise UsageError(f"{where} {path}: cannot read JSON ({exc})") from None
+        except ValueError as exc:
+            raise UsageError(f"{where} {exc}") from None
     try:
         return segmentation_from_spec(spec, n_vertices, faces)
     except (TypeError, ValueError) as exc:
