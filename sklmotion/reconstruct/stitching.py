@@ -56,17 +56,30 @@ from __future__ import annotations
 
 import copy
 import warnings
-from dataclasses import dataclass
 
-import igl
 import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components, dijkstra
-from scipy.sparse.linalg import splu
+from scipy.sparse.csgraph import connected_components
 
-from sklmotion._mesh import corner_edge_keys, edge_keys, mesh_edges
-from sklmotion.procrustes import apply_rigid, rigid_align
+from sklmotion._mesh import mesh_edges
+from sklmotion.reconstruct._band_alignment import align_children
+from sklmotion.reconstruct._band_alignment import band_alignments as band_alignments
+from sklmotion.reconstruct._merge_system import (
+    MergeSolver,
+    corner_operator,
+    solve_in_blocks,
+    triangle_stiffness,
+)
+from sklmotion.reconstruct._seams import (
+    BandGraph,
+    band_sides,
+    band_sides_batch,
+    cheapest_closed_curve,
+    cheapest_closed_curves,
+    check_cylinder_band,
+    cut_open_band,
+)
 from sklmotion.segmentation import Segmentation
 
 __all__ = [
@@ -85,421 +98,13 @@ __all__ = [
 ]
 
 
-# --------------------------------------------------------------------------- template checks
-def _band_local_faces(seg: Segmentation, child: str) -> tuple[np.ndarray, np.ndarray]:
-    """Band vertex ids (global, sorted) and the band faces in band-local indices."""
-    bf = seg.faces[seg.band_faces[child]]
-    verts = np.unique(bf)
-    return verts, np.searchsorted(verts, bf)
-
-
-def check_cylinder_band(seg: Segmentation, child: str) -> None:
-    """Raise ``ValueError`` unless the band of ``child`` is a cylinder bounded by its loops.
-
-    Checked: the band has triangles, is connected and manifold, has Euler characteristic
-    0, and its boundary is exactly the two loops.
-    """
-    if child not in seg.band_faces or len(seg.band_faces[child]) == 0:
-        raise ValueError(f"segmentation: part {child!r} has no overlap band with its parent")
-    verts, lf = _band_local_faces(seg, child)
-    edges, face_edge = mesh_edges(lf)
-    counts = np.bincount(face_edge.ravel(), minlength=len(edges))
-    if np.any(counts > 2):
-        raise ValueError(f"the band of part {child!r} is not a cylinder: non-manifold edges")
-    adj = sp.coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])),
-                        shape=(len(verts),) * 2)
-    n_comp, _ = connected_components(adj, directed=False)
-    euler = len(verts) - len(edges) + len(lf)
-    if n_comp != 1 or euler != 0:
-        raise ValueError(
-            f"the band of part {child!r} is not a cylinder ({n_comp} connected pieces, "
-            f"Euler characteristic {euler}; expected 1 piece and 0)"
-        )
-    loops = [np.asarray(lp, np.int64) for lp in seg.loops[child]]
-    boundary = verts[np.unique(edges[counts == 1])]
-    loop_set = np.union1d(loops[0], loops[1])
-    if not np.array_equal(np.sort(boundary), loop_set) or (counts == 1).sum() != (
-        len(loops[0]) + len(loops[1])
-    ):
-        raise ValueError(
-            f"the band of part {child!r} is not a cylinder between its two loops: its "
-            "boundary is not exactly the parent-side and child-side loops"
-        )
-
-
-# --------------------------------------------------------------------------- cut-open band
-@dataclass
-class BandGraph:
-    """Template-only search structures of one band (built by :func:`cut_open_band`).
-
-    Attributes
-    ----------
-    child, parent : str
-    vertices : ndarray (n_band,)
-        Global vertex ids of the band, sorted.
-    local_faces : ndarray (n_band_faces, 3)
-        Band faces in band-local vertex indices (same order as ``seg.band_faces[child]``).
-    wedge_vertex : ndarray (n_wedges,)
-        Band-local vertex of each node of the cut-open interior graph.
-    indptr, indices, entry_a, entry_b : ndarray
-        CSR structure of the cut-open interior graph (symmetric) and, per stored entry,
-        its two end nodes (so per-frame weights are ``(c[a] + c[b]) / 2``).
-    sources, targets : ndarray
-        The two copies of every cut vertex strictly inside the band.
-    cut_path : ndarray
-        Band-local vertices of the cut, from the parent-side to the child-side loop.
-    face_pairs, face_pair_edge : ndarray
-        Pairs of band faces sharing an edge, and that edge as ``min * n_band + max``.
-    parent_faces, parent_edges, child_faces, child_edges : ndarray
-        Band faces along the parent-side (child-side) loop and the keys of their loop
-        edges: a face whose loop edge is not on the seam lies on that loop's side.
-    """
-
-    child: str
-    parent: str
-    vertices: np.ndarray
-    local_faces: np.ndarray
-    wedge_vertex: np.ndarray
-    indptr: np.ndarray
-    indices: np.ndarray
-    entry_a: np.ndarray
-    entry_b: np.ndarray
-    sources: np.ndarray
-    targets: np.ndarray
-    cut_path: np.ndarray
-    face_pairs: np.ndarray
-    face_pair_edge: np.ndarray
-    parent_faces: np.ndarray
-    parent_edges: np.ndarray
-    child_faces: np.ndarray
-    child_edges: np.ndarray
-
-
-def _shortest_cut(adj: sp.csr_matrix, start: np.ndarray, end: np.ndarray) -> np.ndarray:
-    """Shortest vertex path (edge-length weights) from any of ``start`` to any of ``end``."""
-    dist, pred, _ = dijkstra(adj, directed=False, indices=start, min_only=True,
-                             return_predecessors=True)
-    v = int(end[np.argmin(dist[end])])
-    path = [v]
-    while pred[v] >= 0:
-        v = int(pred[v])
-        path.append(v)
-    return np.array(path[::-1], dtype=np.int64)
-
-
-def _corner_wedges(local_faces: np.ndarray, n_verts: int, cut_keys: np.ndarray) -> np.ndarray:
-    """Wedge label of every face corner once the band is cut open along ``cut_keys`` edges.
-
-    Corners of a vertex are joined across the edges they share, except cut edges; each
-    cut vertex thus splits into two wedges (one per side of the cut), others stay one.
-    """
-    m = len(local_faces)
-    start = local_faces.ravel()                       # corner 3f+k is vertex F[f, k]
-    key = corner_edge_keys(local_faces, n_verts)      # of half-edge (F[f,k], F[f,k+1])
-    order = np.argsort(key, kind="stable")
-    ks = key[order]
-    same = np.flatnonzero(ks[1:] == ks[:-1])
-    h1, h2 = order[same], order[same + 1]
-    keep = ~np.isin(ks[same], cut_keys)
-    h1, h2 = h1[keep], h2[keep]
-    end1 = 3 * (h1 // 3) + (h1 % 3 + 1) % 3
-    end2 = 3 * (h2 // 3) + (h2 % 3 + 1) % 3
-    flipped = start[h1] != start[h2]
-    a = np.concatenate([h1, end1])
-    b = np.concatenate([np.where(flipped, end2, h2), np.where(flipped, h2, end2)])
-    link = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(3 * m, 3 * m))
-    _, label = connected_components(link, directed=False)
-    return label
-
-
-def _search_graph(lf: np.ndarray, label: np.ndarray, wedge_vertex: np.ndarray,
-                  allowed: np.ndarray, path: np.ndarray) -> dict:
-    """Cut-open graph restricted to wedges of ``allowed`` vertices, and its sources."""
-    corner = label.reshape(-1, 3)
-    we, _ = mesh_edges(corner)
-    inside = allowed[wedge_vertex]
-    we = we[inside[we[:, 0]] & inside[we[:, 1]]]
-    keep_w = np.flatnonzero(inside)
-    remap = np.full(len(wedge_vertex), -1)
-    remap[keep_w] = np.arange(len(keep_w))
-    we = remap[we]
-    k = len(keep_w)
-    both = np.concatenate([we, we[:, ::-1]])
-    g = sp.csr_matrix((np.arange(1, len(both) + 1, dtype=float), (both[:, 0], both[:, 1])),
-                      shape=(k, k))
-    entry = g.data.astype(np.int64) - 1
-    wv = wedge_vertex[keep_w]
-    sources, targets = [], []
-    for v in path[allowed[path]]:
-        pair = np.flatnonzero(wv == v)
-        if len(pair) == 2:
-            sources.append(pair[0])
-            targets.append(pair[1])
-    return dict(wedge_vertex=wv, indptr=g.indptr.astype(np.int64),
-                indices=g.indices.astype(np.int64), entry_a=both[entry, 0],
-                entry_b=both[entry, 1], sources=np.array(sources, np.int64),
-                targets=np.array(targets, np.int64))
-
-
-def _loop_witnesses(lf: np.ndarray, n: int, loop: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Band faces along a boundary loop, with the key of their loop edge."""
-    key = corner_edge_keys(lf, n)
-    loop_keys = edge_keys(loop, np.roll(loop, -1), n)
-    hit = np.flatnonzero(np.isin(key, loop_keys))
-    return hit // 3, key[hit]
-
-
-def cut_open_band(seg: Segmentation, child: str, reference_vertices: np.ndarray,
-                  strictly_inside: bool | None = None) -> BandGraph:
-    """Build the cut-open graph of a band, where seam curves are searched.
-
-    Parameters
-    ----------
-    seg : Segmentation
-    child : str
-        The child part whose band (shared with its parent) is cut.
-    reference_vertices : ndarray of shape (n_vertices, 3)
-        Template geometry; its edge lengths choose the cut (the shortest path between
-        the two loops).
-    strictly_inside : bool or None, default=None
-        Keep seams off the band's two boundary loops. ``None``: do so when a closed
-        curve fits strictly inside the band, otherwise (a band one triangle strip wide
-        somewhere) let seams use the loop vertices too, with a warning.
-
-    Returns
-    -------
-    BandGraph
-
-    Raises
-    ------
-    ValueError
-        If the band is not a cylinder (:func:`check_cylinder_band`), or
-        ``strictly_inside=True`` and no closed curve fits strictly inside it.
-    """
-    check_cylinder_band(seg, child)
-    verts, lf = _band_local_faces(seg, child)
-    n = len(verts)
-    edges, _ = mesh_edges(lf)
-    ref = np.asarray(reference_vertices, float)[verts]
-    lengths = np.linalg.norm(ref[edges[:, 0]] - ref[edges[:, 1]], axis=1)
-    lengths = np.maximum(lengths, 1e-12 * max(lengths.max(), 1.0))
-    adj = sp.coo_matrix((lengths, (edges[:, 0], edges[:, 1])), shape=(n, n)).tocsr()
-    loop_p = np.searchsorted(verts, seg.loops[child][0])
-    loop_c = np.searchsorted(verts, seg.loops[child][1])
-    interior = np.ones(n, bool)
-    interior[loop_p] = False
-    interior[loop_c] = False
-    path = _shortest_cut(adj, loop_p, loop_c)
-    cut_keys = edge_keys(path[:-1], path[1:], n)
-    label = _corner_wedges(lf, n, cut_keys)
-    wedge_vertex = np.empty(label.max() + 1, np.int64)
-    wedge_vertex[label] = lf.ravel()
-    # Face adjacency inside the band, for splitting it along a seam.
-    key = corner_edge_keys(lf, n)
-    order = np.argsort(key, kind="stable")
-    ks = key[order]
-    same = np.flatnonzero(ks[1:] == ks[:-1])
-    pf, pk = _loop_witnesses(lf, n, loop_p)
-    cf, ck = _loop_witnesses(lf, n, loop_c)
-    common = dict(child=child, parent=seg.parents[child], vertices=verts, local_faces=lf,
-                  cut_path=path, face_pairs=np.stack([order[same] // 3, order[same + 1] // 3], 1),
-                  face_pair_edge=ks[same], parent_faces=pf, parent_edges=pk, child_faces=cf,
-                  child_edges=ck)
-    if strictly_inside is not False:
-        bg = BandGraph(**common, **_search_graph(lf, label, wedge_vertex, interior, path))
-        if len(bg.sources) and np.isfinite(cheapest_closed_curve(bg, np.ones(n))[1]):
-            return bg
-        if strictly_inside:
-            raise ValueError(
-                f"no closed curve around the band of part {child!r} fits strictly inside "
-                "it (the band is one triangle strip wide somewhere)"
-            )
-        warnings.warn(
-            f"the band of part {child!r} is one triangle strip wide somewhere: its seams "
-            "may run along the band's boundary loops", RuntimeWarning, stacklevel=2)
-    return BandGraph(**common, **_search_graph(lf, label, wedge_vertex, np.ones(n, bool), path))
-
-
-def _block_diagonal(indptr: np.ndarray, indices: np.ndarray, n_nodes: int, n_blocks: int):
-    """CSR structure of ``n_blocks`` disjoint copies of one graph."""
-    nnz = len(indices)
-    ind = (indices[None] + n_nodes * np.arange(n_blocks)[:, None]).ravel()
-    ptr = np.concatenate([(indptr[:-1][None] + nnz * np.arange(n_blocks)[:, None]).ravel(),
-                          [nnz * n_blocks]])
-    return ptr, ind
-
-
-def cheapest_closed_curves(band: BandGraph, vertex_costs: np.ndarray
-                           ) -> tuple[list[np.ndarray], np.ndarray]:
-    """The least-cost closed loop around the band, for a batch of frames.
-
-    One Dijkstra call covers every frame: the frames' cut-open graphs are disjoint
-    blocks of one graph, each cut vertex of each frame a source.
-
-    Parameters
-    ----------
-    band : BandGraph
-    vertex_costs : ndarray of shape (n_frames, n_band)
-        Positive cost per band vertex (band-local order), per frame.
-
-    Returns
-    -------
-    loops : list of ndarray
-        Per frame, band-local vertex indices of the loop in order (first not repeated);
-        empty if no loop exists.
-    costs : ndarray of shape (n_frames,)
-        Sum of each loop's vertex costs (``inf`` if none).
-    """
-    c = np.atleast_2d(np.asarray(vertex_costs, float))
-    n_f = len(c)
-    k = len(band.wedge_vertex)
-    cw = c[:, band.wedge_vertex]                                   # (n_f, k)
-    data = 0.5 * (cw[:, band.entry_a] + cw[:, band.entry_b])
-    ptr, ind = _block_diagonal(band.indptr, band.indices, k, n_f)
-    g = sp.csr_matrix((data.ravel(), ind, ptr), shape=(n_f * k, n_f * k))
-    offs = k * np.arange(n_f)[:, None]
-    src = (band.sources[None] + offs).ravel()
-    dist, pred = dijkstra(g, directed=True, indices=src, return_predecessors=True)
-    n_s = len(band.sources)
-    rows = np.arange(n_f * n_s)
-    closing = dist[rows, (band.targets[None] + offs).ravel()].reshape(n_f, n_s)
-    best = np.argmin(closing, axis=1)
-    loops = []
-    for f in range(n_f):
-        i = f * n_s + best[f]
-        if not np.isfinite(closing[f, best[f]]):
-            loops.append(np.zeros(0, np.int64))
-            continue
-        node, start, path = int(band.targets[best[f]] + k * f), int(src[i]), []
-        while node != start:
-            node = int(pred[i, node])
-            path.append(node - k * f)
-        loops.append(band.wedge_vertex[np.array(path[::-1])])
-    return loops, closing[np.arange(n_f), best]
-
-
-def cheapest_closed_curve(band: BandGraph, vertex_costs: np.ndarray) -> tuple[np.ndarray, float]:
-    """The closed loop around the band with the least total vertex cost (one frame).
-
-    Parameters
-    ----------
-    band : BandGraph
-    vertex_costs : ndarray of shape (n_band,)
-        Positive cost per band vertex (band-local order).
-
-    Returns
-    -------
-    loop : ndarray
-        Band-local vertex indices of the loop, in order (first vertex not repeated).
-    cost : float
-        Sum of the loop's vertex costs (``inf`` if no loop exists).
-    """
-    loops, costs = cheapest_closed_curves(band, np.asarray(vertex_costs, float)[None])
-    return loops[0], float(costs[0])
-
-
-def band_sides_batch(band: BandGraph, loops: list) -> np.ndarray:
-    """Which band faces lie on the child's side of each frame's loop.
-
-    The band's faces are split along the loop's edges (all frames in one
-    ``connected_components`` call). A piece holding a face along the child-side loop
-    (by an edge not on the seam) is the child's side; a piece holding such a face of
-    the parent-side loop is the parent's; other pieces (only possible when a seam runs
-    along a boundary loop) go to the parent. A piece touching both loops means the loop
-    does not separate them (``RuntimeError``, which would be a bug).
-
-    Returns
-    -------
-    ndarray of bool, shape (n_frames, n_band_faces)
-    """
-    n, m, n_f = len(band.vertices), len(band.local_faces), len(loops)
-    # Seam edges of every frame marked in one (frame, edge key) table.
-    frame = np.repeat(np.arange(n_f), [len(lp) for lp in loops])
-    cur = np.concatenate(loops)
-    nxt = np.concatenate([np.roll(lp, -1) for lp in loops])
-    on_seam = np.zeros((n_f, n * n), bool)
-    on_seam[frame, edge_keys(cur, nxt, n)] = True
-    keep = ~on_seam[:, band.face_pair_edge]
-    free_p = ~on_seam[:, band.parent_edges]
-    free_c = ~on_seam[:, band.child_edges]
-    fi, pi = np.nonzero(keep)
-    a = band.face_pairs[pi, 0] + m * fi
-    b = band.face_pairs[pi, 1] + m * fi
-    link = sp.csr_matrix((np.ones(len(a)), (a, b)), shape=(n_f * m, n_f * m))
-    n_comp, label = connected_components(link, directed=False)
-    fp, pp = np.nonzero(free_p)
-    fc, pc = np.nonzero(free_c)
-    parent_side = np.zeros(n_comp, bool)
-    child_side = np.zeros(n_comp, bool)
-    parent_side[label[band.parent_faces[pp] + m * fp]] = True
-    child_side[label[band.child_faces[pc] + m * fc]] = True
-    if np.any(parent_side & child_side):
-        raise RuntimeError(f"a seam of part {band.child!r} does not separate its band's loops")
-    return child_side[label].reshape(n_f, m)
-
-
-def band_sides(band: BandGraph, loop: np.ndarray) -> np.ndarray:
-    """Which band faces lie on the child's side of a closed loop (boolean per band face)."""
-    return band_sides_batch(band, [loop])[0]
-
-
-# --------------------------------------------------------------------------- part placement
-def _positions_in(part_vertices: np.ndarray, global_ids: np.ndarray) -> np.ndarray:
-    """Indices into a part's (sorted) vertex list of the given global vertex ids."""
-    return np.searchsorted(part_vertices, global_ids)
-
-
-def band_alignments(parts: dict, seg: Segmentation) -> dict:
-    """Rigid maps that put every child on its parent by Procrustes on their shared band.
-
-    Parents are placed before their children (the root stays where it is), so a chain
-    of parts is placed along the tree: each child's band is aligned onto its parent's
-    band as that parent is placed.
-
-    Parameters
-    ----------
-    parts : dict
-        Part name -> ndarray ``(n_frames, n_part_vertices, 3)`` in ``seg.parts`` order.
-    seg : Segmentation
-
-    Returns
-    -------
-    dict
-        Child name -> ``(R, t, residual)``: the map ``x -> R x + t`` from the child's
-        coordinates to the root's, ``(n_frames, 3, 3)`` and ``(n_frames, 3)``, and the
-        RMS distance left between the aligned bands per frame ``(n_frames,)``.
-    """
-    n = next(iter(parts.values())).shape[0]
-    placed = {seg.root: (np.tile(np.eye(3), (n, 1, 1)), np.zeros((n, 3)))}
-    out = {}
-    for child in seg.names:
-        par = seg.parents[child]
-        if par is None:
-            continue
-        band = seg.bands[child]
-        src = parts[child][:, _positions_in(seg.parts[child], band)]
-        dst = apply_rigid(parts[par][:, _positions_in(seg.parts[par], band)], *placed[par])
-        R, t = rigid_align(src, dst)
-        placed[child] = (R, t)
-        residual = np.sqrt(np.mean(np.sum((apply_rigid(src, R, t) - dst) ** 2, axis=-1),
-                                   axis=1))
-        out[child] = (R, t, residual)
-    return out
-
-
-def align_children(parts: dict, seg: Segmentation) -> dict:
-    """Place every child on its parent by rigid Procrustes on their shared band
-    (:func:`band_alignments`).
-
-    Returns
-    -------
-    dict
-        The same parts, children moved.
-    """
-    placed = dict(parts)
-    for child, (R, t, _) in band_alignments(parts, seg).items():
-        placed[child] = apply_rigid(parts[child], R, t)
-    return placed
+# The seam search (_seams: band checks, the cut-open band, the cheapest closed loop, the
+# band's sides), the placement of the children on their bands (_band_alignment) and the
+# factorised merge system (_merge_system) live in private modules; this module holds the
+# stitcher that runs them per frame. BandGraph is named from here, where it was defined
+# before: fitted stitchers hold BandGraphs, and model files (skops, joblib) record a class
+# by its module, so files saved earlier load and new ones keep the name.
+BandGraph.__module__ = __name__
 
 
 def raw_merge(parts: dict, seg: Segmentation) -> np.ndarray:
@@ -516,54 +121,6 @@ def raw_merge(parts: dict, seg: Segmentation) -> np.ndarray:
         out[:, seg.parts[name]] += parts[name]
         count[seg.parts[name]] += 1.0
     return out / np.maximum(count, 1.0)[:, None]
-
-
-# --------------------------------------------------------------------------- Poisson operators
-def triangle_stiffness(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, int]:
-    """Per-triangle 3x3 cotangent stiffness ``K_t`` (``sum_t K_t`` = minus igl.cotmatrix).
-
-    Non-finite or huge cotangents (degenerate template triangles) are clipped; the number
-    clipped is returned so the caller can warn.
-    """
-    C = igl.cotmatrix_entries(np.ascontiguousarray(vertices, float),
-                              np.ascontiguousarray(faces, np.int64))  # edges [1,2],[2,0],[0,1]
-    bad = ~np.isfinite(C) | (np.abs(C) > 1e4)
-    C = np.clip(np.nan_to_num(C, nan=0.0), -1e4, 1e4)
-    K = np.zeros((len(faces), 3, 3))
-    for e, (i, j) in enumerate(((1, 2), (2, 0), (0, 1))):
-        K[:, i, j] = K[:, j, i] = -C[:, e]
-    K[:, [0, 1, 2], [0, 1, 2]] = -K.sum(axis=2)
-    return K, int(bad.any(axis=1).sum())
-
-
-def _corner_operator(K: np.ndarray, faces: np.ndarray, n_vertices: int) -> sp.csr_matrix:
-    """Sparse ``M`` (n_vertices x 3 n_faces) with ``M @ corners = sum_t scatter(K_t x_t)``."""
-    f = len(faces)
-    rows = np.repeat(faces, 3, axis=1).ravel()           # (f, i, j) -> vertex F[f, i]
-    cols = (3 * np.arange(f)[:, None, None] + np.arange(3)[None, None, :]).repeat(3, 1)
-    return sp.csr_matrix((K.ravel(), (rows, cols.ravel())), shape=(n_vertices, 3 * f))
-
-
-class _MergeSolver:
-    """Factorisation of the anchored Laplacian and the precomputed inverse columns."""
-
-    def __init__(self, L: sp.csr_matrix, anchor: int, candidates: np.ndarray):
-        n = L.shape[0]
-        keep = np.delete(np.arange(n), anchor)
-        K0 = L[keep][:, keep].tocsc()
-        self.lu = splu(K0, permc_spec="MMD_AT_PLUS_A",
-                       options={"SymmetricMode": True})
-        self.to_reduced = np.full(n, -1)
-        self.to_reduced[keep] = np.arange(n - 1)
-        self.candidates = self.to_reduced[candidates]
-        if len(candidates):
-            E = np.zeros((n - 1, len(candidates)))
-            E[self.candidates, np.arange(len(candidates))] = 1.0
-            self.Z = self.lu.solve(E)
-            self.Zq = np.ascontiguousarray(self.Z[self.candidates])
-        else:
-            self.Z = np.zeros((n - 1, 0))
-            self.Zq = np.zeros((0, 0))
 
 
 # --------------------------------------------------------------------------- the stitcher
@@ -641,7 +198,7 @@ class PartStitcher:
         if n_bad:
             warnings.warn(f"PartStitcher: {n_bad} degenerate template triangles; their "
                           "cotangent weights were clipped", RuntimeWarning, stacklevel=2)
-        corner_op = _corner_operator(K, faces, seg.n_vertices)
+        corner_op = corner_operator(K, faces, seg.n_vertices)
         select = sp.csr_matrix((np.ones(len(self.base_slots_)),
                                 (np.arange(len(self.base_slots_)), self.base_slots_)),
                                shape=(len(self.base_slots_), self.n_slots_))
@@ -703,9 +260,9 @@ class PartStitcher:
             for c, bg in self.bands_.items()
         }
 
-    def _get_solver(self) -> _MergeSolver:
+    def _get_solver(self) -> MergeSolver:
         if getattr(self, "_solver", None) is None:
-            self._solver = _MergeSolver(self.laplacian_, self.anchor_, self.candidates_)
+            self._solver = MergeSolver(self.laplacian_, self.anchor_, self.candidates_)
         return self._solver
 
     def __getstate__(self) -> dict:
@@ -830,7 +387,7 @@ class PartStitcher:
                 seams[f].append((bg.vertices[loop], 0.5 * (pp[f, loop] + cc[f, loop])))
                 curves[f][c] = bg.vertices[loop]
         rhs = np.delete(rhs, self.anchor_, axis=0)
-        y = _solve_in_blocks(solver.lu, rhs).reshape(-1, n_frames, 3)
+        y = solve_in_blocks(solver.lu, rhs).reshape(-1, n_frames, 3)
         out = self._apply_seams(y, seams, solver, placed)
         return (out, curves) if return_curves else out
 
@@ -862,18 +419,6 @@ class PartStitcher:
         x = y + trans[None] - (solver.Z @ lam.reshape(len(lam), -1)).reshape(y.shape)
         out[:] = np.insert(x, self.anchor_, trans, axis=0).transpose(1, 0, 2)
         return out
-
-
-def _solve_in_blocks(lu, rhs: np.ndarray, block: int = 12) -> np.ndarray:
-    """SuperLU back substitution a few columns at a time.
-
-    Measured on the 5000-vertex body: 4 frames (12 columns) per call is about twice as
-    fast per frame as 32 frames per call (the wide right-hand side falls out of cache).
-    """
-    out = np.empty_like(rhs)
-    for start in range(0, rhs.shape[1], block):
-        out[:, start:start + block] = lu.solve(np.ascontiguousarray(rhs[:, start:start + block]))
-    return out
 
 
 def _mean_edge(V: np.ndarray, bg: BandGraph) -> float:
