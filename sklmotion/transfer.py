@@ -27,6 +27,13 @@ from sklearn.base import BaseEstimator, clone
 from sklearn.frozen import FrozenEstimator
 from sklearn.utils.validation import check_is_fitted
 
+from sklmotion._transfer_checks import (
+    check_finite_sequence,
+    check_segmentation,
+    check_subject_sequences,
+    unpack_pairs,
+)
+from sklmotion._units import PERSON_HEIGHT, scaled_sequence, sequence_height, unit_scale_for
 from sklmotion._validation import Bool, InstanceOf, Interval, Options, check_params
 from sklmotion.densify import DTWDensifier
 from sklmotion.fingerprint import mesh_fingerprint
@@ -53,118 +60,8 @@ __all__ = ["MotionTransfer", "unit_scale_for", "PERSON_HEIGHT"]
 N_RIGID = 6
 # Training rows the held-out choice of the limb band weights conditions on, at most.
 _BAND_WEIGHT_ROWS = 1500
-
-
-def _check_finite_sequence(seq: MeshSequence, where: str) -> None:
-    bad = ~np.isfinite(seq.vertices)
-    if bad.any():
-        frame, vertex = (int(k) for k in np.argwhere(bad.any(axis=-1))[0])
-        raise ValueError(f"{where} ({seq.name!r}), frame {frame}: vertex {vertex} is not "
-                         "finite (NaN or inf)")
-
-
-#: Height of the people the defaults were set for, in the captures' units (metres).
-PERSON_HEIGHT = 1.7
-
-
-def unit_scale_for(sequences) -> float:
-    """Power of ten that brings a subject's captures to the size of a person in metres.
-
-    The subject's height is the largest extent of the first frame of each sequence
-    (median over the sequences); the result is ``10 ** -k`` for the integer ``k``
-    nearest ``log10(height / PERSON_HEIGHT)``: 1 for anything 0.54 to 5.4 units tall
-    (people in metres are left exactly as they are), 0.01 for centimetres, 0.001 for
-    millimetres.
-
-    Examples
-    --------
-    >>> from sklmotion.datasets import make_subject
-    >>> from sklmotion.sequence import MeshSequence
-    >>> person = make_subject(800, random_state=0)
-    >>> unit_scale_for([MeshSequence(person.vertices, person.faces)])
-    1.0
-    >>> unit_scale_for([MeshSequence(person.vertices * 1000, person.faces)])  # millimetres
-    0.001
-    """
-    height = float(np.median([_height(seq) for seq in sequences]))
-    if not np.isfinite(height) or height <= 0:
-        return 1.0
-    return float(10.0 ** -np.round(np.log10(height / PERSON_HEIGHT)))
-
-
-def _height(seq: MeshSequence) -> float:
-    """Largest extent of the first frame."""
-    return float(np.ptp(np.asarray(seq.vertices[0], dtype=float), axis=0).max())
-
-
-def _scaled(seq: MeshSequence, scale: float) -> MeshSequence:
-    if scale == 1.0:
-        return seq
-    return MeshSequence(seq.vertices * scale, seq.faces, fps=seq.fps, name=seq.name,
-                        metadata=dict(seq.metadata))
-
-
-def _check_subject_sequences(sequences, role: str) -> list[MeshSequence]:
-    if isinstance(sequences, MeshSequence) or not isinstance(sequences, Sequence):
-        raise TypeError(f"{role}_sequences must be a list of MeshSequence objects")
-    if len(sequences) < 1:
-        raise ValueError(f"{role}_sequences is empty: give at least one training motion")
-    seqs = list(sequences)
-    for k, s in enumerate(seqs):
-        if not isinstance(s, MeshSequence):
-            raise TypeError(f"{role}_sequences[{k}] is a {type(s).__name__}, not a MeshSequence")
-        if s.n_frames < 2:
-            raise ValueError(f"{role}_sequences[{k}] ({s.name!r}) has {s.n_frames} frame; "
-                             "a training motion needs at least 2")
-        _check_finite_sequence(s, f"{role}_sequences[{k}]")
-    first = seqs[0]
-    first_fp = mesh_fingerprint(first.faces, first.n_vertices)
-    for k, s in enumerate(seqs[1:], start=1):
-        if s.n_vertices == first.n_vertices and np.array_equal(s.faces, first.faces):
-            continue
-        # the same triangles listed in another order, rotated or flipped are the same mesh
-        diffs = first_fp.differences(mesh_fingerprint(s.faces, s.n_vertices),
-                                     this=f"{role}_sequences[0]", that="this one")
-        if diffs:
-            raise ValueError(
-                f"{role}_sequences[{k}] ({s.name!r}) does not share the mesh topology of "
-                f"{role}_sequences[0] ({first.name!r}): {'; '.join(diffs)}. All motions of "
-                "one subject must use one temporally consistent mesh.")
-    return seqs
-
-
-def _pair_fields(item, k: int, need_truth: bool):
-    """(source, target, keyposes, frame_map) of one motion-pair item of X."""
-    if all(hasattr(item, a) for a in ("source", "target", "keyposes")):
-        fields = (item.source, item.target, item.keyposes, getattr(item, "correspondence", None))
-    elif isinstance(item, tuple | list) and len(item) in (3, 4):
-        fields = (*item, None)[:4]
-    else:
-        raise TypeError(f"X[{k}] must be a motion pair: an object with source, target, "
-                        "keyposes (and correspondence) attributes such as "
-                        "sklmotion.datasets.MotionPair, or a (source, target, keyposes[, "
-                        f"frame_map]) tuple; got {type(item).__name__}")
-    if need_truth and fields[3] is None:
-        raise ValueError(f"X[{k}] has no frame map (correspondence): score needs, for each "
-                         "source frame, the target frame that performs it")
-    return fields
-
-
-def _unpack_pairs(X, need_truth: bool = False) -> list[tuple]:
-    if isinstance(X, MeshSequence) or not isinstance(X, Sequence | np.ndarray):
-        raise TypeError("X must be a list of motion pairs (see MotionTransfer)")
-    return [_pair_fields(item, k, need_truth) for k, item in enumerate(X)]
-
-
-def _check_segmentation(seg, seq: MeshSequence, role: str) -> Segmentation:
-    if seg is None:
-        return Segmentation.whole_body(seq.n_vertices, seq.faces)
-    if not isinstance(seg, Segmentation):
-        raise TypeError(f"{role}_segmentation must be a Segmentation or None")
-    if seg.n_vertices != seq.n_vertices:
-        raise ValueError(f"{role}_segmentation is for {seg.n_vertices} vertices but the "
-                         f"{role} meshes have {seq.n_vertices}")
-    return seg
+# The checks of the users' input (_transfer_checks) and the units of the captures (_units)
+# live in private modules; this module holds the estimator.
 
 
 class MotionTransfer(BaseEstimator):
@@ -542,20 +439,20 @@ class MotionTransfer(BaseEstimator):
         """
         check_params(self)
         if target_sequences is None and keyposes is None:
-            pairs = _unpack_pairs(source_sequences)
+            pairs = unpack_pairs(source_sequences)
             source_sequences, target_sequences, keyposes = ([p[i] for p in pairs]
                                                             for i in range(3))
         elif target_sequences is None or keyposes is None:
             raise TypeError("give target_sequences and keyposes, or neither (source_sequences "
                             "then holds motion pairs)")
-        src = _check_subject_sequences(source_sequences, "source")
-        tgt = _check_subject_sequences(target_sequences, "target")
+        src = check_subject_sequences(source_sequences, "source")
+        tgt = check_subject_sequences(target_sequences, "target")
         for who, seqs in (("source", src), ("target", tgt)):
             setattr(self, f"{who}_unit_scale_", unit_scale_for(seqs)
                     if self.unit_scale == "auto" else float(self.unit_scale))
-        src = [_scaled(q, self.source_unit_scale_) for q in src]
-        tgt = [_scaled(q, self.target_unit_scale_) for q in tgt]
-        self.source_size_ = float(np.median([_height(q) for q in src]))
+        src = [scaled_sequence(q, self.source_unit_scale_) for q in src]
+        tgt = [scaled_sequence(q, self.target_unit_scale_) for q in tgt]
+        self.source_size_ = float(np.median([sequence_height(q) for q in src]))
         if len(src) != len(tgt):
             raise ValueError(f"{len(src)} source and {len(tgt)} target training motions: "
                              "give them in matching pairs")
@@ -565,8 +462,8 @@ class MotionTransfer(BaseEstimator):
         if (source_segmentation is None) != (target_segmentation is None):
             raise ValueError("give a segmentation for both subjects or for neither "
                              "(whole-body mode)")
-        seg_s = _check_segmentation(source_segmentation, src[0], "source")
-        seg_t = _check_segmentation(target_segmentation, tgt[0], "target")
+        seg_s = check_segmentation(source_segmentation, src[0], "source")
+        seg_t = check_segmentation(target_segmentation, tgt[0], "target")
         if set(seg_s.names) != set(seg_t.names):
             raise ValueError(f"the subjects' parts differ: {seg_s.names} vs {seg_t.names}; "
                              "parts are matched by name")
@@ -684,10 +581,10 @@ class MotionTransfer(BaseEstimator):
             if diffs:
                 raise ValueError(f"sequence {sequence.name!r} is not on the source mesh this "
                                  f"model was trained on: {'; '.join(diffs)}")
-        _check_finite_sequence(sequence, "sequence")
+        check_finite_sequence(sequence, "sequence")
         size = getattr(self, "source_size_", None)  # None: older model file
         if size:
-            ratio = _height(sequence) * getattr(self, "source_unit_scale_", 1.0) / size
+            ratio = sequence_height(sequence) * getattr(self, "source_unit_scale_", 1.0) / size
             if not 0.2 < ratio < 5:
                 raise ValueError(
                     f"sequence {sequence.name!r} is {ratio:.3g} times the size of the source "
@@ -702,7 +599,7 @@ class MotionTransfer(BaseEstimator):
         check_is_fitted(self, "regressor_")
         if subject not in ("source", "target"):
             raise ValueError(f"subject must be 'source' or 'target'; got {subject!r}")
-        return _scaled(sequence, getattr(self, f"{subject}_unit_scale_", 1.0))
+        return scaled_sequence(sequence, getattr(self, f"{subject}_unit_scale_", 1.0))
 
     def _features(self, sequence: MeshSequence, return_std: bool):
         """Target features of a source sequence already in model units."""
@@ -814,7 +711,7 @@ class MotionTransfer(BaseEstimator):
         from sklmotion.metrics import shape_rmse
 
         check_is_fitted(self, "regressor_")
-        pairs = _unpack_pairs(X, need_truth=True)
+        pairs = unpack_pairs(X, need_truth=True)
         if not pairs:
             raise ValueError("X is empty: give at least one motion pair to score")
         squared, frames = 0.0, 0
