@@ -22,6 +22,8 @@ __all__ = [
     "horizontal_basis",
     "sole_steps",
     "heading_rotation",
+    "leg_weights",
+    "lock_feet",
 ]
 
 _AXES = {"x": 0, "y": 1, "z": 2}
@@ -312,3 +314,83 @@ def sole_steps(foot, up, tol: float) -> tuple[np.ndarray, np.ndarray]:
 
 def heading_rotation(angle, up) -> np.ndarray:
     return Rotation.from_rotvec(np.asarray(angle)[:, None] * up).as_matrix()
+
+
+def leg_weights(reference, leg, foot, hip) -> np.ndarray:
+    """How much each vertex of a leg follows its foot: 0 at the hip, 1 at the foot.
+
+    The position of each of ``leg``'s vertices along the line from ``hip`` to the foot's
+    centroid on ``reference`` (clipped to [0, 1]), eased by a smoothstep.
+
+    Parameters
+    ----------
+    reference : array-like of shape (n_vertices, 3)
+    leg, foot : array-like of int
+        Vertices of the leg part and of its foot.
+    hip : array-like of shape (3,)
+        Where the leg joins the body (e.g. its overlap band's centroid).
+
+    Returns
+    -------
+    ndarray of shape (len(leg),)
+    """
+    ref = np.asarray(reference, dtype=float)
+    a = np.asarray(hip, dtype=float)
+    axis = ref[np.asarray(foot)].mean(axis=0) - a
+    t = np.clip((ref[np.asarray(leg)] - a) @ axis / max(float(axis @ axis), 1e-12), 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+def lock_feet(frames, feet, legs, contacts, up, tol: float, ease: int = 3) -> np.ndarray:
+    """Hold every contact foot where it stands by bending its leg a little.
+
+    Over each run of consecutive contact frames of a foot, every horizontal step of its
+    touching vertices (within ``tol`` of the foot's lowest, the same vertices in both
+    frames, :func:`sole_steps`: a rolling foot is not sliding) is undone by moving the
+    leg, weighted by ``legs`` (:func:`leg_weights`: the foot all the way, the hip not at
+    all); the offsets are centred over the run (the least that holds the foot) and
+    fade out over ``ease`` frames before and after it. Two feet on
+    the ground whose predicted legs spread apart or close up from frame to frame cannot
+    both stay put by moving the body: this bends the legs instead.
+
+    Parameters
+    ----------
+    frames : array-like of shape (n_frames, n_vertices, 3)
+        Placed frames.
+    feet : list of array-like of int
+    legs : list of (array-like of int, ndarray)
+        Per foot, its leg's vertices and their weights.
+    contacts : array-like of bool of shape (n_frames, n_feet)
+    up : array-like of shape (3,)
+    tol : float
+    ease : int, default=3
+
+    Returns
+    -------
+    ndarray of shape (n_frames, n_vertices, 3)
+    """
+    V = np.array(frames, dtype=float, copy=True)
+    up = np.asarray(up, dtype=float)
+    contacts = np.asarray(contacts, dtype=bool)
+    n = len(V)
+    for k, (foot, (leg, w)) in enumerate(zip(feet, legs, strict=True)):
+        cur, prev = sole_steps(V[:, np.asarray(foot)], up, tol)
+        slide = cur - prev  # how the touching vertices moved since the frame before
+        slide -= np.outer(slide @ up, up)
+        delta = np.zeros((n, 3))
+        c = np.concatenate([[False], contacts[:, k], [False]])
+        starts = np.flatnonzero(c[1:] & ~c[:-1])
+        stops = np.flatnonzero(~c[1:] & c[:-1])
+        for a, b in zip(starts, stops, strict=True):
+            # undo every step's slide, then centre: the least offset that holds them
+            d = -np.cumsum(np.concatenate([np.zeros((1, 3)), slide[a + 1:b]]), axis=0)
+            d -= d.mean(axis=0)
+            delta[a:b] = d
+            for j in range(1, ease + 1):
+                fade = 1.0 - j / (ease + 1)
+                if a - j >= 0 and not contacts[a - j, k]:
+                    delta[a - j] = d[0] * fade
+                if b - 1 + j < n and not contacts[b - 1 + j, k]:
+                    delta[b - 1 + j] = d[-1] * fade
+        V[:, np.asarray(leg)] += np.asarray(w)[None, :, None] * delta[:, None, :]
+    return V

@@ -62,6 +62,8 @@ from sklmotion._ground import (
     ground_contacts,
     heading_rotation,
     horizontal_basis,
+    leg_weights,
+    lock_feet,
     sole_steps,
     support_height,
     swing_twist,
@@ -78,6 +80,8 @@ __all__ = [
     "ground_contacts",
     "swing_twist",
     "support_height",
+    "leg_weights",
+    "lock_feet",
 ]
 
 def _root_points(reference, root, attachments, up) -> dict:

@@ -46,7 +46,7 @@ from sklmotion.limbs import (
     shrink_corrections,
 )
 from sklmotion.parts import BodyPartPCA
-from sklmotion.placement import GroundedPlacement
+from sklmotion.placement import GroundedPlacement, leg_weights, lock_feet
 from sklmotion.procrustes import apply_rigid
 from sklmotion.reconstruct.reconstructor import MeshReconstructor
 from sklmotion.regression import MotionTransferRegressor
@@ -171,6 +171,17 @@ class MotionTransfer(BaseEstimator):
         ``initial_translation``) are in the captures' units; the fitted stages
         (``placement_``, ``reconstructor_``, ...) work in model units
         (:meth:`in_model_units`).
+    foot_lock : bool, default=True
+        With the grounded placement, hold each contact foot where it stands by bending
+        its leg a little (:func:`sklmotion.placement.lock_feet`): over each run of the
+        source's contact frames, every horizontal step of the foot's touching vertices
+        is undone on the leg, fading from the foot to the hip. Moving the whole body
+        cannot hold two standing feet whose predicted legs spread apart or close up from
+        frame to frame; on a realistic pair those double-support frames skated at 0.11
+        m/s against 0.03 on one foot. Why on: on four realistic pairs (36 unseen
+        motion/direction cases) the feet skating went from up to 0.084 m/s to at most
+        0.011 (synthetic demo: 0.013-0.029 -> 0.002) while shape and placed RMSE stayed
+        within 0.1 mm on all but one case (+0.6 mm); no vertex moved more than 41 mm.
     kernel : Kernel, dict or None, default=None
         GP kernel (None: ``ConstantKernel * ArcSine``, the paper's); see
         :class:`MotionTransferRegressor`.
@@ -323,6 +334,7 @@ class MotionTransfer(BaseEstimator):
         "child_alignment_radius": [None, Interval(numbers.Real, 0, None, closed="neither")],
         "limb_correction_scale": [None, Interval(numbers.Real, 0, None, closed="neither")],
         "unit_scale": [Options("auto"), Interval(numbers.Real, 0, None, closed="neither")],
+        "foot_lock": [Bool()],
         "alpha": [Interval(numbers.Real, 0, None, closed="neither"), Options("learn")],
         "max_run": [None, Interval(numbers.Integral, 1)],
         "keypose_tolerance": [Interval(numbers.Integral, 0)],
@@ -364,6 +376,7 @@ class MotionTransfer(BaseEstimator):
         child_alignment_radius: float | None = 1.0,
         limb_correction_scale: float | None = 3.0,
         unit_scale="auto",
+        foot_lock: bool = True,
     ):
         self.n_components = n_components
         self.part_alignment = part_alignment
@@ -391,6 +404,7 @@ class MotionTransfer(BaseEstimator):
         self.child_alignment_radius = child_alignment_radius
         self.limb_correction_scale = limb_correction_scale
         self.unit_scale = unit_scale
+        self.foot_lock = foot_lock
 
     # ------------------------------------------------------------------ fit
     def _child_placement(self):
@@ -675,7 +689,10 @@ class MotionTransfer(BaseEstimator):
             aligned = reconstructor.reconstruct(parts)
             R, T, contacts = self.placement_.place(
                 sequence.vertices, aligned, sequence.fps, initial_rotation, initial_translation)
-            out = MeshSequence(apply_rigid(aligned, R, T), self.target_faces_, fps=sequence.fps)
+            placed = apply_rigid(aligned, R, T)
+            if getattr(self, "foot_lock", False):
+                placed = self._lock_feet(placed, contacts)
+            out = MeshSequence(placed, self.target_faces_, fps=sequence.fps)
             out.metadata["contacts"] = contacts
         if scale != 1.0:  # back in the target captures' units
             out = MeshSequence(out.vertices / scale, out.faces, fps=out.fps,
@@ -684,6 +701,28 @@ class MotionTransfer(BaseEstimator):
         out.metadata["posterior_std"] = std
         out.metadata["blocks"] = list(self.regressor_.block_names_)
         return out
+
+    def _lock_feet(self, placed: np.ndarray, contacts: np.ndarray) -> np.ndarray:
+        """:func:`~sklmotion.placement.lock_feet` on the target's legs: each foot moves the
+        limb that holds most of its vertices, from that limb's joint band down (a foot
+        not mostly on one limb, e.g. without a segmentation, is left as placed)."""
+        gp, seg = self.placement_, self.target_parts_.segmentation_
+        ref = self.target_rigid_.reference_
+        limbs = [c for c in seg.names if seg.parents[c] is not None]
+        feet, legs, kept = [], [], []
+        for k, foot in enumerate(gp.target_feet_):
+            share = {c: int(np.isin(foot, seg.parts[c]).sum()) for c in limbs}
+            limb = max(share, key=share.get) if share else None
+            if limb is None or 2 * share[limb] < len(foot):
+                continue
+            hip = ref[seg.bands[limb]].mean(axis=0)
+            feet.append(foot)
+            legs.append((seg.parts[limb], leg_weights(ref, seg.parts[limb], foot, hip)))
+            kept.append(k)
+        if not feet:
+            return placed
+        return lock_feet(placed, feet, legs, contacts[:, kept], gp.target_up_,
+                         gp.contact_fraction * gp.target_height_)
 
     def score(self, X, y=None) -> float:
         """Minus the shape RMSE of the transferred motions of X (greater is better).

@@ -330,3 +330,33 @@ def test_shared_ground_puts_the_target_on_the_source_s_steps(data, stairs):
                 assert off.max() > 0.04, (pair.kind, off.max())
             else:
                 assert off.max() < worst, (pair.kind, off.max())
+
+
+def test_lock_feet_holds_a_sliding_foot_by_bending_its_leg_only():
+    from sklmotion.placement import leg_weights, lock_feet
+
+    # a vertical "leg" of 11 vertices from the hip (z=1) to a 4-vertex flat foot (z=0)
+    leg_ref = np.column_stack([np.zeros(11), np.zeros(11), np.linspace(1.0, 0.1, 11)])
+    foot_ref = np.array([[-0.05, 0, 0.0], [0.05, 0, 0.0], [-0.05, 0.1, 0.0], [0.05, 0.1, 0.0]])
+    ref = np.vstack([leg_ref, foot_ref])
+    leg, foot = np.arange(15), np.arange(11, 15)
+    w = leg_weights(ref, leg, foot, hip=[0, 0, 1.0])
+    assert w[0] == 0 and np.all(np.diff(w[:11]) >= 0) and np.all(w[11:] > 0.99)
+    # 20 frames; the foot stands in frames 5-14 but slides 1 cm a frame in x
+    n = 20
+    V = np.repeat(ref[None], n, axis=0)
+    slide = np.zeros(n)
+    slide[5:15] = 0.01 * np.arange(10)
+    slide[15:] = slide[14]
+    V[:, foot, 0] += slide[:, None]
+    contacts = np.zeros((n, 1), bool)
+    contacts[5:15] = True
+    out = lock_feet(V, [foot], [(leg, w)], contacts, [0, 0, 1.0], tol=0.01, ease=2)
+    held = out[5:15][:, foot]
+    np.testing.assert_allclose(np.diff(held[..., 0], axis=0), 0, atol=1e-6)  # no sliding
+    np.testing.assert_allclose(out[:, 0], V[:, 0])  # the hip does not move
+    np.testing.assert_allclose(out[..., 2], V[..., 2])  # nor does anything vertically
+    np.testing.assert_allclose(out[:3], V[:3])  # far from the run: untouched
+    np.testing.assert_allclose(out[17:], V[17:])
+    # the least offset: centred over the run
+    np.testing.assert_allclose((out - V)[5:15, foot, 0].mean(), 0, atol=1e-6)

@@ -367,3 +367,26 @@ def _fit_scaled(data, k, **kw):
         [p.keyposes for p in data.train],
         source_segmentation=data.source.segmentation,
         target_segmentation=data.target.segmentation)
+
+
+def test_foot_lock_keeps_standing_feet_from_skating(data, model):
+    from sklmotion.evaluation import placement_metrics
+
+    pair = data.test[0]
+    truth = pair.target.vertices[pair.correspondence]
+    import copy
+
+    locked = model.transfer(pair.source)
+    unlocked = copy.copy(model)
+    unlocked.foot_lock = False
+    free = unlocked.transfer(pair.source)
+    assert model.foot_lock  # the default
+    skate_locked = placement_metrics(model, locked, truth)["foot_skating"]
+    skate_free = placement_metrics(model, free, truth)["foot_skating"]
+    assert skate_locked < 0.5 * skate_free and skate_locked < 0.01, (skate_locked, skate_free)
+    # the legs bend a little, nothing else moves
+    moved = np.linalg.norm(locked.vertices - free.vertices, axis=-1)
+    seg = data.target.segmentation
+    legs = np.union1d(seg.parts["left_leg"], seg.parts["right_leg"])
+    assert moved[:, np.setdiff1d(np.arange(moved.shape[1]), legs)].max() == 0
+    assert 0 < moved.max() < 0.05
