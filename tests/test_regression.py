@@ -263,9 +263,14 @@ def test_random_state_determinism_and_n_jobs():
     a = blocked(n_restarts_optimizer=2, random_state=7).fit(X, Y)
     b = blocked(n_restarts_optimizer=2, random_state=7).fit(X, Y)
     c = blocked(n_restarts_optimizer=2, random_state=7, n_jobs=2).fit(X, Y)
-    for other in (b, c):
-        np.testing.assert_array_equal(a.predict(X), other.predict(X))
-        assert [k.theta.tolist() for k in a.kernels_] == [k.theta.tolist() for k in other.kernels_]
+    # the same process: bit for bit
+    np.testing.assert_array_equal(a.predict(X), b.predict(X))
+    assert [k.theta.tolist() for k in a.kernels_] == [k.theta.tolist() for k in b.kernels_]
+    # worker processes may run BLAS with another number of threads (summation order):
+    # the same optimum to round-off
+    np.testing.assert_allclose(a.predict(X), c.predict(X), rtol=1e-9, atol=1e-12)
+    for ka, kc in zip(a.kernels_, c.kernels_, strict=True):
+        np.testing.assert_allclose(ka.theta, kc.theta, rtol=1e-7, atol=1e-9)
 
 
 # --------------------------------------------------------------------------- bad inputs
