@@ -10,7 +10,8 @@ import numpy as np
 
 from sklmotion.sequence import MeshSequence
 
-__all__ = ["PERSON_HEIGHT", "unit_scale_for", "sequence_height", "scaled_sequence"]
+__all__ = ["PERSON_HEIGHT", "unit_scale_for", "sequence_height", "scaled_sequence",
+           "check_source_size"]
 
 
 #: Height of the people the defaults were set for, in the captures' units (metres).
@@ -52,3 +53,28 @@ def scaled_sequence(seq: MeshSequence, scale: float) -> MeshSequence:
         return seq
     return MeshSequence(seq.vertices * scale, seq.faces, fps=seq.fps, name=seq.name,
                         metadata=dict(seq.metadata))
+
+
+def check_source_size(model, sequence: MeshSequence, what: str) -> None:
+    """Refuse a source motion 5 or more times larger or smaller than the captures ``model``
+    (a fitted :class:`~sklmotion.MotionTransfer`) was trained on: the same person stored
+    in another unit (millimetres for a model fitted on metres) passes every mesh check
+    and transfers as garbage. ``what`` names the motion in the message.
+
+    The training size is ``source_size_`` (the training frames' largest extent, in model
+    units), or for a model saved before it its placement's ``source_height_``; without
+    either nothing is checked.
+    """
+    trained = getattr(model, "source_size_", None) or getattr(
+        getattr(model, "placement_", None), "source_height_", None)
+    if not trained:
+        return
+    scale = getattr(model, "source_unit_scale_", 1.0)
+    size = sequence_height(sequence)
+    ratio = size * scale / trained
+    if not 0.2 < ratio < 5:
+        raise ValueError(
+            f"{what} is {ratio:.3g} times the size of the source captures this model was "
+            f"trained on ({size:.4g} units against {trained / scale:.4g}): the same person "
+            f"in another unit (e.g. millimetres for a model fitted on metres)? Convert "
+            f"captures in other units to those of the training captures")

@@ -132,22 +132,15 @@ def _source_fps_from_model(source, model, what: str) -> None:
           flush=True)
 
 
-def _check_source_size(source, model, what: str, model_path: str) -> None:
-    """Refuse a motion of the source subject stored in another unit than the training
-    captures (e.g. millimetres for a model fitted in metres): the same person cannot be
-    5 times larger, and the transfer of such an input is garbage."""
-    placement = getattr(model, "placement_", None)
-    trained = getattr(placement, "source_height_", None)
-    if not trained:
-        return
-    size = float(np.median(np.ptp(source.vertices, axis=1).max(axis=1)))
-    ratio = size * getattr(model, "source_unit_scale_", 1.0) / trained  # in metres
-    size_trained = trained / getattr(model, "source_unit_scale_", 1.0)  # training units
-    if not 0.2 <= ratio <= 5.0:
-        raise UsageError(f"{what} is {ratio:.4g} times the size of the source captures "
-                         f"{model_path} was fitted on ({size:.4g} units tall against "
-                         f"{size_trained:.4g}): the same capture in another unit? Convert it "
-                         "to the unit of the training captures")
+def _check_source_size(source, model, what: str) -> None:
+    """The model's own size check (:func:`sklmotion._units.check_source_size`), naming the
+    input file."""
+    from sklmotion._units import check_source_size
+
+    try:
+        check_source_size(model, source, what)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def _check_source_mesh(source, model, what: str, model_path: str) -> None:
@@ -155,7 +148,7 @@ def _check_source_mesh(source, model, what: str, model_path: str) -> None:
     capture of the target subject is said to be one (a model transfers one way)."""
     n_source = getattr(model, "n_source_vertices_", None)
     if n_source is None or source.n_vertices == n_source:
-        _check_source_size(source, model, what, model_path)
+        _check_source_size(source, model, what)
         return  # the model's own check compares the connectivity too
     if source.n_vertices == model.target_parts_.n_vertices_ and np.array_equal(
             source.faces, model.target_faces_):

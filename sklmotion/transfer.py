@@ -33,7 +33,13 @@ from sklmotion._transfer_checks import (
     check_subject_sequences,
     unpack_pairs,
 )
-from sklmotion._units import PERSON_HEIGHT, scaled_sequence, sequence_height, unit_scale_for
+from sklmotion._units import (
+    PERSON_HEIGHT,
+    check_source_size,
+    scaled_sequence,
+    sequence_height,
+    unit_scale_for,
+)
 from sklmotion._validation import Bool, InstanceOf, Interval, Options, check_params
 from sklmotion.densify import DTWDensifier
 from sklmotion.fingerprint import mesh_fingerprint
@@ -596,15 +602,7 @@ class MotionTransfer(BaseEstimator):
                 raise ValueError(f"sequence {sequence.name!r} is not on the source mesh this "
                                  f"model was trained on: {'; '.join(diffs)}")
         check_finite_sequence(sequence, "sequence")
-        size = getattr(self, "source_size_", None)  # None: older model file
-        if size:
-            ratio = sequence_height(sequence) * getattr(self, "source_unit_scale_", 1.0) / size
-            if not 0.2 < ratio < 5:
-                raise ValueError(
-                    f"sequence {sequence.name!r} is {ratio:.3g} times the size of the source "
-                    f"captures this model was trained on: the same person in other units "
-                    f"(e.g. millimetres for a model fitted on metres)? Give it in the units "
-                    f"of the training captures")
+        check_source_size(self, sequence, f"sequence {sequence.name!r}")
         return self._features(self.in_model_units(sequence, "source"), return_std)
 
     def in_model_units(self, sequence: MeshSequence, subject: str = "source") -> MeshSequence:
