@@ -586,6 +586,10 @@ class MotionTransfer(BaseEstimator):
     # ------------------------------------------------------------------ transfer
     def predict_features(self, sequence: MeshSequence, return_std: bool = False):
         """Target features (and per-block posterior std) for every source frame."""
+        return self._features(self._checked_source(sequence), return_std)
+
+    def _checked_source(self, sequence: MeshSequence) -> MeshSequence:
+        """A source motion checked against the training source, in model units."""
         check_is_fitted(self, "regressor_")
         if not isinstance(sequence, MeshSequence):
             raise TypeError(f"sequence must be a MeshSequence; got {type(sequence).__name__}")
@@ -603,7 +607,7 @@ class MotionTransfer(BaseEstimator):
                                  f"model was trained on: {'; '.join(diffs)}")
         check_finite_sequence(sequence, "sequence")
         check_source_size(self, sequence, f"sequence {sequence.name!r}")
-        return self._features(self.in_model_units(sequence, "source"), return_std)
+        return self.in_model_units(sequence, "source")
 
     def in_model_units(self, sequence: MeshSequence, subject: str = "source") -> MeshSequence:
         """``sequence`` of the ``subject`` (``"source"`` or ``"target"``) in the units
@@ -662,9 +666,9 @@ class MotionTransfer(BaseEstimator):
             deviation per frame and block (``metadata["blocks"]`` names the blocks): the
             model's own estimate of how far each pose is from what it was trained on.
         """
-        Y, std = self.predict_features(sequence, return_std=True)
         name = sequence.name
-        sequence = self.in_model_units(sequence, "source")
+        sequence = self._checked_source(sequence)
+        Y, std = self._features(sequence, return_std=True)
         scale = getattr(self, "target_unit_scale_", 1.0)
         if initial_translation is not None:
             initial_translation = np.asarray(initial_translation, dtype=float) * scale
