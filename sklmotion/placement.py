@@ -550,10 +550,9 @@ class GroundedPlacement(BaseEstimator):
         # height: the lowest vertex as high above the floor as the source's, scaled (with
         # ground="shared" only its clearance above the ground the source stands on)
         contacts = self.source_contacts(Vs, fps)
-        lowest_s = (Vs @ up_s).min(axis=1)
-        lift = lowest_s - self.source_floor_
+        lift = (Vs @ up_s).min(axis=1) - self.source_floor_
         ground = np.zeros(n) if getattr(self, "ground", "scaled") == "scaled" else support_height(
-            lowest_s - self.source_floor_, contacts.any(axis=1))
+            lift, contacts.any(axis=1))
         height = (self.target_floor_ + ground + self.height_scale_ * (lift - ground)
                   - (W @ up_t).min(axis=1))
 
