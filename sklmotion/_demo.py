@@ -171,19 +171,14 @@ def _step_transfer(ctx: DemoContext) -> None:
 
 
 def _placement_summary(model, out, truth) -> str:
-    from sklmotion.metrics import floor_error, foot_skating
+    from sklmotion.evaluation import placement_metrics
 
-    gp = getattr(model, "placement_", None)
-    if gp is None or "contacts" not in out.metadata:
-        return "                (placement='integrated': no contact metrics)"
-    contacts = out.metadata["contacts"]
-    kw = dict(up_axis=gp.target_up_, floor=gp.target_floor_)
-    skate = foot_skating(out.vertices, gp.target_feet_, out.fps, contacts=contacts, **kw)
     # the ground is where the true target's lowest vertex is (the stairs are not flat)
-    ground = (np.asarray(truth) @ gp.target_up_).min(axis=1)
-    floor = floor_error(out.vertices, contacts.any(axis=1), up_axis=gp.target_up_, floor=ground)
-    return (f"                feet skating {skate:.3f} m/s, floor error {1000 * floor:.0f} mm "
-            f"({100 * contacts.any(axis=1).mean():.0f}% contact frames)")
+    m = placement_metrics(model, out, truth)
+    if not m:
+        return "                (placement='integrated': no contact metrics)"
+    return (f"                feet skating {m['foot_skating']:.3f} m/s, floor error "
+            f"{1000 * m['floor_error']:.0f} mm ({100 * m['contact_share']:.0f}% contact frames)")
 
 
 def _step_transfer_preview(ctx: DemoContext) -> None:
