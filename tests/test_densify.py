@@ -88,9 +88,10 @@ def random_path(rng, max_run, n_steps):
 def dp_storage(request, monkeypatch):
     """Run a test with both DP storage modes (state values for small bands, flags beyond)."""
     import sklmotion._dtw as densify  # the DP engine behind sklmotion.densify
+    import sklmotion._dtw_passes as passes  # its DP passes
 
     monkeypatch.setattr(densify, "_VALUES_MAX_CELLS", 10**12 if request.param == "values" else 0)
-    monkeypatch.setattr(densify, "_WIDTH_QUANTUM", 2)  # exercise the trimmed row windows
+    monkeypatch.setattr(passes, "_WIDTH_QUANTUM", 2)  # exercise the trimmed row windows
     return request.param
 
 
@@ -137,6 +138,7 @@ def test_exhaustive_on_full_7x7_with_anchor_and_run_limit(dp_storage):
 @pytest.mark.parametrize("quantum", [1, 3, 64])
 def test_value_and_flag_storage_agree_on_larger_problems(quantum, monkeypatch):
     import sklmotion._dtw as densify  # the DP engine behind sklmotion.densify
+    import sklmotion._dtw_passes as passes  # its DP passes
 
     rng = np.random.default_rng(quantum)
     for _ in range(12):
@@ -145,7 +147,7 @@ def test_value_and_flag_storage_agree_on_larger_problems(quantum, monkeypatch):
         f_s, f_t = truth[-1] + 1
         cost = rng.gamma(1.0, size=(f_s, f_t))
         anchors = truth[rng.choice(len(truth), size=int(rng.integers(0, 6)), replace=False)]
-        monkeypatch.setattr(densify, "_WIDTH_QUANTUM", quantum)
+        monkeypatch.setattr(passes, "_WIDTH_QUANTUM", quantum)
         path_v, total_v = constrained_dtw(cost, anchors, max_run)
         monkeypatch.setattr(densify, "_VALUES_MAX_CELLS", 0)
         path_f, total_f = constrained_dtw(cost, anchors, max_run)
