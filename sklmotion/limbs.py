@@ -50,6 +50,23 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 from sklearn.gaussian_process import GaussianProcessRegressor
 
+from sklmotion._joint_features import (
+    N_JOINT_FEATURES,
+    PLACEMENT_PREFIX,
+    ROTATION_COLUMNS,
+    fit_joint_centre,
+    joint_features,
+    placement_from_joint_features,
+    rotation_from_6d,
+    rotation_to_6d,
+)
+from sklmotion._limb_priors import (
+    apply_limb_priors,
+    block_columns,
+    fit_limb_priors,
+    placement_inputs,
+    shrink_corrections,
+)
 from sklmotion.reconstruct.stitching import band_alignments
 
 __all__ = [
@@ -72,285 +89,10 @@ __all__ = [
     "N_JOINT_FEATURES",
 ]
 
-#: Numbers per limb: 6 for the rotation, 3 for the joint offset.
-N_JOINT_FEATURES = 9
-_ROTATION = slice(0, 6)
-_PLACEMENT_PREFIX = "placement:"
 _GATE_POWER = 2
-
-
-def rotation_to_6d(R: np.ndarray) -> np.ndarray:
-    """The first two columns of each rotation, ``(..., 3, 3) -> (..., 6)``."""
-    R = np.asarray(R, dtype=float)
-    return np.concatenate([R[..., :, 0], R[..., :, 1]], axis=-1)
-
-
-def rotation_from_6d(F: np.ndarray) -> np.ndarray:
-    """Nearest-by-Gram-Schmidt rotation of 6-D features, ``(..., 6) -> (..., 3, 3)``.
-
-    Exact inverse of :func:`rotation_to_6d` on rotations; any other input (e.g. a
-    regressor's prediction) is re-orthonormalised: first column normalised, second
-    made orthogonal to it and normalised, third their cross product.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from scipy.spatial.transform import Rotation
-    >>> R = Rotation.from_rotvec([[0.3, -1.0, 2.5]]).as_matrix()
-    >>> bool(np.allclose(rotation_from_6d(rotation_to_6d(R)), R))
-    True
-    """
-    F = np.asarray(F, dtype=float)
-    a, b = F[..., 0:3], F[..., 3:6]
-    norm_a = np.linalg.norm(a, axis=-1, keepdims=True)
-    e1 = a / np.where(norm_a > 0, norm_a, 1.0)
-    e1 = np.where(norm_a > 0, e1, [1.0, 0.0, 0.0])
-    b = b - np.sum(e1 * b, axis=-1, keepdims=True) * e1
-    norm_b = np.linalg.norm(b, axis=-1, keepdims=True)
-    fallback = np.cross(e1, np.where(np.abs(e1[..., :1]) < 0.9, [1.0, 0.0, 0.0],
-                                     [0.0, 1.0, 0.0]))
-    e2 = np.where(norm_b > 1e-12, b / np.where(norm_b > 0, norm_b, 1.0), fallback)
-    e2 /= np.linalg.norm(e2, axis=-1, keepdims=True)
-    e3 = np.cross(e1, e2)
-    return np.stack([e1, e2, e3], axis=-1)
-
-
-def fit_joint_centre(R: np.ndarray, t: np.ndarray, initial: np.ndarray,
-                     regularization: float = 1e-2) -> tuple[np.ndarray, np.ndarray]:
-    """The point about which a limb turns relative to the torso over some frames.
-
-    Least squares over the frames for the point ``c_limb`` (limb coordinates) that the
-    placements ``(R_f, t_f)`` (limb -> torso coordinates) keep fixed at ``c_torso``::
-
-        min  sum_f |R_f c_limb + t_f - c_torso|^2 + lam F |c_limb - initial|^2
-
-    The ridge term (``lam = regularization``) pulls towards ``initial`` (e.g. the centre
-    of the limb's overlap band) when the frames barely turn the limb, where the pivot is
-    not determined; ``c_torso`` then follows as the mean of ``R_f c_limb + t_f``.
-
-    Parameters
-    ----------
-    R : ndarray of shape (n_frames, 3, 3)
-    t : ndarray of shape (n_frames, 3)
-    initial : ndarray of shape (3,)
-    regularization : float, default=1e-2
-
-    Returns
-    -------
-    c_limb, c_torso : ndarray of shape (3,)
-    """
-    R = np.asarray(R, dtype=float)
-    t = np.asarray(t, dtype=float)
-    n = len(R)
-    # c_torso = mean_f (R_f c + t_f) eliminates it: sum_f |(R_f - Rbar) c + (t_f - tbar)|^2
-    Rc = R - R.mean(axis=0)
-    tc = t - t.mean(axis=0)
-    A = np.einsum("fab,fac->bc", Rc, Rc) + regularization * n * np.eye(3)
-    b = -np.einsum("fab,fa->b", Rc, tc) + regularization * n * np.asarray(initial, float)
-    c_limb = np.linalg.solve(A, b)
-    c_torso = (R @ c_limb + t).mean(axis=0)
-    return c_limb, c_torso
-
-
-def joint_features(R: np.ndarray, t: np.ndarray, c_limb: np.ndarray,
-                   c_torso: np.ndarray) -> np.ndarray:
-    """9 numbers per frame: the rotation's 6-D form and the joint's offset.
-
-    Parameters
-    ----------
-    R : ndarray of shape (n_frames, 3, 3)
-    t : ndarray of shape (n_frames, 3)
-        The placements ``x -> R x + t`` from limb to torso reference coordinates.
-    c_limb, c_torso : ndarray of shape (3,)
-        The joint centre in each part's coordinates (:func:`fit_joint_centre`).
-
-    Returns
-    -------
-    ndarray of shape (n_frames, 9)
-    """
-    d = np.einsum("fab,b->fa", R, c_limb) + t - c_torso
-    return np.hstack([rotation_to_6d(R), d])
-
-
-def placement_from_joint_features(F: np.ndarray, c_limb: np.ndarray,
-                                  c_torso: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Inverse of :func:`joint_features` (rotations re-orthonormalised): ``(R, t)``.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from scipy.spatial.transform import Rotation
-    >>> R = Rotation.from_rotvec([[0.2, 0.1, -0.4], [1.0, 2.0, 0.5]]).as_matrix()
-    >>> t = np.array([[0.1, 0.2, 0.3], [-1.0, 0.0, 2.0]])
-    >>> c, p = np.array([0.0, 1.0, 0.0]), np.array([0.5, 0.5, 0.0])
-    >>> R2, t2 = placement_from_joint_features(joint_features(R, t, c, p), c, p)
-    >>> bool(np.allclose(R2, R) and np.allclose(t2, t))
-    True
-    """
-    F = np.asarray(F, dtype=float)
-    R = rotation_from_6d(F[:, _ROTATION])
-    t = c_torso + F[:, 6:9] - np.einsum("fab,b->fa", R, c_limb)
-    return R, t
-
-
-def fit_limb_priors(X: np.ndarray, Y: np.ndarray, source_blocks: dict, target_blocks: dict,
-                    offset_scale: float = 1.0, regularization: float | None = 0.1) -> dict:
-    """Per limb, a linear map from source to target joint features, shrunk to a copy.
-
-    For every joint placement block in both layouts (same name, 9 columns each) fits
-    ``y ~ y_mean + (x - x_mean) W`` by ridge regression towards the *copy* map
-    ``W0 = diag(1, 1, 1, 1, 1, 1, s, s, s)`` (the source limb's rotation as it is, its
-    joint offsets scaled by ``s = offset_scale``, e.g. the target / source torso size)::
-
-        min_W |Yc - Xc W|^2 + lam |W - W0|^2,    lam = regularization * n * mean(var(Xc))
-
-    Directions of the source features the training frames explore get the learnt
-    linear style (e.g. a target that swings its arms less); unexplored directions keep
-    copying the source. ``regularization=None`` is the copy map itself (plain
-    retargeting as the prior).
-
-    Returns
-    -------
-    dict
-        Block name -> ``(source_slice, target_slice, x_mean, y_mean, W)``, for
-        :func:`apply_limb_priors`.
-    """
-    priors = {}
-    W0 = np.diag([1.0] * 6 + [float(offset_scale)] * 3)
-    for name, tgt in target_blocks.items():
-        src = source_blocks.get(name)
-        if not name.startswith("placement:") or src is None:
-            continue
-        if tgt.stop - tgt.start != N_JOINT_FEATURES or src.stop - src.start != N_JOINT_FEATURES:
-            continue
-        Xb, Yb = np.asarray(X[:, src], float), np.asarray(Y[:, tgt], float)
-        xm, ym = Xb.mean(axis=0), Yb.mean(axis=0)
-        if regularization is None:
-            W = W0
-        else:
-            Xc, Yc = Xb - xm, Yb - ym
-            lam = regularization * len(Xb) * max(float(Xc.var(axis=0).mean()), 1e-12)
-            W = np.linalg.solve(Xc.T @ Xc + lam * np.eye(N_JOINT_FEATURES),
-                                Xc.T @ Yc + lam * W0)
-        priors[name] = (src, tgt, xm, ym, W)
-    return priors
-
-
-def apply_limb_priors(X: np.ndarray, Y: np.ndarray, priors: dict, sign: float) -> np.ndarray:
-    """Add (``sign=+1``) or remove (``-1``) the limb priors' predictions in ``Y``.
-
-    ``sign=-1`` turns the target's joint features into residuals on the prior (what a
-    regressor then learns); ``sign=+1`` turns predicted residuals back into features.
-
-    Returns
-    -------
-    ndarray
-        A copy of ``Y``.
-    """
-    Y = np.array(Y, dtype=float, copy=True)
-    for src, tgt, xm, ym, W in priors.values():
-        Y[:, tgt] += sign * (ym + (X[:, src] - xm) @ W)
-    return Y
-
-
-def shrink_corrections(Y: np.ndarray, std: np.ndarray, regressor, blocks,
-                       scale: float | None) -> np.ndarray:
-    """Shrink the regressed corrections of ``blocks`` towards their training mean where
-    the posterior is wide.
-
-    A block's correction (the regressor's prediction in its columns, e.g. a limb
-    placement's residual on the copy-the-source prior, :func:`apply_limb_priors`) is
-    treated as a Gaussian of the regressor's posterior std ``s`` and combined with a
-    prior belief that it lies within ``scale`` training spreads of its training mean::
-
-        Y_b <- y_mean + (Y_b - y_mean) / (1 + (s / (scale * y_scale))**2)
-
-    (``y_mean``, ``y_scale``: the block's training mean and spread, the regressor's
-    normalisation). Near the training poses ``s`` is a small part of the spread and
-    nothing changes; far from them the arc-sine kernel's prior variance is hundreds of
-    times the spread, the posterior mean may run far beyond any training correction,
-    and the shrinkage brings it back towards "copy the source limb plus the mean
-    correction".
-
-    Parameters
-    ----------
-    Y : ndarray of shape (n_rows, n_targets)
-        Predictions in the regressor's target layout.
-    std : ndarray of shape (n_rows, len(blocks))
-        Their posterior standard deviations in target units, one column per block of
-        ``blocks`` (as :meth:`MotionTransferRegressor.predict` with ``return_std`` and
-        :func:`held_out_predictions` give them).
-    regressor : MotionTransferRegressor
-        Fitted; gives the blocks' columns and normalisation.
-    blocks : list of str
-        Names of the blocks to shrink.
-    scale : float or None
-        The prior's width in training spreads; ``None``: no shrinkage.
-
-    Returns
-    -------
-    ndarray
-        A copy of ``Y``.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from sklmotion.regression import MotionTransferRegressor
-    >>> rng = np.random.default_rng(0)
-    >>> X = rng.normal(size=(30, 2)); Y = np.sin(X) + 0.01 * rng.normal(size=(30, 2))
-    >>> gp = MotionTransferRegressor(random_state=0).fit(X, Y)  # one block, "body"
-    >>> mean, std = gp.predict([[0.1, 0.2], [40.0, -40.0]], return_std=True)
-    >>> (std / gp.y_scale_[0]).round(2).ravel().tolist()  # near, far from the data
-    [0.02, 2.16]
-    >>> shrunk = shrink_corrections(mean, std, gp, ["body"], scale=3.0)
-    >>> ((shrunk - gp.y_mean_[0]) / (mean - gp.y_mean_[0])).round(3)
-    array([[1.   , 1.   ],
-           [0.659, 0.659]])
-    """
-    Y = np.array(Y, dtype=float, copy=True)
-    if scale is None:
-        return Y
-    std = np.asarray(std, dtype=float)
-    names = list(regressor.block_names_)
-    for k, name in enumerate(blocks):
-        b = names.index(name)
-        cols = _columns(regressor.target_slices_[b])
-        keep = 1.0 / (1.0 + (std[:, k] / (float(scale) * regressor.y_scale_[b])) ** 2)
-        Y[:, cols] = regressor.y_mean_[b] + (Y[:, cols] - regressor.y_mean_[b]) * keep[:, None]
-    return Y
-
-
-def placement_inputs(source_blocks: dict) -> dict:
-    """Source blocks with each limb placement block reading the limb's shape too.
-
-    A limb's placement is the rigid fit of the whole limb, so it depends on how the
-    limb is bent (a crouching leg's best-fit rotation lies between thigh and shin), and
-    the source's bend differs from the target's by the style being learnt. The GP of
-    ``"placement:<limb>"`` therefore reads the source limb's shape coefficients (block
-    ``<limb>``) besides its joint features.
-
-    Parameters
-    ----------
-    source_blocks : dict
-        Block name -> slice (``BodyPartPCA.blocks_``).
-
-    Returns
-    -------
-    dict
-        The same blocks; ``"placement:<limb>"`` as column indices, its own then the limb's.
-
-    Examples
-    --------
-    >>> blocks = {"arm": slice(0, 3), "placement:arm": slice(3, 12)}
-    >>> placement_inputs(blocks)["placement:arm"].tolist()
-    [3, 4, 5, 6, 7, 8, 9, 10, 11, 0, 1, 2]
-    """
-    out = dict(source_blocks)
-    for name, block in source_blocks.items():
-        limb = name[len(_PLACEMENT_PREFIX):]
-        if name.startswith(_PLACEMENT_PREFIX) and limb in source_blocks:
-            out[name] = np.concatenate([_columns(block), _columns(source_blocks[limb])])
-    return out
+# The joint features (_joint_features) and the copy-the-source prior they are learnt as
+# corrections of (_limb_priors) live in private modules; this module holds the
+# placement the predicted bands imply and how far each limb is pulled toward it.
 
 
 def _reference_parts(encoder, Y: np.ndarray, names) -> dict:
@@ -427,8 +169,8 @@ def blend_placements(F_joint: np.ndarray, F_band: np.ndarray, weight) -> np.ndar
     (array([[0. , 0. , 0.4]]), np.float64(0.5))
     """
     w = np.asarray(weight, dtype=float).reshape(-1, 1)
-    Rj = Rotation.from_matrix(rotation_from_6d(np.asarray(F_joint, float)[:, _ROTATION]))
-    Rb = Rotation.from_matrix(rotation_from_6d(np.asarray(F_band, float)[:, _ROTATION]))
+    Rj = Rotation.from_matrix(rotation_from_6d(np.asarray(F_joint, float)[:, ROTATION_COLUMNS]))
+    Rb = Rotation.from_matrix(rotation_from_6d(np.asarray(F_band, float)[:, ROTATION_COLUMNS]))
     R = (Rj * Rotation.from_rotvec(w * (Rj.inv() * Rb).as_rotvec())).as_matrix()
     if R.ndim == 2:
         R = R[None]
@@ -558,7 +300,7 @@ def held_out_predictions(regressor, X: np.ndarray, Y: np.ndarray, groups: np.nda
     names = list(regressor.block_names_)
     for k, name in enumerate(blocks):
         b = names.index(name)
-        cols = _columns(regressor.target_slices_[b])
+        cols = block_columns(regressor.target_slices_[b])
         Xb = (X[:, regressor.source_slices_[b]] - regressor.x_mean_[b]) / regressor.x_scale_[b]
         Yb = (Y[:, cols] - regressor.y_mean_[b]) / regressor.y_scale_[b]
         for g in np.unique(groups):
@@ -573,10 +315,6 @@ def held_out_predictions(regressor, X: np.ndarray, Y: np.ndarray, groups: np.nda
                 regressor.y_scale_[b] + regressor.y_mean_[b]
             std[held, k] = (sd[:, 0] if sd.ndim == 2 else sd) * regressor.y_scale_[b]
     return out, std
-
-
-def _columns(sl) -> np.ndarray:
-    return np.arange(sl.start, sl.stop) if isinstance(sl, slice) else np.asarray(sl)
 
 
 def fit_limb_band_weights(regressor, encoder, X: np.ndarray, Y: np.ndarray,
@@ -614,14 +352,14 @@ def fit_limb_band_weights(regressor, encoder, X: np.ndarray, Y: np.ndarray,
     if len(np.unique(groups)) < 2:
         return {c: {"weight": 0.0, "scale": np.inf} for c in children}
     X, Y = np.asarray(X, float), np.asarray(Y, float)
-    placement = [_PLACEMENT_PREFIX + c for c in children]
+    placement = [PLACEMENT_PREFIX + c for c in children]
     pred, _ = held_out_predictions(regressor, X, apply_limb_priors(X, Y, priors, -1.0),
                                    groups, [seg.root, *children, *placement])
     pred = apply_limb_priors(X, pred, priors, 1.0)
     F_band, residuals = band_placements(encoder, pred, return_residuals=True)
     blocks = encoder.blocks_
-    F_joint = {c: pred[:, blocks[_PLACEMENT_PREFIX + c]] for c in children}
-    F_true = {c: Y[:, blocks[_PLACEMENT_PREFIX + c]] for c in children}
+    F_joint = {c: pred[:, blocks[PLACEMENT_PREFIX + c]] for c in children}
+    F_true = {c: Y[:, blocks[PLACEMENT_PREFIX + c]] for c in children}
     points = {c: _limb_points(encoder, c) for c in children}
     return fit_band_weights(F_joint, F_band, F_true, residuals, points,
                             encoder.joint_centres_)
@@ -653,7 +391,7 @@ def apply_band_weights(encoder, Y: np.ndarray, models: dict) -> np.ndarray:
     F_band, residuals = band_placements(encoder, Y, return_residuals=True)
     for limb, model in models.items():
         if model["weight"] > 0:
-            block = encoder.blocks_[_PLACEMENT_PREFIX + limb]
+            block = encoder.blocks_[PLACEMENT_PREFIX + limb]
             w = gated_band_weight(model["weight"], model["scale"], residuals[limb])
             Y[:, block] = blend_placements(Y[:, block], F_band[limb], w)
     return Y
