@@ -342,7 +342,7 @@ def test_labels_on_synthetic_subject():
 def test_band_loop_pinch_is_absorbed_into_the_band(tube):
     import scipy.sparse as sp
 
-    from sklmotion.segmentation import _band_outer_loop
+    from sklmotion._segment_labels import _band_outer_loop  # segment_from_labels' band loops
 
     vertices, faces = tube
     edges, face_edge = mesh_edges(faces)
