@@ -21,7 +21,8 @@ magnified: PCA and regression average shapes. The correction replaces the predic
    ``D`` is block diagonal (a 2 x 2 in-plane map and a positive normal scale), so ``R``
    is the frames' change times a 2-D polar rotation
    (:meth:`PartCorrector.triangle_rotations` returns the 3 x 3 matrices; the tests
-   check them against ``scipy.linalg.polar``).
+   check them against ``scipy.linalg.polar``; the arithmetic is in the private
+   ``_triangle_rotations`` module).
 4. Vertices rebuilt from the turned edges by a Poisson solve on the part template
    (cotangent Laplacian, factorised once in ``fit``;
    :class:`~sklmotion.reconstruct.poisson.PoissonSolver`), the rebuilt meshes blended by
@@ -70,6 +71,7 @@ from sklearn.utils.validation import check_is_fitted
 from sklmotion._mesh import face_adjacency
 from sklmotion._validation import Bool, Interval, Options, check_params
 from sklmotion.procrustes import apply_rigid, rigid_align
+from sklmotion.reconstruct._triangle_rotations import edges_soa, in_plane_rotation, local_frames
 from sklmotion.reconstruct.poisson import PoissonSolver, triangle_frames
 from sklmotion.reconstruct.polar import polar_rotation
 
@@ -496,11 +498,11 @@ class PartCorrector(BaseEstimator):
         d, idx, R_rigid, _ = self._kneighbors(P)
         w = neighbor_weights(d, self.weighting, eps=1e-12 * self._scale)  # (b, k)
         # structure of arrays: (..., 3, n_faces), each coordinate contiguous
-        pe1, pe2 = _edges_soa(np.ascontiguousarray(P.transpose(0, 2, 1)), self.faces_)
-        lp = _local_frames(pe1, pe2, with_frame=True)
-        ne1, ne2 = _edges_soa(self._neighbours_soa(idx), self.faces_)  # (b, k, 3, f)
-        ln = _local_frames(ne1, ne2)
-        cos, sin = _in_plane_rotation(lp, ln)  # (b, k, f)
+        pe1, pe2 = edges_soa(np.ascontiguousarray(P.transpose(0, 2, 1)), self.faces_)
+        lp = local_frames(pe1, pe2, with_frame=True)
+        ne1, ne2 = edges_soa(self._neighbours_soa(idx), self.faces_)  # (b, k, 3, f)
+        ln = local_frames(ne1, ne2)
+        cos, sin = in_plane_rotation(lp, ln)  # (b, k, f)
 
         tol = self.degenerate_tol * self._ref_double_area
         bad_p = ~(lp["double_area"] > tol) | (self._folded(lp["cross"])
@@ -558,7 +560,7 @@ class PartCorrector(BaseEstimator):
 
         The rotation factor of the polar decomposition of the deformation gradient
         (:func:`~sklmotion.reconstruct.poisson.deformation_gradients`, from the neighbour
-        to the prediction), computed in closed form (see :func:`_in_plane_rotation`);
+        to the prediction), computed in closed form (see :func:`in_plane_rotation`);
         :meth:`correct` uses it without forming the 3 x 3 matrices.
 
         Returns
@@ -569,10 +571,10 @@ class PartCorrector(BaseEstimator):
         check_is_fitted(self, "solver_")
         P = _as_frames(X, self.n_vertices_, f"predicted meshes of {self._label}")
         _, idx, _, _ = self._kneighbors(P)
-        lp = _local_frames(*_edges_soa(np.ascontiguousarray(P.transpose(0, 2, 1)),
+        lp = local_frames(*edges_soa(np.ascontiguousarray(P.transpose(0, 2, 1)),
                                        self.faces_), with_frame=True)
-        ln = _local_frames(*_edges_soa(self._neighbours_soa(idx), self.faces_), with_frame=True)
-        cos, sin = _in_plane_rotation(lp, ln)
+        ln = local_frames(*edges_soa(self._neighbours_soa(idx), self.faces_), with_frame=True)
+        cos, sin = in_plane_rotation(lp, ln)
         zero, one = np.zeros_like(cos), np.ones_like(cos)
         rot2 = np.stack([np.stack([cos, -sin, zero], -1), np.stack([sin, cos, zero], -1),
                          np.stack([zero, zero, one], -1)], -2)  # (b, k, f, 3, 3)
@@ -580,60 +582,3 @@ class PartCorrector(BaseEstimator):
         Qp = Qp.transpose(0, 2, 1, 3)[:, None]
         Qn = np.stack([ln["t1"], ln["t2"], ln["normal"]], axis=-1).transpose(0, 1, 3, 2, 4)
         return Qp @ rot2 @ np.swapaxes(Qn, -1, -2), idx
-
-
-def _edges_soa(V: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Edge vectors ``v_1 - v_0`` and ``v_2 - v_0`` from (..., 3, n_vertices) vertices."""
-    v0 = V[..., faces[:, 0]]
-    return V[..., faces[:, 1]] - v0, V[..., faces[:, 2]] - v0
-
-
-def _local_frames(e1: np.ndarray, e2: np.ndarray, with_frame: bool = False) -> dict:
-    """Each triangle in its own orthonormal frame (t1 along edge 1, t2 in-plane, normal).
-
-    ``e1, e2``: (..., 3, n_faces). In the frame the edges are ``(l1, 0)`` and
-    ``(a2, b2)`` with ``b2 >= 0``; ``double_area = l1 * b2``. Degenerate triangles give
-    zeros, never NaN. ``with_frame`` adds ``cross`` (``e1 x e2``), ``t1``, ``t2`` and the
-    unit ``normal``, each (..., 3, n_faces).
-    """
-    x1, y1, z1 = e1[..., 0, :], e1[..., 1, :], e1[..., 2, :]
-    x2, y2, z2 = e2[..., 0, :], e2[..., 1, :], e2[..., 2, :]
-    cx, cy, cz = y1 * z2 - z1 * y2, z1 * x2 - x1 * z2, x1 * y2 - y1 * x2
-    l1 = np.sqrt(x1 * x1 + y1 * y1 + z1 * z1)
-    dbl = np.sqrt(cx * cx + cy * cy + cz * cz)
-    inv_l1 = _safe_inverse(l1)
-    out = {"l1": l1, "a2": (x1 * x2 + y1 * y2 + z1 * z2) * inv_l1, "b2": dbl * inv_l1,
-           "double_area": dbl}
-    if with_frame:
-        out["cross"] = np.stack([cx, cy, cz], axis=-2)
-        inv_dbl = _safe_inverse(dbl)
-        t1 = e1 * inv_l1[..., None, :]
-        normal = out["cross"] * inv_dbl[..., None, :]
-        s = (inv_l1 * inv_dbl)[..., None, :]  # t2 = (c x e1) / (|c| |e1|)
-        t2 = np.stack([cy * z1 - cz * y1, cz * x1 - cx * z1, cx * y1 - cy * x1], axis=-2) * s
-        out.update(t1=t1, t2=t2, normal=normal)
-    return out
-
-
-def _in_plane_rotation(lp: dict, ln: dict) -> tuple[np.ndarray, np.ndarray]:
-    """Cosine and sine of the polar rotation of each neighbour -> prediction triangle map.
-
-    With the fourth vertex along the normal, the deformation gradient is
-    ``D = Q_P diag(A, s) Q_N^T`` (``Q`` the local frames, ``s > 0``, ``A`` the 2 x 2 map of
-    the local edge coordinates, upper triangular ``[[p, q], [0, r]]``). So its polar
-    rotation is ``Q_P diag(rot(theta), 1) Q_N^T`` with ``theta`` the 2-D polar angle
-    ``atan2(-q, p + r)``: no 3 x 3 decomposition is needed. Shapes: ``lp`` (b, f),
-    ``ln`` (b, k, f); result (b, k, f). Degenerate triangles give the identity.
-    """
-    inv_l1, inv_b2 = _safe_inverse(ln["l1"]), _safe_inverse(ln["b2"])
-    p = lp["l1"][:, None] * inv_l1
-    q = (lp["a2"][:, None] - ln["a2"] * p) * inv_b2
-    r = lp["b2"][:, None] * inv_b2
-    s = p + r
-    inv_h = _safe_inverse(np.sqrt(s * s + q * q))
-    cos = np.where(inv_h > 0, s * inv_h, 1.0)
-    return cos, -q * inv_h
-
-
-def _safe_inverse(a: np.ndarray) -> np.ndarray:
-    return np.divide(1.0, a, out=np.zeros(a.shape), where=a > 0)
