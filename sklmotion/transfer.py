@@ -23,7 +23,7 @@ import numbers
 from collections.abc import Mapping, Sequence
 
 import numpy as np
-from sklearn.base import BaseEstimator, clone
+from sklearn.base import BaseEstimator
 from sklearn.frozen import FrozenEstimator
 from sklearn.utils.validation import check_is_fitted
 
@@ -33,6 +33,8 @@ from sklmotion._transfer_checks import (
     check_subject_sequences,
     unpack_pairs,
 )
+from sklmotion._transfer_limbs import fit_transfer_band_weights, limb_placements
+from sklmotion._transfer_placement import lock_target_feet, world_placement
 from sklmotion._units import (
     PERSON_HEIGHT,
     check_source_size,
@@ -43,16 +45,9 @@ from sklmotion._units import (
 from sklmotion._validation import Bool, InstanceOf, Interval, Options, check_params
 from sklmotion.densify import DTWDensifier
 from sklmotion.fingerprint import mesh_fingerprint
-from sklmotion.limbs import (
-    apply_band_weights,
-    apply_limb_priors,
-    fit_limb_band_weights,
-    fit_limb_priors,
-    placement_inputs,
-    shrink_corrections,
-)
+from sklmotion.limbs import apply_limb_priors, fit_limb_priors, placement_inputs
 from sklmotion.parts import BodyPartPCA
-from sklmotion.placement import GroundedPlacement, leg_weights, lock_feet
+from sklmotion.placement import GroundedPlacement
 from sklmotion.procrustes import apply_rigid
 from sklmotion.reconstruct.reconstructor import MeshReconstructor
 from sklmotion.regression import MotionTransferRegressor
@@ -64,10 +59,10 @@ from sklmotion.subsampling import subsample_by_time
 __all__ = ["MotionTransfer", "unit_scale_for", "PERSON_HEIGHT"]
 
 N_RIGID = 6
-# Training rows the held-out choice of the limb band weights conditions on, at most.
-_BAND_WEIGHT_ROWS = 1500
-# The checks of the users' input (_transfer_checks) and the units of the captures (_units)
-# live in private modules; this module holds the estimator.
+# The checks of the users' input (_transfer_checks), the units of the captures (_units),
+# the world placement and foot lock (_transfer_placement) and the limb placements' band
+# weights and prediction (_transfer_limbs) live in private modules; this module holds the
+# estimator.
 
 
 class MotionTransfer(BaseEstimator):
@@ -523,17 +518,8 @@ class MotionTransfer(BaseEstimator):
         self.training_rows_ = np.arange(len(dense)) if self.max_pairs is None else \
             subsample_by_time(dense.pair, dense.is_keypose, self.max_pairs)
         self.placement_ = None
-        if self.placement != "integrated":
-            placer = GroundedPlacement() if self.placement == "grounded" else \
-                clone(self.placement)
-            placer.set_params(**{k: v for k, v in (("up_axis", self.up_axis),
-                                                   ("floor", self.floor)) if v is not None})
-            if placer.floor is not None:  # given in the captures' units
-                floors = placer.floor if isinstance(placer.floor, tuple | list) \
-                    else (placer.floor,) * 2
-                if len(floors) == 2:
-                    placer.set_params(floor=(floors[0] * self.source_unit_scale_,
-                                             floors[1] * self.target_unit_scale_))
+        placer = world_placement(self)
+        if placer is not None:
             self.placement_ = placer.fit(
                 Xs.reshape(len(Xs), -1, 3), Xt.reshape(len(Xt), -1, 3),
                 source_faces=src[0].faces, target_faces=tgt[0].faces,
@@ -555,7 +541,7 @@ class MotionTransfer(BaseEstimator):
             n_jobs=self.n_jobs, random_state=self.random_state,
         ).fit(dense.X[self.training_rows_], Y[self.training_rows_])
         if self._child_placement() == "joint":
-            self.limb_band_weights_ = self._fit_band_weights(dense, Y)
+            self.limb_band_weights_ = fit_transfer_band_weights(self, dense, Y)
         self.reconstructor_ = MeshReconstructor(
             correction=self.correction, stitching=self.stitching and len(seg_t.names) > 1,
             align_children=self.part_alignment == "rigid" and not self._child_placement(),
@@ -568,20 +554,6 @@ class MotionTransfer(BaseEstimator):
         self.n_source_vertices_ = src[0].n_vertices
         self.source_fingerprint_ = mesh_fingerprint(src[0].faces, src[0].n_vertices)
         return self
-
-    def _fit_band_weights(self, dense, Y) -> dict:
-        seg = self.target_parts_.segmentation_
-        if self.limb_band_weight != "auto":
-            return {c: {"weight": float(self.limb_band_weight), "scale": np.inf}
-                    for c in seg.names if seg.parents[c] is not None}
-        rows = self.training_rows_
-        if len(rows) > _BAND_WEIGHT_ROWS:  # held-out GPs are exact: cubic in the rows
-            rows = rows[subsample_by_time(dense.pair[rows], dense.is_keypose[rows],
-                                          _BAND_WEIGHT_ROWS)]
-        return fit_limb_band_weights(
-            self.regressor_, self.target_parts_, dense.X[rows],
-            apply_limb_priors(dense.X[rows], Y[rows], self.limb_priors_, 1.0),
-            dense.pair[rows], self.limb_priors_)
 
     # ------------------------------------------------------------------ transfer
     def predict_features(self, sequence: MeshSequence, return_std: bool = False):
@@ -624,14 +596,7 @@ class MotionTransfer(BaseEstimator):
         if self._child_placement() != "joint":
             return self.regressor_.predict(X, return_std=return_std)
         Y, std = self.regressor_.predict(X, return_std=True)
-        blocks = list(self.limb_priors_)
-        names = list(self.regressor_.block_names_)
-        # absent in a model saved before the shrinkage: the corrections as regressed
-        Y = shrink_corrections(Y, std[:, [names.index(b) for b in blocks]], self.regressor_,
-                               blocks, getattr(self, "limb_correction_scale", None))
-        Y = apply_limb_priors(X, Y, self.limb_priors_, 1.0)
-        # absent in a model saved before the band blend: the joint estimate alone
-        Y = apply_band_weights(self.target_parts_, Y, getattr(self, "limb_band_weights_", {}))
+        Y = limb_placements(self, X, Y, std)
         return (Y, std) if return_std else Y
 
     def transfer(
@@ -693,7 +658,7 @@ class MotionTransfer(BaseEstimator):
                 sequence.vertices, aligned, sequence.fps, initial_rotation, initial_translation)
             placed = apply_rigid(aligned, R, T)
             if getattr(self, "foot_lock", False):
-                placed = self._lock_feet(placed, contacts)
+                placed = lock_target_feet(self, placed, contacts)
             out = MeshSequence(placed, self.target_faces_, fps=sequence.fps)
             out.metadata["contacts"] = contacts
         if scale != 1.0:  # back in the target captures' units
@@ -703,28 +668,6 @@ class MotionTransfer(BaseEstimator):
         out.metadata["posterior_std"] = std
         out.metadata["blocks"] = list(self.regressor_.block_names_)
         return out
-
-    def _lock_feet(self, placed: np.ndarray, contacts: np.ndarray) -> np.ndarray:
-        """:func:`~sklmotion.placement.lock_feet` on the target's legs: each foot moves the
-        limb that holds most of its vertices, from that limb's joint band down (a foot
-        not mostly on one limb, e.g. without a segmentation, is left as placed)."""
-        gp, seg = self.placement_, self.target_parts_.segmentation_
-        ref = self.target_rigid_.reference_
-        limbs = [c for c in seg.names if seg.parents[c] is not None]
-        feet, legs, kept = [], [], []
-        for k, foot in enumerate(gp.target_feet_):
-            share = {c: int(np.isin(foot, seg.parts[c]).sum()) for c in limbs}
-            limb = max(share, key=share.get) if share else None
-            if limb is None or 2 * share[limb] < len(foot):
-                continue
-            hip = ref[seg.bands[limb]].mean(axis=0)
-            feet.append(foot)
-            legs.append((seg.parts[limb], leg_weights(ref, seg.parts[limb], foot, hip)))
-            kept.append(k)
-        if not feet:
-            return placed
-        return lock_feet(placed, feet, legs, contacts[:, kept], gp.target_up_,
-                         gp.contact_fraction * gp.target_height_)
 
     def score(self, X, y=None) -> float:
         """Minus the shape RMSE of the transferred motions of X (greater is better).

@@ -1,0 +1,63 @@
+"""The limb placements of a :class:`~sklmotion.transfer.MotionTransfer` with
+``child_placement="joint"``.
+
+``MotionTransfer.fit`` learns each limb's placement block as a correction of copying the
+source limb (:func:`sklmotion.limbs.fit_limb_priors`); :func:`fit_transfer_band_weights`
+then chooses, on training motions held out one at a time, how far each limb is pulled
+toward the placement its predicted band implies (``limb_band_weights_``). At transfer,
+:func:`limb_placements` turns the regressed corrections back into placements: shrunk
+where the posterior is wide, the copy added back, pulled toward the band estimate.
+Private module, used by :mod:`sklmotion.transfer`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sklmotion.limbs import (
+    apply_band_weights,
+    apply_limb_priors,
+    fit_limb_band_weights,
+    shrink_corrections,
+)
+from sklmotion.subsampling import subsample_by_time
+
+__all__ = ["fit_transfer_band_weights", "limb_placements"]
+
+# Training rows the held-out choice of the limb band weights conditions on, at most.
+_BAND_WEIGHT_ROWS = 1500
+
+
+def fit_transfer_band_weights(model, dense, Y) -> dict:
+    """``model.limb_band_weights_``: limb name -> ``{"weight": w, "scale": s}``.
+
+    ``model`` is a MotionTransfer being fitted (its regressor, target encoder, limb
+    priors and training rows set), ``dense`` its dense training pairs and ``Y`` their
+    target features with the limb placements as corrections of the priors.
+    """
+    seg = model.target_parts_.segmentation_
+    if model.limb_band_weight != "auto":
+        return {c: {"weight": float(model.limb_band_weight), "scale": np.inf}
+                for c in seg.names if seg.parents[c] is not None}
+    rows = model.training_rows_
+    if len(rows) > _BAND_WEIGHT_ROWS:  # held-out GPs are exact: cubic in the rows
+        rows = rows[subsample_by_time(dense.pair[rows], dense.is_keypose[rows],
+                                      _BAND_WEIGHT_ROWS)]
+    return fit_limb_band_weights(
+        model.regressor_, model.target_parts_, dense.X[rows],
+        apply_limb_priors(dense.X[rows], Y[rows], model.limb_priors_, 1.0),
+        dense.pair[rows], model.limb_priors_)
+
+
+def limb_placements(model, X: np.ndarray, Y: np.ndarray, std: np.ndarray) -> np.ndarray:
+    """The regressed target features ``Y`` (posterior std ``std``) of the source features
+    ``X`` with each limb's corrections turned back into its placement, for a fitted
+    ``model``."""
+    blocks = list(model.limb_priors_)
+    names = list(model.regressor_.block_names_)
+    # absent in a model saved before the shrinkage: the corrections as regressed
+    Y = shrink_corrections(Y, std[:, [names.index(b) for b in blocks]], model.regressor_,
+                           blocks, getattr(model, "limb_correction_scale", None))
+    Y = apply_limb_priors(X, Y, model.limb_priors_, 1.0)
+    # absent in a model saved before the band blend: the joint estimate alone
+    return apply_band_weights(model.target_parts_, Y, getattr(model, "limb_band_weights_", {}))
