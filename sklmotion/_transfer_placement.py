@@ -5,7 +5,8 @@
 ``floor``, the floor brought from the captures' units to the model's, or None for the
 paper's integrated displacements); :func:`lock_target_feet` holds the target's standing
 feet after the placement by bending the legs that carry them
-(``MotionTransfer(foot_lock=True)``). Private module, used by :mod:`sklmotion.transfer`.
+(``MotionTransfer(foot_lock=True)``); :func:`limb_joints` gives the placement the
+limbs' joint centres (its ``"hips"`` root point). Private module, used by :mod:`sklmotion.transfer`.
 """
 
 from __future__ import annotations
@@ -14,8 +15,9 @@ import numpy as np
 from sklearn.base import clone
 
 from sklmotion.placement import GroundedPlacement, leg_weights, lock_feet
+from sklmotion.procrustes import rigid_align
 
-__all__ = ["world_placement", "lock_target_feet"]
+__all__ = ["world_placement", "lock_target_feet", "limb_joints"]
 
 
 def world_placement(model) -> GroundedPlacement | None:
@@ -61,3 +63,17 @@ def lock_target_feet(model, placed: np.ndarray, contacts: np.ndarray) -> np.ndar
         return placed
     return lock_feet(placed, feet, legs, contacts[:, kept], gp.target_up_,
                      gp.contact_fraction * gp.target_height_)
+
+
+def limb_joints(parts, reference: np.ndarray) -> list:
+    """Each limb attached to the root part of a fitted
+    :class:`~sklmotion.parts.BodyPartPCA` with its joint centre as the root part carries it
+    (``parts.joint_centres_``, in the root part's own reference coordinates), moved into
+    the subject's ``reference`` coordinates; empty without joint-centred placements."""
+    seg = parts.segmentation_
+    centres = getattr(parts, "joint_centres_", None) or {}
+    if not centres:
+        return []
+    R, t = rigid_align(parts.references_[seg.root], reference[seg.parts[seg.root]])
+    return [(seg.parts[c], R @ centres[c][1] + t) for c in seg.children(seg.root)
+            if c in centres]

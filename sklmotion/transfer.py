@@ -34,7 +34,7 @@ from sklmotion._transfer_checks import (
     unpack_pairs,
 )
 from sklmotion._transfer_limbs import fit_transfer_band_weights, limb_placements
-from sklmotion._transfer_placement import lock_target_feet, world_placement
+from sklmotion._transfer_placement import limb_joints, lock_target_feet, world_placement
 from sklmotion._units import (
     PERSON_HEIGHT,
     check_source_size,
@@ -529,7 +529,9 @@ class MotionTransfer(BaseEstimator):
                 groups=dense.pair, fps=[s.fps for s in src],
                 source_root=seg_s.parts[seg_s.root], target_root=seg_t.parts[seg_t.root],
                 source_attachments=[seg_s.bands[c] for c in seg_s.children(seg_s.root)],
-                target_attachments=[seg_t.bands[c] for c in seg_t.children(seg_t.root)])
+                target_attachments=[seg_t.bands[c] for c in seg_t.children(seg_t.root)],
+                source_joints=limb_joints(self.source_parts_, self.source_rigid_.reference_),
+                target_joints=limb_joints(self.target_parts_, self.target_rigid_.reference_))
 
         self.regressor_ = MotionTransferRegressor(
             kernel=self.kernel, alpha=self.alpha, noise_bounds=self.noise_bounds,

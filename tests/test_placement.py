@@ -11,6 +11,7 @@ from sklmotion.placement import (
     GroundedPlacement,
     check_up_axis,
     find_feet,
+    hip_joints,
     support_height,
     swing_twist,
     up_axis_and_floor,
@@ -24,7 +25,8 @@ def data():
     return small_transfer_dataset()
 
 
-def _fit(data, turn=None, target_frames=None, target_reference=None, **kw):
+def _fit(data, turn=None, target_frames=None, target_reference=None, source_joints=None,
+         target_joints=None, **kw):
     """Fitted on the exact frame correspondences (no DTW, no regression)."""
     pairs = data.train
     Xs, ls = stack_sequences([p.source for p in pairs])
@@ -46,7 +48,8 @@ def _fit(data, turn=None, target_frames=None, target_reference=None, **kw):
         source_rows=rs, target_rows=rt, groups=g, fps=pairs[0].source.fps,
         source_root=seg_s.parts[seg_s.root], target_root=seg_t.parts[seg_t.root],
         source_attachments=[seg_s.bands[c] for c in seg_s.children(seg_s.root)],
-        target_attachments=[seg_t.bands[c] for c in seg_t.children(seg_t.root)])
+        target_attachments=[seg_t.bands[c] for c in seg_t.children(seg_t.root)],
+        source_joints=source_joints, target_joints=target_joints)
 
 
 @pytest.fixture(scope="module")
@@ -165,6 +168,53 @@ def test_root_point_is_the_pelvis_between_the_hips(data):
             source_faces=data.source.faces, target_faces=data.target.faces,
             source_reference=data.source.vertices, target_reference=data.target.vertices,
             source_rows=np.arange(5), target_rows=np.arange(5), groups=np.zeros(5), fps=25.0)
+
+
+def _band_joints(data, who):
+    """Every limb of ``who`` with its band's centre on the fitted reference as its joint."""
+    seg = getattr(data, who).segmentation
+    ref = _fit(data).__getattribute__(f"{who}_reference_")
+    return [(seg.parts[c], ref[seg.bands[c]].mean(0)) for c in seg.children(seg.root)]
+
+
+def test_hips_are_the_joints_of_the_limbs_that_hold_the_feet(data, placement):
+    seg = data.target.segmentation
+    joints = _band_joints(data, "target")
+    assert len(joints) == 4
+    hips = hip_joints(joints, placement.target_feet_)
+    legs = [c for c in seg.children(seg.root)
+            if any(np.isin(f, seg.parts[c]).mean() > 0.5 for f in placement.target_feet_)]
+    assert len(legs) == 2 and len(hips) == 2
+    assert sorted(tuple(h[0][:3]) for h in hips) == sorted(tuple(seg.parts[c][:3]) for c in legs)
+    with pytest.raises(ValueError, match="3-D point"):
+        hip_joints([(seg.parts[legs[0]], np.zeros(2))], placement.target_feet_)
+
+
+def test_hips_root_point_is_carried_by_the_pelvis_not_the_chest(data):
+    hips = _fit(data, root_point="hips", source_joints=_band_joints(data, "source"),
+                target_joints=_band_joints(data, "target"))
+    assert hips.root_point_ == "hips" and len(hips.target_joints_) == 2
+    centre = np.mean([c for _, c in hips.target_joints_], axis=0)
+    np.testing.assert_allclose(hips.target_anchor_, centre, atol=1e-12)
+    # frames that are rigid motions of the reference carry the hips rigidly
+    ref = hips.target_reference_
+    R = Rotation.from_rotvec([[0.1, -0.2, 0.4], [0.0, 0.3, -0.1]]).as_matrix()
+    t = np.array([[0.5, -1.0, 0.2], [2.0, 0.3, -0.4]])
+    frames = np.einsum("nab,vb->nva", R, ref) + t[:, None]
+    Q, point = hips._root_pose(frames, "target")
+    np.testing.assert_allclose(Q, R, atol=1e-9)
+    np.testing.assert_allclose(point, np.einsum("nab,b->na", R, centre) + t, atol=1e-9)
+    # a swaying chest moves the torso's centroid, not the hips
+    seg = data.target.segmentation
+    torso = seg.parts[seg.root]
+    chest = torso[ref[torso, 2] > ref[torso, 2].mean() + 0.15]
+    swayed = frames.copy()
+    swayed[:, chest] += np.array([0.2, 0.0, 0.0])
+    moved = hips._root_pose(swayed, "target")[1] - point
+    torso_moved = swayed[:, torso].mean(1) - frames[:, torso].mean(1)
+    assert np.abs(moved).max() < 0.1 * np.abs(torso_moved).max()
+    with pytest.raises(ValueError, match="root_point='hips' needs the joints"):
+        _fit(data, root_point="hips")
 
 
 def test_auto_root_point_picks_the_path_that_transfers(data):

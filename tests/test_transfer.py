@@ -390,3 +390,28 @@ def test_foot_lock_keeps_standing_feet_from_skating(data, model):
     legs = np.union1d(seg.parts["left_leg"], seg.parts["right_leg"])
     assert moved[:, np.setdiff1d(np.arange(moved.shape[1]), legs)].max() == 0
     assert 0 < moved.max() < 0.05
+
+
+def test_placement_gets_the_hip_joints_the_limb_placements_pivot_about(data, model):
+    # the leg pivots the limb placements found, moved into the reference's coordinates:
+    # in rest coordinates (the torso carries them there) their mean lies between the
+    # skeleton's hip joints, and between the legs' bands and the hip joints in height
+    # (a whole-leg alignment that also bends at the knee pivots lower than the hip)
+    from sklmotion.procrustes import rigid_align
+
+    subject, gp = data.target, model.placement_
+    seg = subject.segmentation
+    torso = seg.parts[seg.root]
+    R, t = rigid_align(model.target_rigid_.reference_[torso], subject.vertices[torso])
+    legs = [c for c in seg.children(seg.root)
+            if np.isin(gp.target_feet_[0], seg.parts[c]).mean() > 0.5
+            or np.isin(gp.target_feet_[1], seg.parts[c]).mean() > 0.5]
+    assert len(legs) == 2 and len(gp.target_joints_) == 2
+    assert sorted(len(limb) for limb, _ in gp.target_joints_) == sorted(
+        len(seg.parts[c]) for c in legs)
+    centre = np.mean([R @ c + t for _, c in gp.target_joints_], axis=0)
+    skeleton = subject.skeleton
+    hip = np.mean([skeleton.rest_positions[skeleton.index(j)] for j in ("l_hip", "r_hip")], 0)
+    band = np.mean([subject.vertices[seg.bands[c]].mean(0) for c in legs], axis=0)
+    assert np.linalg.norm(centre[:2] - hip[:2]) < 0.02
+    assert band[2] - 0.02 < centre[2] < hip[2] + 0.02
