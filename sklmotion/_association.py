@@ -10,10 +10,13 @@ from scipy.linalg import cho_factor, cho_solve
 
 from sklmotion._blocks import parse_blocks
 
-__all__ = ["bayesian_linear_map", "predictive_distribution", "association_cost"]
+# check_features and check_keyposes are also the input checks of DTWDensifier and
+# refine_keyposes (densify.py, _keyposes.py)
+__all__ = ["bayesian_linear_map", "predictive_distribution", "association_cost",
+           "check_features", "check_keyposes"]
 
 
-def _check_features(X, name: str) -> np.ndarray:
+def check_features(X, name: str) -> np.ndarray:
     X = np.asarray(X, dtype=np.float64)
     if X.ndim != 2:
         raise ValueError(f"{name} must be a 2-D (n_frames, n_features) array; got shape "
@@ -26,7 +29,7 @@ def _check_features(X, name: str) -> np.ndarray:
     return X
 
 
-def _check_keyposes(keyposes, f_s: int, f_t: int, where: str = "") -> np.ndarray:
+def check_keyposes(keyposes, f_s: int, f_t: int, where: str = "") -> np.ndarray:
     K = np.asarray(keyposes)
     if K.ndim != 2 or K.shape[1] != 2 or K.shape[0] == 0:
         raise ValueError(f"keyposes{where} must be a non-empty (n_keyposes, 2) array of "
@@ -184,9 +187,9 @@ def association_cost(source_features, target_features, keyposes, source_blocks=N
     >>> cost.shape, [int(j) for j in cost.argmin(axis=1)]
     ((5, 5), [0, 1, 2, 3, 4])
     """
-    Xs = _check_features(source_features, "source_features")
-    Xt = _check_features(target_features, "target_features")
-    K = _check_keyposes(keyposes, len(Xs), len(Xt))
+    Xs = check_features(source_features, "source_features")
+    Xt = check_features(target_features, "target_features")
+    K = check_keyposes(keyposes, len(Xs), len(Xt))
     if (source_blocks is None) != (target_blocks is None):
         raise ValueError("pass both source_blocks and target_blocks, or neither")
     src = parse_blocks(source_blocks, Xs.shape[1], "source_blocks")

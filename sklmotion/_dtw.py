@@ -22,7 +22,8 @@ from sklmotion._dtw_passes import (
     dp_run_limited_values,
 )
 
-__all__ = ["constrained_dtw"]
+# check_max_run and check_anchors are also the input checks of refine_keyposes (_keyposes.py)
+__all__ = ["constrained_dtw", "check_max_run", "check_anchors"]
 
 # Run-limited DPs whose band windows (rows x widest band row) have up to this many cells
 # keep the state values (32 bytes per cell, fewer numpy calls per row, faster); larger ones
@@ -46,7 +47,7 @@ def _check_cost(cost) -> np.ndarray:
     return np.ascontiguousarray(C)
 
 
-def _check_max_run(max_run) -> int | None:
+def check_max_run(max_run) -> int | None:
     if max_run is None:
         return None
     if isinstance(max_run, bool) or not isinstance(max_run, (int, np.integer)) or max_run < 1:
@@ -64,7 +65,7 @@ def _unique_rows(A: np.ndarray) -> np.ndarray:
     return A[keep]
 
 
-def _check_anchors(anchors, shape: tuple[int, int]) -> np.ndarray:
+def check_anchors(anchors, shape: tuple[int, int]) -> np.ndarray:
     """Validate anchors: integer (i, j) pairs in range, pairwise in order; sorted, unique."""
     if anchors is None:
         return np.empty((0, 2), dtype=np.int64)
@@ -251,11 +252,11 @@ def constrained_dtw(cost, anchors=None, max_run: int | None = 3,
     ([[0, 0], [0, 1], [0, 2], [1, 2], [2, 2]], 3.0)
     """
     C = _check_cost(cost)
-    r = _check_max_run(max_run)
+    r = check_max_run(max_run)
     if span not in ("full", "anchors"):
         raise ValueError(f"span must be 'full' or 'anchors'; got {span!r}")
     f_s, f_t = C.shape
-    A = _check_anchors(anchors, C.shape)
+    A = check_anchors(anchors, C.shape)
     if span == "full":
         nodes = _unique_rows(np.vstack([[[0, 0]], A, [[f_s - 1, f_t - 1]]]))
     else:

@@ -21,11 +21,11 @@ SIDECAR_NAME = "sequence.json"
 # overwrite or a cleanup ever deletes.
 _FRAME_FILE = re.compile(r"frame_\d+\.(obj|ply|off)")
 # Temporary files of saves older than this are leftovers of killed runs (see
-# _clean_stale_temps); newer ones may belong to a save in progress.
-_RUN_STARTED = time.time()
+# clean_stale_temps); newer ones may belong to a save in progress.
+RUN_STARTED = time.time()
 
 
-def _default_mode(directory: bool = False) -> int:
+def default_mode(directory: bool = False) -> int:
     """Permissions a plain ``open()``/``mkdir()`` would give under the current umask.
 
     ``tempfile`` creates private (0600/0700) files and folders; outputs renamed into place
@@ -51,16 +51,16 @@ def atomic_write(path: str | os.PathLike, write, overwrite: bool = False) -> Pat
     'hello'
     """
     target = Path(path)
-    _write_atomic_many([(target, write)], overwrite)
+    write_all_atomic([(target, write)], overwrite)
     return target
 
 
-def _write_atomic(target: Path, data: bytes, overwrite: bool) -> None:
+def write_bytes_atomic(target: Path, data: bytes, overwrite: bool) -> None:
     """Write ``data`` to a temporary file next to ``target``, then ``os.replace`` it."""
-    _write_atomic_many([(target, data)], overwrite)
+    write_all_atomic([(target, data)], overwrite)
 
 
-def _write_atomic_many(items: list, overwrite: bool) -> None:
+def write_all_atomic(items: list, overwrite: bool) -> None:
     """Write each ``(target, bytes or writer)`` to a temporary file beside it, then move
     all into place.
 
@@ -70,7 +70,7 @@ def _write_atomic_many(items: list, overwrite: bool) -> None:
     for target, _ in items:
         check_file_target(target, overwrite)
     for target, _ in items:
-        _clean_stale_temps(target)
+        clean_stale_temps(target)
     temps: list[str] = []
     try:
         for target, data in items:
@@ -84,7 +84,7 @@ def _write_atomic_many(items: list, overwrite: bool) -> None:
                     fh.write(data)
                 fh.flush()
                 os.fsync(fh.fileno())
-            os.chmod(tmp, _default_mode())
+            os.chmod(tmp, default_mode())
         for (target, _), tmp in zip(items, temps, strict=True):
             os.replace(tmp, target)
     except BaseException:
@@ -135,7 +135,7 @@ def _temp_name_pattern(target: Path) -> re.Pattern:
     return re.compile(rf"\.{re.escape(target.name)}\.[a-z0-9_]{{8}}\.(tmp|old)")
 
 
-def _clean_stale_temps(target: Path) -> None:
+def clean_stale_temps(target: Path) -> None:
     """Remove what saves to ``target`` killed in earlier runs left beside it.
 
     Saves write ``.<name>.<8 characters>.tmp`` (the file or folder being written) and,
@@ -149,7 +149,7 @@ def _clean_stale_temps(target: Path) -> None:
     pattern = _temp_name_pattern(target)
     try:
         stale = [entry for entry in target.parent.iterdir() if pattern.fullmatch(entry.name)
-                 and not entry.is_symlink() and entry.stat().st_mtime < _RUN_STARTED]
+                 and not entry.is_symlink() and entry.stat().st_mtime < RUN_STARTED]
     except OSError:
         return
     stale.sort(key=lambda entry: entry.stat().st_mtime, reverse=True)
@@ -180,7 +180,7 @@ def _owned_entries(folder: Path) -> tuple[list[Path], list[Path]]:
     return ours, foreign
 
 
-def _check_folder_target(folder: Path, overwrite: bool) -> bool:
+def check_folder_target(folder: Path, overwrite: bool) -> bool:
     """Raise what saving a sequence folder at ``folder`` would raise; True if it holds
     a previous sequence to replace."""
     _check_parent_writable(folder)
@@ -199,7 +199,7 @@ def _check_folder_target(folder: Path, overwrite: bool) -> bool:
     return existing
 
 
-def _swap_folder(new: Path, folder: Path) -> None:
+def swap_folder(new: Path, folder: Path) -> None:
     """Move ``new`` into place of ``folder`` (holding only our files), then delete the old."""
     old = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}.", suffix=".old"))
     os.rmdir(old)

@@ -12,14 +12,14 @@ class SequenceFormatError(ValueError):
     """A sequence file or folder is malformed; the message names the file and frame."""
 
 
-def _check_finite(vertices: np.ndarray, where: str) -> None:
+def check_finite_vertices(vertices: np.ndarray, where: str) -> None:
     bad = ~np.isfinite(vertices)
     if bad.any():
         vertex = int(np.argwhere(bad.any(axis=-1))[0][0])
         raise SequenceFormatError(f"{where}: vertex {vertex} is not finite (NaN or inf)")
 
 
-def _check_faces(faces: np.ndarray, n_vertices: int, where: str) -> None:
+def check_faces(faces: np.ndarray, n_vertices: int, where: str) -> None:
     if faces.ndim != 2 or faces.shape[1] != 3:
         raise SequenceFormatError(f"{where}: faces must be triangles; got shape {faces.shape}")
     if faces.size and (faces.min() < 0 or faces.max() >= n_vertices):
@@ -30,19 +30,19 @@ def _check_faces(faces: np.ndarray, n_vertices: int, where: str) -> None:
         )
 
 
-def _check_frames(vertices: np.ndarray, where: str) -> None:
+def check_frames(vertices: np.ndarray, where: str) -> None:
     bad = ~np.isfinite(vertices)
     if bad.any():
         frame, vertex = (int(k) for k in np.argwhere(bad.any(axis=-1))[0])
         raise SequenceFormatError(f"{where} (frame {frame}): vertex {vertex} is not finite")
 
 
-def _fps_origin(fps: float | None, stored) -> str:
-    """Where :func:`_resolve_fps` takes the frame rate from (``metadata["fps_from"]``)."""
+def fps_origin(fps: float | None, stored) -> str:
+    """Where :func:`resolve_fps` takes the frame rate from (``metadata["fps_from"]``)."""
     return "argument" if fps is not None else "file" if stored is not None else "default"
 
 
-def _resolve_fps(fps: float | None, stored, where) -> float:
+def resolve_fps(fps: float | None, stored, where) -> float:
     if fps is not None:
         value, origin = fps, "the fps argument"
     elif stored is not None:

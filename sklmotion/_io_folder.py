@@ -14,18 +14,18 @@ import numpy as np
 
 from sklmotion._io_atomic import (
     SIDECAR_NAME,
-    _check_folder_target,
-    _clean_stale_temps,
-    _default_mode,
-    _swap_folder,
+    check_folder_target,
+    clean_stale_temps,
+    default_mode,
+    swap_folder,
 )
 from sklmotion._io_checks import (
     SequenceFormatError,
-    _check_finite,
-    _fps_origin,
-    _resolve_fps,
+    check_finite_vertices,
+    fps_origin,
+    resolve_fps,
 )
-from sklmotion._io_mesh import _WRITERS, MESH_SUFFIXES, read_mesh
+from sklmotion._io_mesh import FRAME_WRITERS, MESH_SUFFIXES, read_mesh
 from sklmotion.sequence import MeshSequence
 
 _FRAME_NUMBER = re.compile(r"frame_(\d+)\.(?:obj|ply|off)", re.IGNORECASE)
@@ -142,13 +142,13 @@ def _check_numbering(folder: Path, files: list[Path]) -> None:
         f"{detail}; a sequence needs every frame (restore or renumber the files)")
 
 
-def _load_folder(folder: Path, fps: float | None, name: str | None) -> MeshSequence:
+def load_folder(folder: Path, fps: float | None, name: str | None) -> MeshSequence:
     files = _frame_files(folder)
     meta = _read_sidecar(folder)
     _check_frame_count(folder, files, meta)
     _check_numbering(folder, files)
     vertices0, faces0 = read_mesh(files[0])
-    _check_finite(vertices0, f"{files[0]} (frame 0)")
+    check_finite_vertices(vertices0, f"{files[0]} (frame 0)")
     frames = np.empty((len(files), *vertices0.shape))
     frames[0] = vertices0
     for i, path in enumerate(files[1:], start=1):
@@ -162,24 +162,24 @@ def _load_folder(folder: Path, fps: float | None, name: str | None) -> MeshSeque
             raise SequenceFormatError(
                 f"{where}: faces differ from frame 0 ({files[0].name}); a sequence needs one "
                 "topology")
-        _check_finite(vertices, where)
+        check_finite_vertices(vertices, where)
         frames[i] = vertices
     return MeshSequence(
         frames, faces0,
-        fps=_resolve_fps(fps, meta.get("fps"), folder / SIDECAR_NAME),
+        fps=resolve_fps(fps, meta.get("fps"), folder / SIDECAR_NAME),
         name=name if name is not None else str(meta.get("name", folder.name)),
         metadata={"source": str(folder), "files": [p.name for p in files],
-                  "fps_from": _fps_origin(fps, meta.get("fps"))},
+                  "fps_from": fps_origin(fps, meta.get("fps"))},
     )
 
 
-def _save_folder(sequence: MeshSequence, folder: Path, fmt: str, overwrite: bool) -> None:
-    _clean_stale_temps(folder)
-    existing = _check_folder_target(folder, overwrite)
+def save_folder(sequence: MeshSequence, folder: Path, fmt: str, overwrite: bool) -> None:
+    clean_stale_temps(folder)
+    existing = check_folder_target(folder, overwrite)
     tmp = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}.", suffix=".tmp"))
-    os.chmod(tmp, _default_mode(directory=True))
+    os.chmod(tmp, default_mode(directory=True))
     try:
-        writer = _WRITERS[fmt]
+        writer = FRAME_WRITERS[fmt]
         for i, frame in enumerate(sequence.vertices):
             (tmp / f"frame_{i:05d}.{fmt}").write_bytes(writer(frame, sequence.faces))
         (tmp / SIDECAR_NAME).write_text(
@@ -187,7 +187,7 @@ def _save_folder(sequence: MeshSequence, folder: Path, fmt: str, overwrite: bool
                         "n_frames": sequence.n_frames, "format": fmt}, indent=1) + "\n",
             encoding="utf-8")
         if existing:
-            _swap_folder(tmp, folder)
+            swap_folder(tmp, folder)
         else:
             os.replace(tmp, folder)  # replaces an empty folder atomically on POSIX
     except BaseException:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sklmotion._io_checks import SequenceFormatError, _check_faces
+from sklmotion._io_checks import SequenceFormatError, check_faces
 
 #: Per-frame mesh file suffixes a sequence folder may hold.
 MESH_SUFFIXES = (".obj", ".ply", ".off")
@@ -106,7 +106,7 @@ def read_mesh(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
             f"{path}: unsupported mesh format {suffix!r}; expected one of {MESH_SUFFIXES}")
     if len(vertices) == 0:
         raise SequenceFormatError(f"{path}: no vertices found (empty or not a mesh file)")
-    _check_faces(faces, len(vertices), str(path))
+    check_faces(faces, len(vertices), str(path))
     return vertices, faces
 
 
@@ -115,7 +115,7 @@ def _rows(fmt: str, array: np.ndarray) -> str:
     return (fmt * len(array)) % tuple(array.ravel().tolist())
 
 
-def _obj_bytes(vertices: np.ndarray, faces: np.ndarray, comment: str = "") -> bytes:
+def obj_bytes(vertices: np.ndarray, faces: np.ndarray, comment: str = "") -> bytes:
     header = f"# {comment}\n" if comment else ""
     text = (header + _rows("v %.17g %.17g %.17g\n", vertices)
             + _rows("f %d %d %d\n", faces + 1))
@@ -128,7 +128,7 @@ def _off_bytes(vertices: np.ndarray, faces: np.ndarray) -> bytes:
     return text.encode("ascii")
 
 
-def _ply_bytes(vertices: np.ndarray, faces: np.ndarray) -> bytes:
+def ply_bytes(vertices: np.ndarray, faces: np.ndarray) -> bytes:
     header = (
         "ply\nformat binary_little_endian 1.0\ncomment written by sklmotion\n"
         f"element vertex {len(vertices)}\n"
@@ -142,6 +142,6 @@ def _ply_bytes(vertices: np.ndarray, faces: np.ndarray) -> bytes:
     return header + np.ascontiguousarray(vertices, dtype="<f8").tobytes() + face_rec.tobytes()
 
 
-_WRITERS: dict[str, Callable[[np.ndarray, np.ndarray], bytes]] = {
-    "obj": _obj_bytes, "off": _off_bytes, "ply": _ply_bytes,
+FRAME_WRITERS: dict[str, Callable[[np.ndarray, np.ndarray], bytes]] = {
+    "obj": obj_bytes, "off": _off_bytes, "ply": ply_bytes,
 }

@@ -10,10 +10,10 @@ import numpy as np
 
 from sklmotion._io_checks import (
     SequenceFormatError,
-    _check_faces,
-    _check_frames,
-    _fps_origin,
-    _resolve_fps,
+    check_faces,
+    check_frames,
+    fps_origin,
+    resolve_fps,
 )
 from sklmotion.sequence import MeshSequence
 
@@ -37,7 +37,7 @@ def _check_npz_magic(path: Path) -> None:
                               f"numpy.savez); {what}")
 
 
-def _load_npz(path: Path, fps: float | None, name: str | None) -> MeshSequence:
+def load_npz(path: Path, fps: float | None, name: str | None) -> MeshSequence:
     _check_npz_magic(path)
     try:
         with np.load(path, allow_pickle=False) as data:
@@ -54,19 +54,19 @@ def _load_npz(path: Path, fps: float | None, name: str | None) -> MeshSequence:
             f"{vertices.shape}")
     if not np.issubdtype(faces.dtype, np.integer):
         raise SequenceFormatError(f"{path}: 'faces' must be integers; got dtype {faces.dtype}")
-    _check_faces(faces.astype(np.int64), vertices.shape[1], str(path))
-    _check_frames(vertices, str(path))
+    check_faces(faces.astype(np.int64), vertices.shape[1], str(path))
+    check_frames(vertices, str(path))
     stored_name = str(arrays["name"]) if "name" in arrays else path.stem
     stored_fps = arrays["fps"].item() if "fps" in arrays else None
     return MeshSequence(
         vertices.astype(np.float64), faces.astype(np.int64),
-        fps=_resolve_fps(fps, stored_fps, path),
+        fps=resolve_fps(fps, stored_fps, path),
         name=name if name is not None else stored_name,
-        metadata={"source": str(path), "fps_from": _fps_origin(fps, stored_fps)},
+        metadata={"source": str(path), "fps_from": fps_origin(fps, stored_fps)},
     )
 
 
-def _npz_bytes(sequence: MeshSequence) -> bytes:
+def npz_bytes(sequence: MeshSequence) -> bytes:
     buf = io.BytesIO()
     np.savez(buf, vertices=sequence.vertices, faces=sequence.faces,
              fps=np.float64(sequence.fps), name=np.str_(sequence.name))

@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from sklmotion._io_atomic import _write_atomic_many
-from sklmotion._io_checks import SequenceFormatError, _check_frames, _fps_origin, _resolve_fps
-from sklmotion._io_mesh import _obj_bytes, read_mesh
+from sklmotion._io_atomic import write_all_atomic
+from sklmotion._io_checks import SequenceFormatError, check_frames, fps_origin, resolve_fps
+from sklmotion._io_mesh import obj_bytes, read_mesh
 from sklmotion.sequence import MeshSequence
 
 _PC2_HEADER = struct.Struct("<12siiffi")
@@ -74,7 +74,7 @@ def _parse_obj_comment(path: Path) -> dict:
     return meta
 
 
-def _load_pc2(path: Path, fps: float | None, name: str | None) -> MeshSequence:
+def load_pc2(path: Path, fps: float | None, name: str | None) -> MeshSequence:
     obj = path.with_suffix(".obj")
     if not obj.is_file():
         raise SequenceFormatError(
@@ -86,7 +86,7 @@ def _load_pc2(path: Path, fps: float | None, name: str | None) -> MeshSequence:
         raise SequenceFormatError(
             f"{path}: vertex count mismatch: the cache has {vertices.shape[1]} vertices, "
             f"{obj.name} has {len(obj_vertices)}")
-    _check_frames(vertices, str(path))
+    check_frames(vertices, str(path))
     meta = _parse_obj_comment(obj)
     if "pc2" in meta and meta["pc2"] != digest:
         raise SequenceFormatError(
@@ -97,10 +97,10 @@ def _load_pc2(path: Path, fps: float | None, name: str | None) -> MeshSequence:
             f"in Blender), delete 'pc2={meta['pc2']}' from the first line of {obj.name}")
     return MeshSequence(
         vertices.astype(np.float64), faces,
-        fps=_resolve_fps(fps, meta.get("fps"), obj),
+        fps=resolve_fps(fps, meta.get("fps"), obj),
         name=name if name is not None else meta.get("name", path.stem),
         metadata={"source": str(path), "pc2_start": start, "pc2_sampling": sampling,
-                  "fps_from": _fps_origin(fps, meta.get("fps"))},
+                  "fps_from": fps_origin(fps, meta.get("fps"))},
     )
 
 
@@ -115,12 +115,12 @@ def _obj_comment(sequence: MeshSequence, pc2_digest: str) -> str:
     return f"sklmotion fps={sequence.fps:.17g} pc2={pc2_digest} name={name}"
 
 
-def _save_pc2(sequence: MeshSequence, path: Path, overwrite: bool) -> None:
+def save_pc2(sequence: MeshSequence, path: Path, overwrite: bool) -> None:
     # The two files are renamed one after the other; the OBJ records the hash of the
     # cache it belongs to, so a kill between the renames (a new cache beside the old
     # mesh, or the reverse) is caught by load_sequence instead of pairing them silently.
     obj = path.with_suffix(".obj")
     pc2_data = _pc2_bytes(sequence)
-    obj_data = _obj_bytes(sequence.vertices[0], sequence.faces,
+    obj_data = obj_bytes(sequence.vertices[0], sequence.faces,
                           _obj_comment(sequence, _pc2_digest(pc2_data)))
-    _write_atomic_many([(path, pc2_data), (obj, obj_data)], overwrite)
+    write_all_atomic([(path, pc2_data), (obj, obj_data)], overwrite)

@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from sklmotion._association import _check_features, _check_keyposes, association_cost
-from sklmotion._dtw import _check_anchors, _check_max_run, constrained_dtw
+from sklmotion._association import association_cost, check_features, check_keyposes
+from sklmotion._dtw import check_anchors, check_max_run, constrained_dtw
 
 __all__ = ["refine_keyposes"]
 
@@ -111,14 +111,14 @@ def refine_keyposes(source_features, target_features, keyposes, tolerance: int =
     >>> refine_keyposes(source, target, clicked).tolist()
     [[5, 10], [12, 24], [20, 40], [26, 52]]
     """
-    Xs = _check_features(source_features, "source_features")
-    Xt = _check_features(target_features, "target_features")
+    Xs = check_features(source_features, "source_features")
+    Xt = check_features(target_features, "target_features")
     f_s, f_t = len(Xs), len(Xt)
-    K = _check_anchors(_check_keyposes(keyposes, f_s, f_t), (f_s, f_t))
+    K = check_anchors(check_keyposes(keyposes, f_s, f_t), (f_s, f_t))
     if isinstance(tolerance, bool) or not isinstance(tolerance, (int, np.integer)) or \
             tolerance < 0:
         raise ValueError(f"tolerance must be an integer >= 0; got {tolerance!r}")
-    r = _check_max_run(max_run)
+    r = check_max_run(max_run)
     if span not in ("full", "anchors"):
         raise ValueError(f"span must be 'full' or 'anchors'; got {span!r}")
     if tolerance == 0 or len(K) < 2:

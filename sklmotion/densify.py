@@ -31,10 +31,10 @@ from sklearn.base import BaseEstimator
 from sklearn.utils.validation import check_is_fitted
 
 from sklmotion._association import (
-    _check_features,
-    _check_keyposes,
     association_cost,
     bayesian_linear_map,
+    check_features,
+    check_keyposes,
     predictive_distribution,
 )
 from sklmotion._dtw import constrained_dtw
@@ -293,14 +293,14 @@ class DTWDensifier(BaseEstimator):
             if len(item) != 3:
                 raise ValueError(f"pair {k} must be (source_features, target_features, "
                                  f"keyposes); got {len(item)} items")
-            Xs = _check_features(item[0], f"pair {k}: source features")
-            Xt = _check_features(item[1], f"pair {k}: target features")
+            Xs = check_features(item[0], f"pair {k}: source features")
+            Xt = check_features(item[1], f"pair {k}: target features")
             if widths is None:
                 widths = (Xs.shape[1], Xt.shape[1])
             elif (Xs.shape[1], Xt.shape[1]) != widths:
                 raise ValueError(f"pair {k} has {Xs.shape[1]} source / {Xt.shape[1]} target "
                                  f"feature columns; pair 0 has {widths[0]} / {widths[1]}")
-            given = _check_keyposes(item[2], len(Xs), len(Xt), where=f" of pair {k}")
+            given = check_keyposes(item[2], len(Xs), len(Xt), where=f" of pair {k}")
             try:
                 cost, K, path, total = self._densify_pair(Xs, Xt, given)
             except ValueError as exc:

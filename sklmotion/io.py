@@ -61,19 +61,21 @@ import numpy as np
 from sklmotion import _io_atomic
 from sklmotion._io_atomic import (
     SIDECAR_NAME,
-    _check_folder_target,
-    _write_atomic,
     atomic_write,
     check_file_target,
+    check_folder_target,
+    write_bytes_atomic,
 )
-from sklmotion._io_checks import SequenceFormatError, _check_finite, _fps_origin, _resolve_fps
-from sklmotion._io_folder import _load_folder, _save_folder, natural_sort_key
-from sklmotion._io_mesh import _WRITERS as _WRITERS
-from sklmotion._io_mesh import MESH_SUFFIXES, read_mesh
-from sklmotion._io_mesh import _obj_bytes as _obj_bytes
-from sklmotion._io_mesh import _ply_bytes as _ply_bytes
-from sklmotion._io_npz import _load_npz, _npz_bytes
-from sklmotion._io_pc2 import _load_pc2, _save_pc2
+from sklmotion._io_checks import (
+    SequenceFormatError,
+    check_finite_vertices,
+    fps_origin,
+    resolve_fps,
+)
+from sklmotion._io_folder import load_folder, natural_sort_key, save_folder
+from sklmotion._io_mesh import FRAME_WRITERS, MESH_SUFFIXES, obj_bytes, ply_bytes, read_mesh
+from sklmotion._io_npz import load_npz, npz_bytes
+from sklmotion._io_pc2 import load_pc2, save_pc2
 from sklmotion._io_segmentation import (
     load_segmentation,
     read_labels,
@@ -93,6 +95,7 @@ __all__ = ["load_sequence", "save_sequence", "read_mesh", "natural_sort_key",
 # loader makes); this module dispatches on the path. The frame writers and byte encoders
 # stay reachable here (sklmotion.io._WRITERS, _obj_bytes, _ply_bytes) for the callers
 # that build or patch frame files.
+_WRITERS, _obj_bytes, _ply_bytes = FRAME_WRITERS, obj_bytes, ply_bytes
 SequenceFormatError.__module__ = __name__  # how users name it in `except` and tracebacks
 
 _FORMATS = ("obj", "ply", "off", "npz", "pc2")
@@ -148,18 +151,18 @@ def load_sequence(
     if not path.exists():
         raise FileNotFoundError(f"no such file or folder: {path}")
     if path.is_dir():
-        return _load_folder(path, fps, name)
+        return load_folder(path, fps, name)
     suffix = path.suffix.lower()
     if suffix == ".npz":
-        return _load_npz(path, fps, name)
+        return load_npz(path, fps, name)
     if suffix == ".pc2":
-        return _load_pc2(path, fps, name)
+        return load_pc2(path, fps, name)
     if suffix in MESH_SUFFIXES:
         vertices, faces = read_mesh(path)
-        _check_finite(vertices, f"{path} (frame 0)")
-        return MeshSequence(vertices[None], faces, fps=_resolve_fps(fps, None, path),
+        check_finite_vertices(vertices, f"{path} (frame 0)")
+        return MeshSequence(vertices[None], faces, fps=resolve_fps(fps, None, path),
                             name=name if name is not None else path.stem,
-                            metadata={"source": str(path), "fps_from": _fps_origin(fps, None)})
+                            metadata={"source": str(path), "fps_from": fps_origin(fps, None)})
     raise SequenceFormatError(
         f"{path}: unknown sequence format {suffix!r}; expected a folder of "
         f"{'/'.join(MESH_SUFFIXES)} files, .npz or .pc2")
@@ -221,7 +224,7 @@ def check_sequence_target(
         check_file_target(path, overwrite)
         check_file_target(path.with_suffix(".obj"), overwrite)
     else:
-        _check_folder_target(path, overwrite)
+        check_folder_target(path, overwrite)
     return path
 
 
@@ -286,11 +289,11 @@ def save_sequence(
         path = path.with_suffix(f".{fmt}")  # so that load_sequence recognises the file
     check_sequence_target(path, overwrite, fmt)
     if fmt == "npz":
-        _write_atomic(path, _npz_bytes(sequence), overwrite)
+        write_bytes_atomic(path, npz_bytes(sequence), overwrite)
     elif fmt == "pc2":
-        _save_pc2(sequence, path, overwrite)
+        save_pc2(sequence, path, overwrite)
     else:
-        _save_folder(sequence, path, fmt, overwrite)
+        save_folder(sequence, path, fmt, overwrite)
     return path
 
 
@@ -302,11 +305,11 @@ class _IOModule(types.ModuleType):
 
     @property
     def _RUN_STARTED(self) -> float:
-        return _io_atomic._RUN_STARTED
+        return _io_atomic.RUN_STARTED
 
     @_RUN_STARTED.setter
     def _RUN_STARTED(self, value: float) -> None:
-        _io_atomic._RUN_STARTED = value
+        _io_atomic.RUN_STARTED = value
 
 
 sys.modules[__name__].__class__ = _IOModule

@@ -12,7 +12,7 @@ from scipy.interpolate import PchipInterpolator
 from scipy.ndimage import gaussian_filter1d, minimum_filter1d
 
 # Length in seconds of each motion at cadence 1.
-_DURATION = {
+DURATION = {
     "walk": 2.8, "jog": 2.4, "jump": 2.6, "long_jump": 2.8, "bend_pick_up": 3.2,
     "duck": 3.0, "push": 3.0, "upstairs": 3.0, "downstairs": 2.8, "run_to_walk": 3.4,
 }
@@ -20,7 +20,7 @@ _DURATION = {
 _FINE = np.linspace(0.0, 1.0, 2001)  # phase grid for integrating rates
 #: Joint ranges (degrees) the programs are clipped to: human limits, and where linear
 #: blend skinning still keeps the skin plausible (no collapse behind knee or elbow).
-_RANGE = {"hip": (-45.0, 90.0), "knee": (0.0, 100.0), "ankle": (-45.0, 30.0),
+RANGE = {"hip": (-45.0, 90.0), "knee": (0.0, 100.0), "ankle": (-45.0, 30.0),
           "shoulder": (-70.0, 110.0), "elbow": (0.0, 120.0)}
 _STAIR_TREAD, _STAIR_RISE = 0.28, 0.17  # m: a standard staircase
 
@@ -338,7 +338,7 @@ def _push(u, st, leg):
 def _stairs_motion(u, st, leg, up: bool):
     """A flight of four steps: footprints, swing paths and pelvis travel along the path.
 
-    The legs follow from the footprints by inverse kinematics (:func:`_leg_ik`, in
+    The legs follow from the footprints by inverse kinematics (:func:`leg_ik`, in
     :func:`make_motion`, which knows the subject's bones). The feet alternate, each one
     from the step behind the other foot's to the step ahead of it, and stand flat on
     their step while the other swings, so a standing foot never rises with the body.
@@ -400,7 +400,7 @@ def _downstairs(u, st, leg):
 
 
 def _run_to_walk(u, st, leg):
-    duration = _DURATION["run_to_walk"]
+    duration = DURATION["run_to_walk"]
 
     def w(x):
         return _smooth(x, 0.3, 0.7)
@@ -420,14 +420,14 @@ def _run_to_walk(u, st, leg):
     return ch
 
 
-_PROGRAMS = {
+PROGRAMS = {
     "walk": _walk, "jog": _jog, "jump": _jump, "long_jump": _long_jump,
     "bend_pick_up": _bend_pick_up, "duck": _duck, "push": _push, "upstairs": _upstairs,
     "downstairs": _downstairs, "run_to_walk": _run_to_walk,
 }
 
 
-def _leg_ik(skeleton, ch: dict, n: int, sole_offset: float = 0.0) -> None:
+def leg_ik(skeleton, ch: dict, n: int, sole_offset: float = 0.0) -> None:
     """Thigh, knee and foot channels that put each foot on its path.
 
     ``<side>_ankle_path`` (popped): along-path position of the sole's centre and the sole's
@@ -456,7 +456,7 @@ def _leg_ik(skeleton, ch: dict, n: int, sole_offset: float = 0.0) -> None:
     span = max(1, int(round(0.05 * n)))
     lowest = minimum_filter1d(highest.min(axis=0), size=2 * span + 1, mode="nearest")
     hip_z = gaussian_filter1d(lowest, sigma=span / 2.0, mode="nearest")
-    dorsiflexion = np.deg2rad(_RANGE["ankle"][1] - 2.0)
+    dorsiflexion = np.deg2rad(RANGE["ankle"][1] - 2.0)
     for s in "lr":
         pitch = np.zeros(n)
         for _ in range(6):  # the heel-off pitch and the leg angles, to a fixed point
@@ -477,7 +477,7 @@ def _leg_ik(skeleton, ch: dict, n: int, sole_offset: float = 0.0) -> None:
         ch[f"{s}_foot"] = np.degrees(pitch)
 
 
-def _along_path(points: np.ndarray, path: np.ndarray) -> np.ndarray:
+def along_path(points: np.ndarray, path: np.ndarray) -> np.ndarray:
     """Arc length along a planar polyline ``path`` (n, 2) of each point (..., 2): the
     nearest vertex's arc length plus the offset along its tangent (so points beyond
     either end are extrapolated)."""
@@ -491,7 +491,7 @@ def _along_path(points: np.ndarray, path: np.ndarray) -> np.ndarray:
     return out.reshape(points.shape[:-1])
 
 
-def _stair_support(along: np.ndarray, stairs: tuple) -> np.ndarray:
+def stair_support(along: np.ndarray, stairs: tuple) -> np.ndarray:
     """Height of the staircase ``(tread, rise, n_steps)`` at along-path positions: ground
     before the first step, then one ``rise`` per ``tread``, flat at the top."""
     tread, rise, n_steps = stairs

@@ -37,12 +37,12 @@ from scipy.spatial.transform import Rotation
 from sklearn.utils import check_random_state
 
 from sklmotion.datasets._programs import (
-    _DURATION,
-    _PROGRAMS,
-    _RANGE,
-    _along_path,
-    _leg_ik,
-    _stair_support,
+    DURATION,
+    PROGRAMS,
+    RANGE,
+    along_path,
+    leg_ik,
+    stair_support,
 )
 from sklmotion.datasets.skeleton import forward_kinematics
 from sklmotion.sequence import MeshSequence
@@ -220,21 +220,21 @@ def _local_rotations(skeleton, ch: dict, n: int, style: dict) -> np.ndarray:
         R[:, skeleton.index(joint)] = _rot(X, -get(joint)).as_matrix()
     rest = skeleton.rest_positions
     for s, sx in (("l", -1.0), ("r", 1.0)):
-        thigh, knee = get(f"{s}_thigh"), np.clip(get(f"{s}_knee"), *_RANGE["knee"])
-        hip = np.clip(thigh + pitch, *_RANGE["hip"])
-        ankle = np.clip(get(f"{s}_foot") - (hip - pitch - knee), *_RANGE["ankle"])
+        thigh, knee = get(f"{s}_thigh"), np.clip(get(f"{s}_knee"), *RANGE["knee"])
+        hip = np.clip(thigh + pitch, *RANGE["hip"])
+        ankle = np.clip(get(f"{s}_foot") - (hip - pitch - knee), *RANGE["ankle"])
         R[:, skeleton.index(f"{s}_hip")] = (
             _rot(X, hip) * _rot(Y, -sx * get(f"{s}_hip_abd"))).as_matrix()
         R[:, skeleton.index(f"{s}_knee")] = _rot(X, -knee).as_matrix()
         R[:, skeleton.index(f"{s}_ankle")] = _rot(X, ankle).as_matrix()
         abd = get(f"{s}_shoulder_abd") - style["arm_rest"]
         R[:, skeleton.index(f"{s}_shoulder")] = (
-            _rot(X, np.clip(get(f"{s}_shoulder"), *_RANGE["shoulder"]))
+            _rot(X, np.clip(get(f"{s}_shoulder"), *RANGE["shoulder"]))
             * _rot(Y, -sx * abd)).as_matrix()
         upper = rest[skeleton.index(f"{s}_elbow")] - rest[skeleton.index(f"{s}_shoulder")]
         axis = np.cross(upper / np.linalg.norm(upper), Y)
         R[:, skeleton.index(f"{s}_elbow")] = _rot(
-            axis / np.linalg.norm(axis), np.clip(get(f"{s}_elbow"), *_RANGE["elbow"])).as_matrix()
+            axis / np.linalg.norm(axis), np.clip(get(f"{s}_elbow"), *RANGE["elbow"])).as_matrix()
     return R
 
 
@@ -302,13 +302,13 @@ def motion_duration(kind: str, style: dict | None = None) -> float:
     >>> motion_duration("walk", {"cadence": 1.0})
     2.8
     """
-    kind = _check_kind(kind)
+    kind = check_kind(kind)
     cadence = (style or {}).get("cadence", 1.0)
-    return _DURATION[kind] / float(cadence)
+    return DURATION[kind] / float(cadence)
 
 
-def _check_kind(kind) -> str:
-    if not isinstance(kind, str) or kind not in _PROGRAMS:
+def check_kind(kind) -> str:
+    if not isinstance(kind, str) or kind not in PROGRAMS:
         raise ValueError(
             f"unknown motion kind {kind!r}; training kinds: {', '.join(TRAINING_KINDS)}; "
             f"novel kinds: {', '.join(NOVEL_KINDS)}")
@@ -370,7 +370,7 @@ def make_motion(
     >>> float(seq.metadata["phase"][0]), float(seq.metadata["phase"][-1])
     (0.0, 1.0)
     """
-    kind = _check_kind(kind)
+    kind = check_kind(kind)
     _check_subject(subject)
     if not (isinstance(fps, numbers.Real) and np.isfinite(fps) and fps > 0):
         raise ValueError(f"fps must be a finite number > 0; got {fps!r}")
@@ -386,13 +386,13 @@ def make_motion(
     u = _phase(n, st["timing"])
     skeleton = subject.skeleton
     leg = float(skeleton.proportions["leg_length"])
-    ch = _PROGRAMS[kind](u, st, leg)
+    ch = PROGRAMS[kind](u, st, leg)
     rest = np.asarray(subject.vertices, dtype=float)
     soles = _sole_vertices(rest)
     feet = [soles[rest[soles, 0] < 0], soles[rest[soles, 0] >= 0]]  # left, right
     if "l_ankle_path" in ch:  # footprints given: the legs follow by inverse kinematics
         ankle_y = skeleton.rest_positions[skeleton.index("l_ankle"), 1]
-        _leg_ik(skeleton, ch, n, sole_offset=float(rest[soles, 1].mean() - ankle_y))
+        leg_ik(skeleton, ch, n, sole_offset=float(rest[soles, 1].mean() - ankle_y))
     R = _local_rotations(skeleton, ch, n, st)
     heading = np.broadcast_to(np.asarray(ch.get("heading", 0.0), float), (n,))
     root = _root_path(np.broadcast_to(np.asarray(ch["travel"], float), (n,)), heading)
@@ -401,7 +401,7 @@ def make_motion(
     ground = rest[soles, 2].min()
     if "stairs" in ch:  # each foot stands on the step under its sole's centre
         path = root[:, :2] + skeleton.rest_positions[skeleton.index("pelvis"), :2]
-        support = [_stair_support(_along_path(vertices[:, f, :2].mean(axis=1), path),
+        support = [stair_support(along_path(vertices[:, f, :2].mean(axis=1), path),
                                   ch["stairs"]) for f in feet]
     else:  # flat ground
         support = [np.zeros(n), np.zeros(n)]

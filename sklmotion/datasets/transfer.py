@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sklmotion.datasets.body import Subject, make_subject_pair
-from sklmotion.datasets.motions import NOVEL_KINDS, TRAINING_KINDS, _check_kind, make_motion
+from sklmotion.datasets.motions import NOVEL_KINDS, TRAINING_KINDS, check_kind, make_motion
 from sklmotion.sequence import MeshSequence
 
 __all__ = [
@@ -220,7 +220,7 @@ def make_motion_pair(
     >>> make_motion_pair(a, b, "walk", random_state=0)  # doctest: +ELLIPSIS
     MotionPair(kind='walk', source=... frames @ 25 fps, target=... frames @ 50 fps, keyposes=5)
     """
-    kind = _check_kind(kind)
+    kind = check_kind(kind)
     rng = np.random.default_rng(random_state)
     seeds = rng.integers(0, 2**31 - 1, size=3)
     s = make_motion(source, kind, fps=source_fps, style=source_style,
@@ -267,8 +267,8 @@ def make_transfer_dataset(
     >>> ds.train[0].source.fps, ds.train[0].target.fps  # doctest: +SKIP
     (25.0, 50.0)
     """
-    train_kinds = tuple(_check_kind(k) for k in train_kinds)
-    test_kinds = tuple(_check_kind(k) for k in test_kinds)
+    train_kinds = tuple(check_kind(k) for k in train_kinds)
+    test_kinds = tuple(check_kind(k) for k in test_kinds)
     if subjects is None:
         source, target = make_subject_pair(random_state=random_state)
     else:

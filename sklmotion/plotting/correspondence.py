@@ -7,13 +7,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from sklmotion.plotting.meshes import _require_matplotlib
+from sklmotion.plotting.meshes import require_matplotlib
 
 __all__ = ["plot_correspondence"]
 
 
 def _new_axes():
-    Figure = _require_matplotlib()
+    Figure = require_matplotlib()
     fig = Figure(figsize=(6.4, 4.8), layout="constrained")
     return fig.add_subplot()
 

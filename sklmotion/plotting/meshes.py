@@ -33,7 +33,7 @@ _FLOOR_COLOR = (0.55, 0.55, 0.55)
 _SHADOW_COLOR = (0.78, 0.78, 0.80)
 
 
-def _require_matplotlib():
+def require_matplotlib():
     try:
         import matplotlib  # noqa: F401
         from matplotlib.figure import Figure
@@ -220,7 +220,7 @@ def render_frames(
     >>> len(fig.axes)
     2
     """
-    Figure = _require_matplotlib()
+    Figure = require_matplotlib()
     from matplotlib.collections import LineCollection, PolyCollection
 
     seqs = [sequences] if isinstance(sequences, MeshSequence) else list(sequences)
