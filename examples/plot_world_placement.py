@@ -23,9 +23,10 @@ motion:
 Run ``python examples/plot_world_placement.py --output world_placement.png`` (about ten
 seconds).
 
-Measured (seed 0, duck, 2026-12-15 with the standing feet held by ``foot_lock``): grounded
-21.3 mm shape RMSE, 98 mm placed, feet skating 0.004 m/s (0.034 before ``foot_lock``),
-floor error 0 mm; integrated (paper) 21.7 mm shape, 352 mm placed, 0.79 m/s, 196 mm.
+Measured (seed 0, duck, 2026-12-22): grounded 21.3 mm shape RMSE, 59 mm placed (98 mm
+with the travel ratio's earlier, stronger pull towards the height ratio), feet skating
+0.004 m/s (0.034 before ``foot_lock``), floor error 0 mm; integrated (paper) 21.7 mm
+shape, 352 mm placed, 0.79 m/s, 196 mm.
 """
 
 # %%

@@ -36,10 +36,11 @@ placement as its own problem and splits it into what is absolute and what is int
   as far as the scaled source" (one sparse solve per sequence).
 
 The travel ratio and heading scale are fitted on half-second steps of the training pairs
-by least squares, shrunk towards the ratio of the two subjects' heights and towards 1
-(``prior_weight``), so that the "walks with shorter steps" style of a target carries
-over while a single odd training motion cannot set it. Heights scale by the height ratio
-(bodies and the terrain they were captured on: a stair's rise), unless ``ground="shared"``.
+by least squares, shrunk a little towards the ratio of the two subjects' heights and
+towards 1 (``prior_weight``), so that the "walks with shorter steps" style of a target
+carries over while training motions that hardly travel cannot set it. Heights scale by
+the height ratio (bodies and the terrain they were captured on: a stair's rise), unless
+``ground="shared"``.
 
 The up axis and floor of each subject come from its training frames
 (:func:`up_axis_and_floor`) unless given.
@@ -218,8 +219,13 @@ class GroundedPlacement(BaseEstimator):
         default: each subject's lowest training vertex.
     plant_weight : float, default=10.0
         Weight of "contact feet stay put" against "follow the scaled source travel".
-    prior_weight : float, default=0.1
-        Shrinkage of the fitted scales towards the height ratio (0: pure least squares).
+    prior_weight : float, default=0.01
+        Shrinkage of the fitted scales towards the height ratio and 1, as a share of the
+        training steps' own weight (0: pure least squares). A taller person may well take
+        shorter steps: on the synthetic set (target 10% taller, its steps 14% shorter)
+        0.1 pulled the travel ratio 2-3% too high on every training motion, which over
+        a few metres misplaced the body by decimetres (placed RMSE of the novel motions
+        111 -> 87 mm on average with 0.01; captured pairs unchanged on average).
     speed_tol, height_tol : float, default=0.05, 0.02
         Contact detection thresholds, in source body heights (see :func:`ground_contacts`).
     turn_weight : float, default=1.0
@@ -321,7 +327,7 @@ class GroundedPlacement(BaseEstimator):
     """
 
     def __init__(self, up_axis=None, floor=None, plant_weight: float = 10.0,
-                 prior_weight: float = 0.1, speed_tol: float = 0.05, height_tol: float = 0.02,
+                 prior_weight: float = 0.01, speed_tol: float = 0.05, height_tol: float = 0.02,
                  contact_fraction: float = 0.01, turn_weight: float = 1.0,
                  travel_weight: float = 1.0, travel_span: float = 1.0,
                  anchor_radius: float = 0.2, travel_smoothing: float = 0.2,
