@@ -5,7 +5,8 @@
 ``floor``, the floor brought from the captures' units to the model's, or None for the
 paper's integrated displacements); :func:`lock_target_feet` holds the target's standing
 feet after the placement by bending the legs that carry them
-(``MotionTransfer(foot_lock=True)``); :func:`limb_joints` gives the placement the
+(``MotionTransfer(foot_lock=True)``), with the legs' weights :func:`target_leg_weights`
+computes at fit; :func:`limb_joints` gives the placement the
 limbs' joint centres (its ``"hips"`` root point). Private module, used by :mod:`sklmotion.transfer`.
 """
 
@@ -17,7 +18,7 @@ from sklearn.base import clone
 from sklmotion.placement import GroundedPlacement, leg_weights, lock_feet
 from sklmotion.procrustes import rigid_align
 
-__all__ = ["world_placement", "lock_target_feet", "limb_joints"]
+__all__ = ["world_placement", "target_leg_weights", "lock_target_feet", "limb_joints"]
 
 
 def world_placement(model) -> GroundedPlacement | None:
@@ -38,30 +39,45 @@ def world_placement(model) -> GroundedPlacement | None:
     return placer
 
 
-def lock_target_feet(model, placed: np.ndarray, contacts: np.ndarray) -> np.ndarray:
-    """:func:`~sklmotion.placement.lock_feet` on the target's legs: each foot moves the
-    limb that holds most of its vertices, from that limb's joint band down (a foot
-    not mostly on one limb, e.g. without a segmentation, is left as placed).
+def target_leg_weights(model) -> list:
+    """``model.target_leg_weights_``: per target foot the foot lock holds, its index in
+    ``placement_.target_feet_``, the vertices of the limb that holds most of its
+    vertices and how much each follows the foot
+    (:func:`~sklmotion.placement.leg_weights`, from that limb's joint band down). A foot
+    not mostly on one limb (e.g. without a segmentation) is left out.
 
-    ``model`` is a fitted MotionTransfer with a grounded placement; ``placed`` its
-    placed target frames in model units, ``contacts`` the placement's contact flags.
+    ``model`` is a MotionTransfer whose target encoders and grounded placement are fitted.
     """
     gp, seg = model.placement_, model.target_parts_.segmentation_
     ref = model.target_rigid_.reference_
     limbs = [c for c in seg.names if seg.parents[c] is not None]
-    feet, legs, kept = [], [], []
+    legs = []
     for k, foot in enumerate(gp.target_feet_):
         share = {c: int(np.isin(foot, seg.parts[c]).sum()) for c in limbs}
         limb = max(share, key=share.get) if share else None
         if limb is None or 2 * share[limb] < len(foot):
             continue
         hip = ref[seg.bands[limb]].mean(axis=0)
-        feet.append(foot)
-        legs.append((seg.parts[limb], leg_weights(ref, seg.parts[limb], foot, hip)))
-        kept.append(k)
-    if not feet:
+        legs.append((k, seg.parts[limb], leg_weights(ref, seg.parts[limb], foot, hip)))
+    return legs
+
+
+def lock_target_feet(model, placed: np.ndarray, contacts: np.ndarray) -> np.ndarray:
+    """:func:`~sklmotion.placement.lock_feet` on the target's legs: each foot of
+    ``model.target_leg_weights_`` moves its limb with those weights.
+
+    ``model`` is a fitted MotionTransfer with a grounded placement; ``placed`` its
+    placed target frames in model units, ``contacts`` the placement's contact flags.
+    """
+    gp = model.placement_
+    legs = getattr(model, "target_leg_weights_", None)
+    if legs is None:  # a model saved before target_leg_weights_: the same, computed now
+        legs = target_leg_weights(model)
+    if not legs:
         return placed
-    return lock_feet(placed, feet, legs, contacts[:, kept], gp.target_up_,
+    kept = [k for k, _, _ in legs]
+    return lock_feet(placed, [gp.target_feet_[k] for k in kept],
+                     [(leg, w) for _, leg, w in legs], contacts[:, kept], gp.target_up_,
                      gp.contact_fraction * gp.target_height_)
 
 

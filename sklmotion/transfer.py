@@ -34,7 +34,12 @@ from sklmotion._transfer_checks import (
     unpack_pairs,
 )
 from sklmotion._transfer_limbs import fit_transfer_band_weights, limb_placements
-from sklmotion._transfer_placement import limb_joints, lock_target_feet, world_placement
+from sklmotion._transfer_placement import (
+    limb_joints,
+    lock_target_feet,
+    target_leg_weights,
+    world_placement,
+)
 from sklmotion._units import (
     PERSON_HEIGHT,
     check_source_size,
@@ -274,6 +279,10 @@ class MotionTransfer(BaseEstimator):
     reconstructor_ : MeshReconstructor
     placement_ : GroundedPlacement or None
         Fitted with ``placement="grounded"``.
+    target_leg_weights_ : list of (int, ndarray, ndarray) or None
+        With the grounded placement, per target foot ``foot_lock`` holds: its index in
+        ``placement_.target_feet_``, the vertices of its leg (the limb holding most of
+        the foot) and how much each follows the foot (1 at the foot, 0 at the hip).
     start_offset_ : ndarray of shape (3,)
         Mean offset of the target's first training frame from the source's, in the
         source's body frame (the default start of :meth:`transfer`).
@@ -532,6 +541,8 @@ class MotionTransfer(BaseEstimator):
                 target_attachments=[seg_t.bands[c] for c in seg_t.children(seg_t.root)],
                 source_joints=limb_joints(self.source_parts_, self.source_rigid_.reference_),
                 target_joints=limb_joints(self.target_parts_, self.target_rigid_.reference_))
+        self.target_leg_weights_ = None if self.placement_ is None else \
+            target_leg_weights(self)
 
         self.regressor_ = MotionTransferRegressor(
             kernel=self.kernel, alpha=self.alpha, noise_bounds=self.noise_bounds,

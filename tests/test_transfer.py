@@ -392,6 +392,37 @@ def test_foot_lock_keeps_standing_feet_from_skating(data, model):
     assert 0 < moved.max() < 0.05
 
 
+def test_leg_weights_are_fitted_once_and_older_models_compute_them(data, model, monkeypatch):
+    import copy
+
+    import sklmotion._transfer_placement as transfer_placement
+
+    seg, gp = data.target.segmentation, model.placement_
+    legs = model.target_leg_weights_
+    assert [k for k, _, _ in legs] == [0, 1]  # both feet, each on its own leg
+    names = set()
+    for k, leg, w in legs:
+        name = [c for c in ("left_leg", "right_leg") if np.array_equal(seg.parts[c], leg)]
+        assert len(name) == 1 and np.isin(gp.target_feet_[k], leg).all()
+        names.update(name)
+        # the foot follows all the way, the joint band where the leg meets the torso not
+        assert 0 <= w.min() and w.max() <= 1
+        assert w[np.isin(leg, gp.target_feet_[k])].mean() > 0.95
+        assert w[np.isin(leg, seg.bands[name[0]])].mean() < 0.05
+    assert names == {"left_leg", "right_leg"}
+    pair = data.test[0]
+    expected = model.transfer(pair.source).vertices
+    older = copy.copy(model)  # a model saved before the attribute: computed at transfer
+    del older.target_leg_weights_
+    np.testing.assert_array_equal(older.transfer(pair.source).vertices, expected)
+
+    def no_recompute(*args, **kwargs):
+        raise AssertionError("leg_weights recomputed at transfer")
+
+    monkeypatch.setattr(transfer_placement, "leg_weights", no_recompute)
+    np.testing.assert_array_equal(model.transfer(pair.source).vertices, expected)
+
+
 def test_placement_gets_the_hip_joints_the_limb_placements_pivot_about(data, model):
     # the leg pivots the limb placements found, moved into the reference's coordinates:
     # in rest coordinates (the torso carries them there) their mean lies between the
