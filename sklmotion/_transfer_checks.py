@@ -1,8 +1,10 @@
 """Checks of what users give :class:`~sklmotion.transfer.MotionTransfer`.
 
-Private module: the training motions of a subject (MeshSequences, at least two finite
-frames each, one mesh topology), the motion pairs of ``X`` for ``fit_pairs`` and
-``score``, and the segmentations; each error names the argument, the sequence and the
+Private module: what ``fit`` is given (:func:`check_training_input`: the training motions
+of each subject, MeshSequences of at least two finite frames each on one mesh topology,
+in pairs with their keyposes, or the motion pairs of ``X``; the segmentations), the
+motions to transfer (:func:`check_source_motion`) and the frame maps ``score`` compares
+with (:func:`check_frame_map`); each error names the argument, the sequence and the
 frame.
 """
 
@@ -12,12 +14,14 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from sklmotion._units import check_source_size
 from sklmotion.fingerprint import mesh_fingerprint
 from sklmotion.segmentation import Segmentation
 from sklmotion.sequence import MeshSequence
 
 __all__ = ["check_finite_sequence", "check_subject_sequences", "unpack_pairs",
-           "check_segmentation"]
+           "check_segmentation", "check_training_input", "check_source_motion",
+           "check_frame_map"]
 
 
 def check_finite_sequence(seq: MeshSequence, where: str) -> None:
@@ -89,3 +93,71 @@ def check_segmentation(seg, seq: MeshSequence, role: str) -> Segmentation:
         raise ValueError(f"{role}_segmentation is for {seg.n_vertices} vertices but the "
                          f"{role} meshes have {seq.n_vertices}")
     return seg
+
+
+def check_training_input(source_sequences, target_sequences, keyposes, source_segmentation,
+                         target_segmentation) -> tuple:
+    """``(source motions, target motions, keyposes, source segmentation, target
+    segmentation)`` of ``MotionTransfer.fit``'s arguments, checked: the motions as given
+    (in the captures' units), a segmentation None for both the whole body. With
+    ``target_sequences`` and ``keyposes`` None, ``source_sequences`` holds motion pairs."""
+    if target_sequences is None and keyposes is None:
+        pairs = unpack_pairs(source_sequences)
+        source_sequences, target_sequences, keyposes = ([p[i] for p in pairs]
+                                                        for i in range(3))
+    elif target_sequences is None or keyposes is None:
+        raise TypeError("give target_sequences and keyposes, or neither (source_sequences "
+                        "then holds motion pairs)")
+    src = check_subject_sequences(source_sequences, "source")
+    tgt = check_subject_sequences(target_sequences, "target")
+    if len(src) != len(tgt):
+        raise ValueError(f"{len(src)} source and {len(tgt)} target training motions: "
+                         "give them in matching pairs")
+    keys = list(keyposes)
+    if len(keys) != len(src):
+        raise ValueError(f"keyposes has {len(keys)} entries for {len(src)} training pairs")
+    if (source_segmentation is None) != (target_segmentation is None):
+        raise ValueError("give a segmentation for both subjects or for neither "
+                         "(whole-body mode)")
+    seg_s = check_segmentation(source_segmentation, src[0], "source")
+    seg_t = check_segmentation(target_segmentation, tgt[0], "target")
+    if set(seg_s.names) != set(seg_t.names):
+        raise ValueError(f"the subjects' parts differ: {seg_s.names} vs {seg_t.names}; "
+                         "parts are matched by name")
+    return src, tgt, keys, seg_s, seg_t
+
+
+def check_source_motion(model, sequence) -> None:
+    """Refuse a motion the fitted MotionTransfer ``model`` cannot transfer: not a
+    MeshSequence, not on the source mesh it was trained on, not finite, or in other units
+    than its training source's."""
+    if not isinstance(sequence, MeshSequence):
+        raise TypeError(f"sequence must be a MeshSequence; got {type(sequence).__name__}")
+    if sequence.n_vertices != model.n_source_vertices_:
+        raise ValueError(
+            f"sequence {sequence.name!r} has {sequence.n_vertices} vertices; the source "
+            f"subject this model was trained on has {model.n_source_vertices_}")
+    fingerprint = getattr(model, "source_fingerprint_", None)  # None: older model file
+    if fingerprint is not None:
+        diffs = fingerprint.differences(
+            mesh_fingerprint(sequence.faces, sequence.n_vertices),
+            this="the source mesh the model was trained on", that="this sequence")
+        if diffs:
+            raise ValueError(f"sequence {sequence.name!r} is not on the source mesh this "
+                             f"model was trained on: {'; '.join(diffs)}")
+    check_finite_sequence(sequence, "sequence")
+    check_source_size(model, sequence, f"sequence {sequence.name!r}")
+
+
+def check_frame_map(frame_map, source: MeshSequence, target: MeshSequence,
+                    where: str) -> np.ndarray:
+    """The frame map of a motion pair (``where`` names it) as an array: one frame of
+    ``target`` per frame of ``source``."""
+    frame_map = np.asarray(frame_map)
+    if frame_map.shape != (source.n_frames,) or not np.issubdtype(frame_map.dtype,
+                                                                  np.integer) \
+            or frame_map.min() < 0 or frame_map.max() >= target.n_frames:
+        raise ValueError(f"{where}: the frame map must hold one target frame in "
+                         f"[0, {target.n_frames}) per source frame "
+                         f"({source.n_frames}); got shape {frame_map.shape}")
+    return frame_map

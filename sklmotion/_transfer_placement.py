@@ -1,13 +1,14 @@
 """Where a :class:`~sklmotion.transfer.MotionTransfer` puts the target subject in the world.
 
-:func:`world_placement` is the placement ``MotionTransfer.fit`` fits (a
-:class:`~sklmotion.placement.GroundedPlacement` with the model's ``up_axis`` and
-``floor``, the floor brought from the captures' units to the model's, or None for the
-paper's integrated displacements); :func:`lock_target_feet` holds the target's standing
-feet after the placement by bending the legs that carry them
-(``MotionTransfer(foot_lock=True)``), with the legs' weights :func:`target_leg_weights`
-computes at fit; :func:`limb_joints` gives the placement the
-limbs' joint centres (its ``"hips"`` root point). Private module, used by :mod:`sklmotion.transfer`.
+:func:`world_placement` is the placement ``MotionTransfer.fit`` fits
+(:func:`fit_world_placement`: a :class:`~sklmotion.placement.GroundedPlacement` with the
+model's ``up_axis`` and ``floor``, the floor brought from the captures' units to the
+model's, or None for the paper's integrated displacements); :func:`limb_joints` gives it
+the limbs' joint centres (its ``"hips"`` root point), and :func:`target_leg_weights`
+the legs the foot lock bends (``target_leg_weights_``). At transfer,
+:func:`placed_target` puts the predicted parts together and places them, and
+:func:`lock_target_feet` holds the target's standing feet by bending the legs that carry
+them (``MotionTransfer(foot_lock=True)``). Private module, used by :mod:`sklmotion.transfer`.
 """
 
 from __future__ import annotations
@@ -16,9 +17,11 @@ import numpy as np
 from sklearn.base import clone
 
 from sklmotion.placement import GroundedPlacement, leg_weights, lock_feet
-from sklmotion.procrustes import rigid_align
+from sklmotion.procrustes import apply_rigid, rigid_align
+from sklmotion.sequence import MeshSequence
 
-__all__ = ["world_placement", "target_leg_weights", "lock_target_feet", "limb_joints"]
+__all__ = ["world_placement", "fit_world_placement", "placed_target", "target_leg_weights",
+           "lock_target_feet", "limb_joints"]
 
 
 def world_placement(model) -> GroundedPlacement | None:
@@ -37,6 +40,65 @@ def world_placement(model) -> GroundedPlacement | None:
             placer.set_params(floor=(floors[0] * model.source_unit_scale_,
                                      floors[1] * model.target_unit_scale_))
     return placer
+
+
+def fit_world_placement(model, Xs, Xt, src, tgt, seg_s, seg_t, source_rows, target_rows,
+                        groups) -> GroundedPlacement | None:
+    """``model.placement_``: :func:`world_placement` fitted on the training frames
+    ``Xs``, ``Xt`` (the stacked motions ``src``, ``tgt`` of each subject, segmented by
+    ``seg_s``, ``seg_t``; model units), the dense pairs' rows of each subject in them and
+    their training pair; None with ``placement="integrated"``.
+
+    ``model`` is a MotionTransfer being fitted (its unit scales, rigid and part encoders
+    set).
+    """
+    placer = world_placement(model)
+    if placer is None:
+        return None
+    return placer.fit(
+        Xs.reshape(len(Xs), -1, 3), Xt.reshape(len(Xt), -1, 3),
+        source_faces=src[0].faces, target_faces=tgt[0].faces,
+        source_reference=model.source_rigid_.reference_,
+        target_reference=model.target_rigid_.reference_,
+        source_rows=source_rows, target_rows=target_rows,
+        groups=groups, fps=[s.fps for s in src],
+        source_root=seg_s.parts[seg_s.root], target_root=seg_t.parts[seg_t.root],
+        source_attachments=[seg_s.bands[c] for c in seg_s.children(seg_s.root)],
+        target_attachments=[seg_t.bands[c] for c in seg_t.children(seg_t.root)],
+        source_joints=limb_joints(model.source_parts_, model.source_rigid_.reference_),
+        target_joints=limb_joints(model.target_parts_, model.target_rigid_.reference_))
+
+
+def placed_target(model, sequence, reconstructor, parts, Y, initial_rotation,
+                  initial_translation) -> MeshSequence:
+    """The target's predicted ``parts`` (features ``Y``) of the source motion ``sequence``
+    put together by ``reconstructor`` and placed in the world, in model units: by the
+    fitted grounded placement (its contact flags in ``metadata["contacts"]``, the feet
+    locked with ``foot_lock``), or with ``placement="integrated"`` by integrating the
+    regressed rigid displacements from the initial placement (default: the source's
+    first, shifted by ``start_offset_``).
+
+    ``model`` is a fitted MotionTransfer, ``sequence`` in model units.
+    """
+    if model.placement_ is None:
+        if initial_rotation is None or initial_translation is None:
+            R0, T0 = model.source_rigid_.initial_placements(sequence.to_X())
+            initial_rotation = R0[0] if initial_rotation is None else initial_rotation
+            if initial_translation is None:
+                initial_translation = T0[0] + R0[0] @ model.start_offset_
+        return reconstructor.reconstruct(
+            parts, rigid=Y[:, model.target_parts_.blocks_["rigid"]],
+            initial_rotation=initial_rotation, initial_translation=initial_translation,
+            as_sequence=True, fps=sequence.fps)
+    aligned = reconstructor.reconstruct(parts)
+    R, T, contacts = model.placement_.place(
+        sequence.vertices, aligned, sequence.fps, initial_rotation, initial_translation)
+    placed = apply_rigid(aligned, R, T)
+    if getattr(model, "foot_lock", False):
+        placed = lock_target_feet(model, placed, contacts)
+    out = MeshSequence(placed, model.target_faces_, fps=sequence.fps)
+    out.metadata["contacts"] = contacts
+    return out
 
 
 def target_leg_weights(model) -> list:

@@ -28,21 +28,15 @@ from sklearn.frozen import FrozenEstimator
 from sklearn.utils.validation import check_is_fitted
 
 from sklmotion._transfer_checks import (
-    check_finite_sequence,
-    check_segmentation,
-    check_subject_sequences,
+    check_frame_map,
+    check_source_motion,
+    check_training_input,
     unpack_pairs,
 )
 from sklmotion._transfer_limbs import fit_transfer_band_weights, limb_placements
-from sklmotion._transfer_placement import (
-    limb_joints,
-    lock_target_feet,
-    target_leg_weights,
-    world_placement,
-)
+from sklmotion._transfer_placement import fit_world_placement, placed_target, target_leg_weights
 from sklmotion._units import (
     PERSON_HEIGHT,
-    check_source_size,
     scaled_sequence,
     sequence_height,
     unit_scale_for,
@@ -53,7 +47,6 @@ from sklmotion.fingerprint import mesh_fingerprint
 from sklmotion.limbs import apply_limb_priors, fit_limb_priors, placement_inputs
 from sklmotion.parts import BodyPartPCA
 from sklmotion.placement import GroundedPlacement
-from sklmotion.procrustes import apply_rigid
 from sklmotion.reconstruct.reconstructor import MeshReconstructor
 from sklmotion.regression import MotionTransferRegressor
 from sklmotion.rigid import RigidDisplacementEncoder, rigid_displacements
@@ -64,14 +57,16 @@ from sklmotion.subsampling import subsample_by_time
 __all__ = ["MotionTransfer", "unit_scale_for", "PERSON_HEIGHT"]
 
 N_RIGID = 6
-# The checks of the users' input (_transfer_checks), the units of the captures (_units),
+# Private modules hold the input checks (_transfer_checks), the captures' units (_units),
 # the world placement and foot lock (_transfer_placement) and the limb placements' band
-# weights and prediction (_transfer_limbs) live in private modules; this module holds the
-# estimator.
+# weights and prediction (_transfer_limbs); this module holds the estimator.
 
 
 class MotionTransfer(BaseEstimator):
     """Transfer captured surface motion from a source subject to a target subject.
+
+    A default chosen by measurement says why; the measurements are in the section named
+    in brackets of the measured results behind default choices (``asv_bench/RESULTS.md``).
 
     Parameters
     ----------
@@ -84,110 +79,66 @@ class MotionTransfer(BaseEstimator):
         the training ones).
     child_placement : {"joint", False, True}, default="joint"
         How each limb is placed relative to the torso (with ``part_alignment="rigid"``).
-        ``"joint"`` (default): the limb's placement is its own regressed block, written
-        about the limb's joint centre as a rotation (continuous 6-D form) and the
-        joint's offset (:mod:`sklmotion.limbs`), and the rotation is learnt as a
-        *correction of the source limb's rotation* relative to the source torso: far from
-        the training poses the prediction falls back to copying the source limb's joint
-        rotation, i.e. to plain retargeting. The placement's regressor reads the source
-        limb's shape coefficients besides its joint features (a limb's placement is the
-        rigid fit of the whole limb, which depends on how it is bent), and the result is
-        pulled toward the placement the predicted bands imply as ``limb_band_weight``
-        says. ``False``: the paper's choice, each limb
-        re-attached to the torso by aligning it on their overlap band at stitching time.
-        ``True``: the limb's placement regressed as translation and rotation vector of
-        its reference frame, from the source's. Ignored with ``part_alignment="none"``
-        (the parts then keep their placement in the body frame).
-        Why ``"joint"`` is the default: on realistic bodies (two pairs of MakeHuman
-        subjects posed by CMU motion capture, both directions, unseen motions, clicked
-        keyposes) the band re-attachment turns small errors of one-ring bands into
-        whole-limb tilts (true limb placements remove 94-96% of its squared shape
-        error), and the placement regressed from scratch extrapolates badly. The joint
-        placement lowered the shape error on all 20 unseen motion/direction cases (by
-        2-61%) and beat a whole-body ridge on all of them (``asv_bench/RESULTS.md``).
-        On data whose predicted bands are reliable the band re-attachment can still be
-        better (three of the five novel motions of ``make_transfer_dataset(0)``:
-        downstairs by 4 mm, upstairs and run_to_walk by 0.1-0.2 mm). Source and target
-        limbs correspond by part name.
+        ``"joint"``: its own regressed block, a rotation (6-D form) and offset about the
+        limb's joint centre (:mod:`sklmotion.limbs`), the rotation learnt as a correction
+        of the source limb's relative to the source torso (far from the training poses
+        it falls back to copying it), read from the source limb's joint features and
+        shape coefficients, pulled toward the placement the predicted bands imply as
+        ``limb_band_weight`` says. ``False``: the paper's re-attachment of each limb on
+        its overlap band at stitching time. ``True``: the placement regressed as
+        translation and rotation vector, from the source's. Limbs correspond by part
+        name. Why ``"joint"``: on realistic bodies the band re-attachment turns small
+        band errors into whole-limb tilts; the joint placement lowered the shape error on
+        all 20 unseen cases, by 2-61% (the band still wins where its bands are reliable:
+        synthetic downstairs, by 4 mm). [MotionTransfer ``child_placement``]
     limb_band_weight : "auto" or float in [0, 1], default="auto"
         With ``child_placement="joint"``, how far each limb's regressed placement is
-        pulled toward the placement its predicted overlap band implies (the paper's
-        re-attachment, :func:`sklmotion.limbs.band_placements`); the two estimates err
-        differently, and a mix of them can beat both. ``"auto"``: per limb, the weight
-        that placed the limb best on the training motions, each held out in turn
-        (GPs re-conditioned without it at the fitted hyperparameters), cut on frames
-        whose predicted bands fit each other worse than they did there
-        (:func:`sklmotion.limbs.gated_band_weight`): the shapes are then predicted
-        far from the training poses and the band estimate can be far off. A number:
-        that weight on every limb and frame; ``0`` keeps the regressed placement alone.
-        Why ``"auto"``: on the synthetic demo's novel motions, whose bands the
-        predicted shapes place well, it lowered the shape error against the regressed
-        placement alone on all five (duck 22.1 -> 20.1 mm, push 27.3 -> 27.0, upstairs
-        26.8 -> 25.4, downstairs 35.0 -> 32.4, run_to_walk 14.6 -> 11.8); on the
-        realistic pairs, where the band estimate fails on unseen poses, the gate keeps
-        most of the regressed placement's gains (with both changes, 17 of 20 unseen
-        motion/direction cases improve on the joint placement without them, by up to
-        38%; the worst case is 9% worse; ``asv_bench/RESULTS.md``). The weights it chose
-        are in ``limb_band_weights_``. It adds one exact GP per root, limb and limb
-        placement block and training motion to the fit (on at most 1500 training pairs).
+        pulled toward the one its predicted band implies
+        (:func:`sklmotion.limbs.band_placements`). ``"auto"``: per limb, the weight that
+        placed it best on the training motions held out in turn (GPs re-conditioned at
+        the fitted hyperparameters: one exact GP per root, limb and limb placement block
+        and motion, on at most 1500 pairs), cut on frames whose predicted bands fit each
+        other worse than there (:func:`sklmotion.limbs.gated_band_weight`); the weights
+        are in ``limb_band_weights_``. A number: that weight everywhere (``0``: the
+        regressed placement alone). Why ``"auto"``: better than the regressed placement
+        alone on all five synthetic novel motions (run_to_walk 14.6 -> 11.8 mm), and the
+        gate keeps most gains where the band fails on unseen realistic poses (17 of 20
+        better, the worst 9% worse). [MotionTransfer joint placement: limb shape input
+        and ``limb_band_weight``]
     child_alignment_radius : float or None, default=1.0
-        With ``part_alignment="rigid"``, how each limb is aligned to its reference
-        (:class:`~sklmotion.parts.BodyPartPCA`): vertex weights falling off from the joint
-        as ``exp(-(d / (r * L))**2)`` (``L``: the limb's length from its joint), so that
-        its placement follows the segment next to the joint (upper arm, thigh) more than
-        the far end, and how the limb is bent goes into its shape coefficients;
-        ``None``: every vertex counts the same (the paper). Why ``1.0``: on three
-        realistic pairs (MakeHuman bodies posed by CMU motion capture, both directions,
-        28 unseen motion/direction cases) it lowered the shape error on every case, by
-        5% on average (up to 13%, ``asv_bench/RESULTS.md``); on a fourth pair built
-        afterwards to check it, it is neutral on average (5 of 8 cases better, one 28%
-        worse). Narrower weights gain more
-        there (``0.4``: 11% on average) but lose on the synthetic push, whose target
-        raises its arms as the source does while it swings them in its own style when
-        it walks.
+        With ``part_alignment="rigid"``, a limb's vertices weigh ``exp(-(d / (r L))**2)``
+        in its alignment (``d``: distance from the joint, ``L``: the limb's length;
+        :class:`~sklmotion.parts.BodyPartPCA`), so its placement follows the segment next
+        to the joint and its bending goes into its shape; ``None``: equal weights (the
+        paper). Why ``1.0``: lower shape error on all 28 unseen cases of three realistic
+        pairs (5% on average), neutral on a fourth; ``0.4`` gains more there but loses on
+        the synthetic push. [MotionTransfer ``child_alignment_radius``]
     limb_correction_scale : float or None, default=3.0
-        With ``child_placement="joint"``, how far a limb placement's learned correction
-        (on top of "copy the source limb's rotation") may go where the regressor is
-        unsure: the correction is shrunk towards its training mean by
-        ``1 / (1 + (s / (scale * spread))**2)``, with ``s`` the block's posterior std and
-        ``spread`` the training corrections' (:func:`sklmotion.limbs.shrink_corrections`).
-        Near the training poses ``s`` is a few percent of the spread and nothing
-        changes; far from them the arc-sine kernel's prior variance is hundreds of times
-        the spread and its posterior mean can run far beyond any training correction.
-        ``None``: the corrections as regressed. Why ``3.0``: on the synthetic push with
-        exact keyposes (``keypose_tolerance=0``) an arm's correction came out 7 times
-        larger than any in training (posterior std 30 times the training one) and the
-        shape error was 89.6 mm; with the shrinkage 52.1. With the defaults it lowers
-        push on all three synthetic seeds (27.0 -> 26.2, 31.0 -> 25.0, 30.4 -> 28.2
-        mm); on four realistic pairs (36 unseen motion/direction cases) it is neutral
-        on average (shape 0.997 of the unshrunk, from 6% better on the hardest case,
-        leg_high, to 2% worse). ``1.0`` shrinks harder: better on push, worse on
-        realistic motions whose corrections were right (up to 14%).
+        With ``child_placement="joint"``, a limb placement's learned correction (of
+        copying the source rotation) is shrunk to its training mean by ``1 / (1 + (s /
+        (scale * spread))**2)`` (``s``: its posterior std, ``spread``: the training
+        corrections'; :func:`sklmotion.limbs.shrink_corrections`); ``None``: as
+        regressed. Why ``3.0``: far from the training poses the arc-sine GP's mean runs
+        far beyond any training correction (synthetic push, exact keyposes: 89.6 mm,
+        52.1 shrunk); neutral on realistic pairs (0.997), where ``1.0`` costs up to
+        14%. [MotionTransfer ``limb_correction_scale``]
     unit_scale : "auto" or float, default="auto"
         Factor from the captures' length unit to the model's, applied to each subject's
         vertices on the way in (``fit``, ``transfer``, ``predict_features``) and undone on
-        the way out, so that outputs are in the target captures' own units. The
-        defaults were set on people in metres, and some stages are not unit-free (a
-        block of features mixes rotations and lengths); the same captures in
-        millimetres transferred 58 mm RMS differently without it. ``"auto"``: per
-        subject, the power of ten that makes its height 0.54-5.4 units
-        (:func:`unit_scale_for`; 1 for people in metres, who are left exactly as they
-        are; 0.01 for centimetres, 0.001 for millimetres). A number: that factor for
-        both subjects (``1.0``: as given). Lengths given to the model (``floor``,
-        ``initial_translation``) are in the captures' units; the fitted stages
-        (``placement_``, ``reconstructor_``, ...) work in model units
-        (:meth:`in_model_units`).
+        the way out. ``"auto"``: per subject, the power of ten that makes it 0.54-5.4
+        units tall (:func:`unit_scale_for`: 1 for people in metres); a number: that
+        factor for both. ``floor`` and ``initial_translation`` are in the captures'
+        units, the fitted stages in model units (:meth:`in_model_units`). Why ``"auto"``:
+        the defaults were set in metres and feature blocks mix rotations and lengths;
+        the same captures in millimetres came out 58 mm RMS apart. [MotionTransfer
+        ``unit_scale``]
     foot_lock : bool, default=True
-        With the grounded placement, hold each contact foot where it stands by bending
-        its leg a little (:func:`sklmotion.placement.lock_feet`): over each run of the
-        source's contact frames, every horizontal step of the foot's touching vertices
-        is undone on the leg, fading from the foot to the hip. Moving the whole body
-        cannot hold two standing feet whose predicted legs spread apart or close up from
-        frame to frame; on a realistic pair those double-support frames skated at 0.11
-        m/s against 0.03 on one foot. Why on: on four realistic pairs (36 unseen
-        motion/direction cases) the feet skating went from up to 0.084 m/s to at most
-        0.011 (synthetic demo: 0.013-0.029 -> 0.002) while shape and placed RMSE stayed
-        within 0.1 mm on all but one case (+0.6 mm); no vertex moved more than 41 mm.
+        With the grounded placement, hold each contact foot by bending its leg
+        (:func:`sklmotion.placement.lock_feet`): its touching vertices' horizontal steps
+        over a contact run are undone on the leg, fading from foot to hip. Why on: moving
+        the body cannot hold two standing feet whose legs spread; on four realistic pairs
+        skating fell from up to 0.084 m/s to 0.011, shape within +0.6 mm. [MotionTransfer
+        ``foot_lock``]
     kernel : Kernel, dict or None, default=None
         GP kernel (None: ``ConstantKernel * ArcSine``, the paper's); see
         :class:`MotionTransferRegressor`.
@@ -196,15 +147,10 @@ class MotionTransfer(BaseEstimator):
         each block's likelihood, within ``noise_bounds`` (see
         :class:`MotionTransferRegressor`).
     noise_bounds : pair of float, default=(0.1, 10.0)
-        Bounds of the learned noise variance. The floor is the paper's 0.1, a hundred
-        times the regressor's own: the dense pairs come from the DTW, and consecutive
-        pairs are near-duplicates whose correspondence errors run along the path
-        together. The likelihood counts them as independent, reads the shared error as
-        signal and drives the noise of the part blocks far below 0.1, and the GP then
-        extrapolates worse to novel motions, on the synthetic demo and on realistic
-        bodies alike (``asv_bench/RESULTS.md``). With the floor, a block whose pairs are
-        noisier still gets a higher noise (the rigid block of a 60 fps source, say);
-        the others keep 0.1.
+        Bounds of the learned noise variance. Why the floor 0.1 (the paper's, 100 times
+        the regressor's): consecutive DTW pairs share their correspondence error, which
+        the likelihood reads as signal; lower floors did worse on every synthetic novel
+        motion and on realistic bodies. [MotionTransfer ``noise_bounds``]
     optimizer : str or callable, default="fmin_l_bfgs_b"
         Likelihood maximiser (``"cg"`` for the paper's conjugate gradients).
     method : {"exact", "sparse", "auto"}, default="auto"
@@ -229,20 +175,18 @@ class MotionTransfer(BaseEstimator):
         bands fixed while correcting, and blend the prediction's own shape into the
         correction with this weight (``examples/correction_study.py`` measures them).
     max_pairs : int or None, default=None
-        Cap on the dense training pairs the regressor is fitted on. Long captures are
-        highly redundant in time: every keypose row is kept and the rest are spread
-        uniformly in time over each training motion
-        (:func:`~sklmotion.subsampling.subsample_by_time`). None fits on every pair.
+        Cap on the dense training pairs the regressor is fitted on (long captures are
+        redundant in time): every keypose row kept, the rest spread uniformly in time over
+        each motion (:func:`~sklmotion.subsampling.subsample_by_time`). None: every pair.
     placement : {"grounded", "integrated"} or GroundedPlacement, default="grounded"
         Where each transferred frame is placed in the world. ``"grounded"``
         (:class:`~sklmotion.placement.GroundedPlacement` with its defaults): tilt and
-        height above the floor taken from the source frame itself, heading changes and
-        travel integrated from the source's own (scaled: a still source gives a still
-        target), contact feet kept planted. A ``GroundedPlacement`` instance: the same
-        with its parameters (it is cloned at fit; searchable as
-        ``placement__root_point`` and so on). ``"integrated"``: the paper's,
-        integrating the regressed rigid displacements (errors accumulate: drift,
-        hovering).
+        height above the floor from the source frame itself, heading changes and travel
+        integrated from the source's own (scaled: a still source gives a still target),
+        contact feet kept planted. A ``GroundedPlacement``: the same with its parameters
+        (cloned at fit; searchable as ``placement__root_point`` and so on).
+        ``"integrated"``: the paper's, integrating the regressed rigid displacements
+        (errors accumulate: drift, hovering).
     up_axis, floor : default=None
         Up direction and floor height for the grounded placement (see
         :class:`~sklmotion.placement.GroundedPlacement`); None finds them from the
@@ -269,20 +213,17 @@ class MotionTransfer(BaseEstimator):
     training_rows_ : ndarray of int
         Rows of ``dense_`` the regressor was fitted on (all of them unless ``max_pairs``).
     limb_priors_ : dict
-        ``child_placement="joint"`` only: the priors the limb placement blocks are
-        learnt as corrections of (:func:`sklmotion.limbs.fit_limb_priors`; copy the
-        source limb's rotation).
+        ``child_placement="joint"`` only: the priors the limb placement blocks correct
+        (:func:`sklmotion.limbs.fit_limb_priors`; copy the source limb's rotation).
     limb_band_weights_ : dict
-        ``child_placement="joint"`` only: limb name -> ``{"weight": w, "scale": s}``,
-        its band estimate's weight and the band residual above which that weight is
-        cut (see ``limb_band_weight``).
+        ``child_placement="joint"`` only: limb name -> ``{"weight": w, "scale": s}``, its
+        band estimate's weight and the band residual above which it is cut.
     reconstructor_ : MeshReconstructor
     placement_ : GroundedPlacement or None
         Fitted with ``placement="grounded"``.
     target_leg_weights_ : list of (int, ndarray, ndarray) or None
-        With the grounded placement, per target foot ``foot_lock`` holds: its index in
-        ``placement_.target_feet_``, the vertices of its leg (the limb holding most of
-        the foot) and how much each follows the foot (1 at the foot, 0 at the hip).
+        Grounded placement: per foot ``foot_lock`` holds, its index in ``target_feet_``
+        of ``placement_``, its leg's vertices and how much each follows it (0 at the hip).
     start_offset_ : ndarray of shape (3,)
         Mean offset of the target's first training frame from the source's, in the
         source's body frame (the default start of :meth:`transfer`).
@@ -294,8 +235,7 @@ class MotionTransfer(BaseEstimator):
         for an input that stores none).
     source_fingerprint_ : MeshFingerprint
         Topology of the source mesh (:func:`~sklmotion.fingerprint.mesh_fingerprint`):
-        :meth:`transfer` refuses a sequence on another mesh, or on this mesh with its
-        vertices re-indexed, naming what differs.
+        :meth:`transfer` refuses, naming what differs, a sequence on another mesh or re-indexed.
 
     Notes
     -----
@@ -462,35 +402,15 @@ class MotionTransfer(BaseEstimator):
         self
         """
         check_params(self)
-        if target_sequences is None and keyposes is None:
-            pairs = unpack_pairs(source_sequences)
-            source_sequences, target_sequences, keyposes = ([p[i] for p in pairs]
-                                                            for i in range(3))
-        elif target_sequences is None or keyposes is None:
-            raise TypeError("give target_sequences and keyposes, or neither (source_sequences "
-                            "then holds motion pairs)")
-        src = check_subject_sequences(source_sequences, "source")
-        tgt = check_subject_sequences(target_sequences, "target")
+        src, tgt, keys, seg_s, seg_t = check_training_input(
+            source_sequences, target_sequences, keyposes, source_segmentation,
+            target_segmentation)
         for who, seqs in (("source", src), ("target", tgt)):
             setattr(self, f"{who}_unit_scale_", unit_scale_for(seqs)
                     if self.unit_scale == "auto" else float(self.unit_scale))
         src = [scaled_sequence(q, self.source_unit_scale_) for q in src]
         tgt = [scaled_sequence(q, self.target_unit_scale_) for q in tgt]
         self.source_size_ = float(np.median([sequence_height(q) for q in src]))
-        if len(src) != len(tgt):
-            raise ValueError(f"{len(src)} source and {len(tgt)} target training motions: "
-                             "give them in matching pairs")
-        keys = list(keyposes)
-        if len(keys) != len(src):
-            raise ValueError(f"keyposes has {len(keys)} entries for {len(src)} training pairs")
-        if (source_segmentation is None) != (target_segmentation is None):
-            raise ValueError("give a segmentation for both subjects or for neither "
-                             "(whole-body mode)")
-        seg_s = check_segmentation(source_segmentation, src[0], "source")
-        seg_t = check_segmentation(target_segmentation, tgt[0], "target")
-        if set(seg_s.names) != set(seg_t.names):
-            raise ValueError(f"the subjects' parts differ: {seg_s.names} vs {seg_t.names}; "
-                             "parts are matched by name")
 
         Xs, ls, self.source_rigid_, Zs, self.source_parts_ = self._encode_subject(src, seg_s)
         Xt, lt, self.target_rigid_, Zt, self.target_parts_ = self._encode_subject(tgt, seg_t)
@@ -526,21 +446,10 @@ class MotionTransfer(BaseEstimator):
         self.dense_ = dense
         self.training_rows_ = np.arange(len(dense)) if self.max_pairs is None else \
             subsample_by_time(dense.pair, dense.is_keypose, self.max_pairs)
-        self.placement_ = None
-        placer = world_placement(self)
-        if placer is not None:
-            self.placement_ = placer.fit(
-                Xs.reshape(len(Xs), -1, 3), Xt.reshape(len(Xt), -1, 3),
-                source_faces=src[0].faces, target_faces=tgt[0].faces,
-                source_reference=self.source_rigid_.reference_,
-                target_reference=self.target_rigid_.reference_,
-                source_rows=first_s[dense.pair] + dense.source_frame, target_rows=rows,
-                groups=dense.pair, fps=[s.fps for s in src],
-                source_root=seg_s.parts[seg_s.root], target_root=seg_t.parts[seg_t.root],
-                source_attachments=[seg_s.bands[c] for c in seg_s.children(seg_s.root)],
-                target_attachments=[seg_t.bands[c] for c in seg_t.children(seg_t.root)],
-                source_joints=limb_joints(self.source_parts_, self.source_rigid_.reference_),
-                target_joints=limb_joints(self.target_parts_, self.target_rigid_.reference_))
+        self.placement_ = fit_world_placement(
+            self, Xs, Xt, src, tgt, seg_s, seg_t,
+            source_rows=first_s[dense.pair] + dense.source_frame, target_rows=rows,
+            groups=dense.pair)
         self.target_leg_weights_ = None if self.placement_ is None else \
             target_leg_weights(self)
 
@@ -576,22 +485,7 @@ class MotionTransfer(BaseEstimator):
     def _checked_source(self, sequence: MeshSequence) -> MeshSequence:
         """A source motion checked against the training source, in model units."""
         check_is_fitted(self, "regressor_")
-        if not isinstance(sequence, MeshSequence):
-            raise TypeError(f"sequence must be a MeshSequence; got {type(sequence).__name__}")
-        if sequence.n_vertices != self.n_source_vertices_:
-            raise ValueError(
-                f"sequence {sequence.name!r} has {sequence.n_vertices} vertices; the source "
-                f"subject this model was trained on has {self.n_source_vertices_}")
-        fingerprint = getattr(self, "source_fingerprint_", None)  # None: older model file
-        if fingerprint is not None:
-            diffs = fingerprint.differences(
-                mesh_fingerprint(sequence.faces, sequence.n_vertices),
-                this="the source mesh the model was trained on", that="this sequence")
-            if diffs:
-                raise ValueError(f"sequence {sequence.name!r} is not on the source mesh this "
-                                 f"model was trained on: {'; '.join(diffs)}")
-        check_finite_sequence(sequence, "sequence")
-        check_source_size(self, sequence, f"sequence {sequence.name!r}")
+        check_source_motion(self, sequence)
         return self.in_model_units(sequence, "source")
 
     def in_model_units(self, sequence: MeshSequence, subject: str = "source") -> MeshSequence:
@@ -655,25 +549,8 @@ class MotionTransfer(BaseEstimator):
             reconstructor = copy.copy(reconstructor)
             reconstructor.correction = reconstructor.stitching = False
         parts = self.target_parts_.inverse_transform_parts(Y)
-        if self.placement_ is None:
-            if initial_rotation is None or initial_translation is None:
-                R0, T0 = self.source_rigid_.initial_placements(sequence.to_X())
-                initial_rotation = R0[0] if initial_rotation is None else initial_rotation
-                if initial_translation is None:
-                    initial_translation = T0[0] + R0[0] @ self.start_offset_
-            out = reconstructor.reconstruct(
-                parts, rigid=Y[:, self.target_parts_.blocks_["rigid"]],
-                initial_rotation=initial_rotation, initial_translation=initial_translation,
-                as_sequence=True, fps=sequence.fps)
-        else:
-            aligned = reconstructor.reconstruct(parts)
-            R, T, contacts = self.placement_.place(
-                sequence.vertices, aligned, sequence.fps, initial_rotation, initial_translation)
-            placed = apply_rigid(aligned, R, T)
-            if getattr(self, "foot_lock", False):
-                placed = lock_target_feet(self, placed, contacts)
-            out = MeshSequence(placed, self.target_faces_, fps=sequence.fps)
-            out.metadata["contacts"] = contacts
+        out = placed_target(self, sequence, reconstructor, parts, Y, initial_rotation,
+                            initial_translation)
         if scale != 1.0:  # back in the target captures' units
             out = MeshSequence(out.vertices / scale, out.faces, fps=out.fps,
                                metadata=out.metadata)
@@ -713,13 +590,7 @@ class MotionTransfer(BaseEstimator):
             raise ValueError("X is empty: give at least one motion pair to score")
         squared, frames = 0.0, 0
         for k, (source, target, _, frame_map) in enumerate(pairs):
-            frame_map = np.asarray(frame_map)
-            if frame_map.shape != (source.n_frames,) or not np.issubdtype(frame_map.dtype,
-                                                                          np.integer) \
-                    or frame_map.min() < 0 or frame_map.max() >= target.n_frames:
-                raise ValueError(f"X[{k}]: the frame map must hold one target frame in "
-                                 f"[0, {target.n_frames}) per source frame "
-                                 f"({source.n_frames}); got shape {frame_map.shape}")
+            frame_map = check_frame_map(frame_map, source, target, f"X[{k}]")
             out = self.transfer(source)
             squared += shape_rmse(target.vertices[frame_map], out.vertices) ** 2 * len(frame_map)
             frames += len(frame_map)
