@@ -299,9 +299,9 @@ class GroundedPlacement(BaseEstimator):
         Mean horizontal offset of the target's start point from the source's at the
         start of the training motions, in the source's heading frame.
     start_point_ : str
-        The point the start is placed by (``"hips"``, ``"pelvis"`` or ``"torso"``,
-        whatever ``root_point_`` follows): the one whose start offset varies least over
-        the training pairs. A new motion starts in a pose of its own, and the torso's
+        The point the start is placed by (``"hips"`` when the joints are given,
+        ``"pelvis"`` or ``"torso"``; not necessarily ``root_point_``): the one whose
+        start offset varies least over the training pairs. A new motion starts in a pose of its own, and the torso's
         centroid moves with the pose (on a captured pair the torso start put a sitting
         start 17 cm off, on another a bent-over start 14 cm), a pelvis whose skin
         follows the thighs with the legs; the hip joints, which the legs turn about,
