@@ -255,16 +255,20 @@ def score_peers(data: RealisticPair, direction: str, motions) -> dict:
 def print_table(direction: str, motions, ours: dict, peers: dict | None, out=sys.stdout):
     cols = ["shape", "placed", "pl/sh", "skate", "floor"] + \
         (["ridge", "floor", "goal", "ok"] if peers else [])
-    print(f"\n{direction}  (mm; skate: feet skating in m/s; floor: lowest vertex against "
-          f"the true one in contact frames; then the peers: ridge, PCA floor)", file=out)
+    print(f"\n{direction}  (mm; skate: feet skating in m/s, 'none' without two consecutive "
+          f"contact frames; floor: lowest vertex against the true one in contact frames; "
+          f"then the peers: ridge, PCA floor)", file=out)
     print(f"{'motion':<14}" + "".join(f"{c:>9}" for c in cols), file=out)
     n_ok = n_placed = 0
     for m in motions:
         s = ours[m]
         ratio = s["placed_mm"] / s["shape_mm"]
         n_placed += ratio <= 2
+        skate = s.get("skating_m_s", np.nan)
+        # NaN: no foot of the source in contact in two consecutive frames, nothing planted
         cells = [f"{s['shape_mm']:9.1f}", f"{s['placed_mm']:9.1f}", f"{ratio:9.2f}",
-                 f"{s.get('skating_m_s', np.nan):9.3f}", f"{s.get('floor_mm', np.nan):9.1f}"]
+                 f"{skate:9.3f}" if np.isfinite(skate) else f"{'none':>9}",
+                 f"{s.get('floor_mm', np.nan):9.1f}"]
         if peers:
             p = peers[m]
             goal = min(0.7 * p["ridge_mm"], 1.3 * p["floor_mm"])
