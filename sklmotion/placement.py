@@ -51,9 +51,7 @@ from __future__ import annotations
 import numbers
 
 import numpy as np
-import scipy.sparse as sp
 from scipy.ndimage import uniform_filter1d
-from scipy.sparse.linalg import spsolve
 from sklearn.base import BaseEstimator
 from sklearn.utils.validation import check_is_fitted
 
@@ -70,8 +68,9 @@ from sklmotion._ground import (
     swing_twist,
     up_axis_and_floor,
 )
+from sklmotion._planting import planted_path
+from sklmotion._root_point import hip_joints, hips_path, path_mismatch, root_path, root_points
 from sklmotion._validation import Interval, Options, check_params
-from sklmotion.procrustes import rigid_align
 
 __all__ = [
     "GroundedPlacement",
@@ -85,88 +84,6 @@ __all__ = [
     "lock_feet",
     "hip_joints",
 ]
-
-def _root_points(reference, root, attachments, up, joints=()) -> dict:
-    """Candidate root points on ``reference``: ``"torso"``, the root part's centroid;
-    ``"pelvis"``, the mean of the attachment centres below it (when there are any); and
-    ``"hips"``, the mean of the ``joints`` (:func:`hip_joints`) when there are any."""
-    centre = reference[root].mean(axis=0)
-    low = [reference[np.asarray(a)].mean(axis=0) for a in attachments or ()
-           if len(a) and (reference[np.asarray(a)].mean(axis=0) - centre) @ up < 0]
-    hips = [np.asarray(centre, dtype=float) for _, centre in joints or ()]
-    return {"torso": centre, **({"pelvis": np.mean(low, axis=0)} if low else {}),
-            **({"hips": np.mean(hips, axis=0)} if hips else {})}
-
-
-def hip_joints(joints, feet) -> list:
-    """The joints of ``joints`` whose limbs hold the ``feet`` (a person's hips: the legs'
-    joints with the pelvis, not the shoulders).
-
-    Parameters
-    ----------
-    joints : list of (array-like of int, array-like of shape (3,))
-        Per limb attached to the root part: its vertices and its joint centre (the pivot
-        it turns about relative to the root part), in reference coordinates.
-    feet : list of array-like of int
-        Each foot's vertices (:func:`find_feet`); a limb holds a foot when it has most of
-        its vertices.
-
-    Returns
-    -------
-    list of (ndarray of int, ndarray of shape (3,))
-    """
-    out = []
-    for limb, centre in joints or ():
-        centre = np.asarray(centre, dtype=float)
-        if centre.shape != (3,):
-            raise ValueError(f"a joint centre must be a 3-D point; got shape {centre.shape}")
-        limb = np.asarray(limb, dtype=np.int64)
-        if any(2 * np.isin(foot, limb).sum() > len(foot) for foot in feet):
-            out.append((limb, centre))
-    return out
-
-
-def _root_path(reference, frames, anchor, radius: float | None):
-    """Rotation of ``frames`` (root vertices) from ``reference`` and where ``anchor`` goes:
-    carried by all vertices (``radius=None``) or by those near it (Gaussian weights of
-    width ``radius``)."""
-    R, t = rigid_align(reference, frames)
-    if radius is None:
-        return R, R @ anchor + t
-    return R, _carried(reference, frames, anchor, radius)
-
-
-def _carried(reference, frames, point, radius: float) -> np.ndarray:
-    """Where ``point`` of ``reference`` goes in each frame, carried rigidly by the vertices
-    near it (Gaussian weights of width ``radius``)."""
-    near = np.exp(-np.sum((reference - point) ** 2, axis=1) / radius ** 2)
-    R, t = rigid_align(reference, frames, weights=near)
-    return R @ point + t
-
-
-def _hips_path(reference, frames, root, joints, radius: float):
-    """Rotation of the root part of ``frames`` from ``reference``, and the mean of the hip
-    joints, each carried by the root part's vertices near it (a bending spine does not
-    move it; the limb's own vertices would add the skin the thigh drags)."""
-    R, _ = rigid_align(reference[root], frames[:, root])
-    points = [_carried(reference[root], frames[:, root], centre, radius)
-              for _, centre in joints]
-    return R, np.mean(points, axis=0)
-
-
-def _path_mismatch(P, Q, groups) -> float:
-    """RMS over all frames of ``Q - (s R P + t)`` with one 2-D similarity per group: how
-    far one subject's root path is from a scaled, turned, moved copy of the other's."""
-    squared = 0.0
-    for k in np.unique(groups):
-        p, q = P[groups == k], Q[groups == k]
-        p, q = p - p.mean(axis=0), q - q.mean(axis=0)
-        U, S, Vt = np.linalg.svd(p.T @ q)
-        D = np.diag([1.0, np.sign(np.linalg.det(U @ Vt))])
-        scale = float((S * np.diag(D)).sum() / max(float((p ** 2).sum()), 1e-300))
-        squared += float(np.sum((scale * p @ (U @ D @ Vt) - q) ** 2))
-    return float(np.sqrt(squared / len(P)))
-
 
 def _group_rates(fps, groups) -> dict:
     """Frame rate of each training pair: one for all, or one per pair (``groups`` label
@@ -301,11 +218,11 @@ class GroundedPlacement(BaseEstimator):
     start_point_ : str
         The point the start is placed by (``"hips"`` when the joints are given,
         ``"pelvis"`` or ``"torso"``; not necessarily ``root_point_``): the one whose
-        start offset varies least over the training pairs. A new motion starts in a pose of its own, and the torso's
-        centroid moves with the pose (on a captured pair the torso start put a sitting
-        start 17 cm off, on another a bent-over start 14 cm), a pelvis whose skin
-        follows the thighs with the legs; the hip joints, which the legs turn about,
-        move least.
+        start offset varies least over the training pairs. A new motion starts in a
+        pose of its own, and the torso's centroid moves with the pose (on a captured
+        pair the torso start put a sitting start 17 cm off, on another a bent-over start
+        14 cm), a pelvis whose skin follows the thighs with the legs; the hip joints,
+        which the legs turn about, move least.
     source_start_anchor_, target_start_anchor_ : ndarray of shape (3,)
         Each subject's start point on its reference.
     root_point_ : str
@@ -521,9 +438,9 @@ class GroundedPlacement(BaseEstimator):
                            target_attachments):
         """Set ``root_point_`` and the two anchors (see ``root_point``); return every
         candidate point both subjects have, name -> (source anchor, target anchor)."""
-        cand_s = _root_points(self.source_reference_, self.source_root_, source_attachments,
+        cand_s = root_points(self.source_reference_, self.source_root_, source_attachments,
                               self.source_up_, self.source_joints_)
-        cand_t = _root_points(self.target_reference_, self.target_root_, target_attachments,
+        cand_t = root_points(self.target_reference_, self.target_root_, target_attachments,
                               self.target_up_, self.target_joints_)
         names = [n for n in cand_s if n in cand_t]
         if self.root_point == "hips" and "hips" not in names:
@@ -543,7 +460,7 @@ class GroundedPlacement(BaseEstimator):
             for name in paths:
                 Ps = self._root_path(Vs[rs], "source", name, cand_s[name])[1] @ basis_s.T
                 Pt = self._root_path(Vt[rt], "target", name, cand_t[name])[1] @ basis_t.T
-                self.root_point_mismatch_[name] = _path_mismatch(
+                self.root_point_mismatch_[name] = path_mismatch(
                     Ps, Pt, groups) / self.target_height_
             name = min(self.root_point_mismatch_, key=self.root_point_mismatch_.get)
         else:
@@ -553,15 +470,16 @@ class GroundedPlacement(BaseEstimator):
         return {n: (cand_s[n], cand_t[n]) for n in names}
 
     def _root_path(self, frames, who: str, point: str, anchor):
-        """:func:`_root_path` of ``frames`` for root point ``point`` at ``anchor``."""
+        """:func:`~sklmotion._root_point.root_path` (or ``hips_path``) of ``frames`` for
+        root point ``point`` at ``anchor``."""
         root = getattr(self, f"{who}_root_")
         radius = None if point == "torso" else \
             self.anchor_radius * getattr(self, f"{who}_height_")
         frames = np.asarray(frames, dtype=float)
         if point == "hips":
-            return _hips_path(getattr(self, f"{who}_reference_"), frames, root,
+            return hips_path(getattr(self, f"{who}_reference_"), frames, root,
                               getattr(self, f"{who}_joints_"), radius)
-        return _root_path(getattr(self, f"{who}_reference_")[root], frames[:, root], anchor,
+        return root_path(getattr(self, f"{who}_reference_")[root], frames[:, root], anchor,
                           radius)
 
     def _start_points(self, frames, who: str) -> np.ndarray:
@@ -662,65 +580,13 @@ class GroundedPlacement(BaseEstimator):
         cur = np.stack([c for c, _ in soles], axis=1)
         prev = np.stack([p for _, p in soles], axis=1)
         basis = horizontal_basis(up_t)
-        horizontal, turn = self._plant(start @ basis.T, velocity @ basis.T, cur @ basis.T,
-                                       prev @ basis.T, contacts, lever=0.1 * self.target_height_,
-                                       fps=fps)
+        horizontal, turn = planted_path(
+            start @ basis.T, velocity @ basis.T, cur @ basis.T, prev @ basis.T, contacts,
+            lever=0.1 * self.target_height_, fps=fps, plant_weight=self.plant_weight,
+            travel_weight=self.travel_weight, travel_span=self.travel_span,
+            turn_weight=self.turn_weight)
         correction = heading_rotation(turn, up_t)
         R = np.matmul(correction, R)
         centre = np.einsum("nab,nb->na", correction, centre)
         T = horizontal @ basis + height[:, None] * up_t - centre
         return R, T, contacts
-
-    def _plant(self, start, velocity, cur, prev, contacts, lever: float, fps: float):
-        """Least-squares horizontal root path ``(n, 2)`` and turn corrections ``(n,)``.
-
-        Follow ``velocity`` from ``start``; while a foot stays in contact from frame
-        ``i - 1`` to ``i``, its touching vertices (``cur``: their mean at ``i``, ``prev``:
-        the same vertices' mean at ``i - 1``, relative to the root point) must not move,
-        allowing a small turn of the body about the up axis (two planted feet can only
-        both stay put if the body may turn a little); the turns are kept small and
-        smooth (weighted by ``lever``, a typical foot distance).
-        """
-        n = len(velocity) + 1
-        steps = np.argwhere(contacts[1:] & contacts[:-1])  # (i - 1, foot)
-        if len(steps) == 0 or self.plant_weight == 0:
-            path = start + np.concatenate([np.zeros((1, 2)), np.cumsum(velocity, axis=0)])
-            return path, np.zeros(n)
-        rows, cols, vals, rhs = [], [], [], []
-        r = 0
-
-        def add(coefs, value):
-            nonlocal r
-            for c, v in coefs:
-                rows.append(r), cols.append(c), vals.append(v)
-            rhs.append(value)
-            r += 1
-
-        for d in range(2):
-            add([(d, 1e3)], 1e3 * start[d])
-        for i in range(1, n):
-            for d in range(2):
-                add([(2 * i + d, 1.0), (2 * (i - 1) + d, -1.0)], velocity[i - 1, d])
-        span = max(1, int(round(self.travel_span * fps)))
-        cumulative = np.concatenate([np.zeros((1, 2)), np.cumsum(velocity, axis=0)])
-        if self.travel_weight > 0:  # the scaled travel over longer spans
-            for i in range(0, n - span):
-                for d in range(2):
-                    add([(2 * (i + span) + d, self.travel_weight),
-                         (2 * i + d, -self.travel_weight)],
-                        self.travel_weight * (cumulative[i + span, d] - cumulative[i, d]))
-        for i in range(n):
-            add([(2 * n + i, self.turn_weight * lever)], 0.0)
-            if i:
-                add([(2 * n + i, lever), (2 * n + i - 1, -lever)], 0.0)
-        w = float(self.plant_weight)
-        for i0, k in steps:
-            i = i0 + 1
-            f, g = cur[i, k], prev[i, k]
-            jf, jg = (-f[1], f[0]), (-g[1], g[0])  # up x f in the horizontal basis
-            for d in range(2):
-                add([(2 * i + d, w), (2 * i0 + d, -w), (2 * n + i, w * jf[d]),
-                     (2 * n + i0, -w * jg[d])], -w * (f[d] - g[d]))
-        M = sp.csr_matrix((vals, (rows, cols)), shape=(r, 3 * n))
-        sol = spsolve((M.T @ M).tocsc(), M.T @ np.asarray(rhs))
-        return sol[:2 * n].reshape(n, 2), sol[2 * n:]
