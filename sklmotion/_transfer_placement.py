@@ -147,11 +147,19 @@ def limb_joints(parts, reference: np.ndarray) -> list:
     """Each limb attached to the root part of a fitted
     :class:`~sklmotion.parts.BodyPartPCA` with its joint centre as the root part carries it
     (``parts.joint_centres_``, in the root part's own reference coordinates), moved into
-    the subject's ``reference`` coordinates; empty without joint-centred placements."""
+    the subject's ``reference`` coordinates; empty without joint-centred placements.
+
+    A limb's vertices are those of its part and of every part below it (a thigh with its
+    shin and foot), so that the hips are found (the joints of the limbs that hold the
+    feet) however finely the legs are segmented."""
     seg = parts.segmentation_
     centres = getattr(parts, "joint_centres_", None) or {}
     if not centres:
         return []
+
+    def below(name):  # the part and every part under it
+        return [seg.parts[name], *(v for c in seg.children(name) for v in below(c))]
+
     R, t = rigid_align(parts.references_[seg.root], reference[seg.parts[seg.root]])
-    return [(seg.parts[c], R @ centres[c][1] + t) for c in seg.children(seg.root)
-            if c in centres]
+    return [(np.unique(np.concatenate(below(c))), R @ centres[c][1] + t)
+            for c in seg.children(seg.root) if c in centres]

@@ -446,3 +446,38 @@ def test_placement_gets_the_hip_joints_the_limb_placements_pivot_about(data, mod
     band = np.mean([subject.vertices[seg.bands[c]].mean(0) for c in legs], axis=0)
     assert np.linalg.norm(centre[:2] - hip[:2]) < 0.02
     assert band[2] - 0.02 < centre[2] < hip[2] + 0.02
+
+
+def test_hips_found_when_the_legs_are_segmented_finer(data):
+    # thighs and shins as parts of their own: the hip joints are the thighs', whose
+    # limbs (thigh and shin below it) hold the feet
+    from sklmotion.segmentation import segment_from_labels
+
+    def finer(subject):
+        seg = subject.segmentation
+        labels = np.empty(len(subject.vertices), dtype=object)
+        for name in seg.names:  # cores: every vertex to the part that owns it first
+            labels[seg.parts[name]] = name
+        parents = {seg.root: None}
+        for c in seg.children(seg.root):
+            parents[c] = seg.root
+        for leg in [c for c in seg.children(seg.root) if "leg" in c]:
+            idx = np.flatnonzero(labels == leg)
+            low = idx[subject.vertices[idx, 2] < np.median(subject.vertices[idx, 2])]
+            labels[low] = f"{leg}_shin"
+            parents[f"{leg}_shin"] = leg
+        return segment_from_labels(len(labels), subject.faces, labels.astype(str), parents,
+                                   band_width=1)
+
+    seg_s, seg_t = finer(data.source), finer(data.target)
+    assert len(seg_t.names) == 7
+    model = MotionTransfer(n_components=6, random_state=0).fit(
+        [p.source for p in data.train], [p.target for p in data.train],
+        [p.keyposes for p in data.train], source_segmentation=seg_s,
+        target_segmentation=seg_t)
+    gp = model.placement_
+    assert len(gp.target_joints_) == 2 and len(gp.source_joints_) == 2
+    for limb, _ in gp.target_joints_:
+        thigh = next(c for c in seg_t.children(seg_t.root)
+                     if np.isin(seg_t.parts[c], limb).all() and "leg" in c)
+        assert np.isin(seg_t.parts[f"{thigh}_shin"], limb).all()
