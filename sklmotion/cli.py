@@ -235,6 +235,9 @@ def run_fit(args: argparse.Namespace) -> int:
             "--up-axis to set it"
         print(f"  up axis: source {_axis_name(placement.source_up_)}, target "
               f"{_axis_name(placement.target_up_)} ({how})", flush=True)
+        print(f"  placed in the world along the path of the {placement.root_point_}, "
+              f"started by the {placement.start_point_} (the points the training pairs "
+              f"agree on best)", flush=True)
     save_model(model, model_path, overwrite=args.overwrite)
     pickled = model_path.suffix.lower() in PICKLE_SUFFIXES
     print(f"wrote {model_path}" + (" (a joblib pickle: `sklmotion transfer` loads it only "

@@ -190,6 +190,9 @@ def test_fit_prints_the_up_axis_it_found_and_up_axis_sets_it(captures, capsys, t
     assert code == 0 and abs(found[2]) == 1.0  # the tubes stand along z
     sign = "+" if found[2] > 0 else "-"
     assert f"up axis: source {sign}z, target " in out and "--up-axis to set it" in out
+    auto = load_model(tmp_path / "auto.skops").placement_
+    assert (f"along the path of the {auto.root_point_}, started by the {auto.start_point_}"
+            in out)
     code, out, err = _run(args + ["--model", tmp_path / "y.skops", "--up-axis=-y"], capsys)
     assert code == 0, err
     placement = load_model(tmp_path / "y.skops").placement_
