@@ -6,7 +6,8 @@ source limb (:func:`sklmotion.limbs.fit_limb_priors`); :func:`fit_transfer_band_
 then chooses, on training motions held out one at a time, how far each limb is pulled
 toward the placement its predicted band implies (``limb_band_weights_``). At transfer,
 :func:`limb_placements` turns the regressed corrections back into placements: shrunk
-where the posterior is wide, the copy added back, pulled toward the band estimate.
+where the posterior is wide, the copy added back, pulled toward the band estimate (less
+where the regression is surer than on the held-out motions).
 Private module, used by :mod:`sklmotion.transfer`.
 """
 
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from sklmotion._joint_features import PLACEMENT_PREFIX
 from sklmotion.limbs import (
     apply_band_weights,
     apply_limb_priors,
@@ -60,4 +62,7 @@ def limb_placements(model, X: np.ndarray, Y: np.ndarray, std: np.ndarray) -> np.
                            blocks, getattr(model, "limb_correction_scale", None))
     Y = apply_limb_priors(X, Y, model.limb_priors_, 1.0)
     # absent in a model saved before the band blend: the joint estimate alone
-    return apply_band_weights(model.target_parts_, Y, getattr(model, "limb_band_weights_", {}))
+    models = getattr(model, "limb_band_weights_", {})
+    placement_std = {limb: std[:, names.index(PLACEMENT_PREFIX + limb)] for limb in models
+                     if PLACEMENT_PREFIX + limb in names}
+    return apply_band_weights(model.target_parts_, Y, models, placement_std)

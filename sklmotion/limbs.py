@@ -344,7 +344,9 @@ def fit_limb_band_weights(regressor, encoder, X: np.ndarray, Y: np.ndarray,
     Returns
     -------
     dict
-        Limb name -> ``{"weight": w, "scale": s}`` (:func:`apply_band_weights`).
+        Limb name -> ``{"weight": w, "scale": s, "std_ref": r}`` (:func:`apply_band_weights`),
+        ``r`` the median held-out posterior std of the limb's placement block: how unsure
+        the regression was on the motions the weight was chosen on.
     """
     seg = encoder.segmentation_
     children = [c for c in seg.names if seg.parents[c] is not None]
@@ -353,19 +355,23 @@ def fit_limb_band_weights(regressor, encoder, X: np.ndarray, Y: np.ndarray,
         return {c: {"weight": 0.0, "scale": np.inf} for c in children}
     X, Y = np.asarray(X, float), np.asarray(Y, float)
     placement = [PLACEMENT_PREFIX + c for c in children]
-    pred, _ = held_out_predictions(regressor, X, apply_limb_priors(X, Y, priors, -1.0),
-                                   groups, [seg.root, *children, *placement])
+    pred, std = held_out_predictions(regressor, X, apply_limb_priors(X, Y, priors, -1.0),
+                                     groups, [seg.root, *children, *placement])
     pred = apply_limb_priors(X, pred, priors, 1.0)
     F_band, residuals = band_placements(encoder, pred, return_residuals=True)
     blocks = encoder.blocks_
     F_joint = {c: pred[:, blocks[PLACEMENT_PREFIX + c]] for c in children}
     F_true = {c: Y[:, blocks[PLACEMENT_PREFIX + c]] for c in children}
     points = {c: _limb_points(encoder, c) for c in children}
-    return fit_band_weights(F_joint, F_band, F_true, residuals, points,
-                            encoder.joint_centres_)
+    models = fit_band_weights(F_joint, F_band, F_true, residuals, points,
+                              encoder.joint_centres_)
+    for k, c in enumerate(children):
+        models[c]["std_ref"] = float(np.median(std[:, 1 + len(children) + k]))
+    return models
 
 
-def apply_band_weights(encoder, Y: np.ndarray, models: dict) -> np.ndarray:
+def apply_band_weights(encoder, Y: np.ndarray, models: dict,
+                       std: dict | None = None) -> np.ndarray:
     """Pull each limb's predicted joint features toward its band estimate.
 
     Parameters
@@ -378,7 +384,15 @@ def apply_band_weights(encoder, Y: np.ndarray, models: dict) -> np.ndarray:
         Limb name -> ``{"weight": w, "scale": s}`` (:func:`fit_limb_band_weights`): per
         frame the band estimate gets ``gated_band_weight(w, s, d)``, ``d`` being how far
         the two estimates place the limb apart. ``w=0`` keeps the joint estimate;
-        ``s=inf`` is a fixed weight ``w``.
+        ``s=inf`` is a fixed weight ``w``. With a ``"std_ref"`` entry ``r`` and the
+        frame's posterior std ``p`` of the limb's placement (``std``), that weight is
+        further multiplied by ``min(1, (p / r)**2)``: where the regression is surer than
+        on the held-out motions the weight was chosen on, its own estimate counts for
+        more.
+    std : dict, optional
+        Limb name -> ndarray of shape (n_frames,): the posterior std of each limb's
+        placement block, as the regressor predicts it. Without it, or without
+        ``"std_ref"``, the weights are as above.
 
     Returns
     -------
@@ -393,5 +407,8 @@ def apply_band_weights(encoder, Y: np.ndarray, models: dict) -> np.ndarray:
         if model["weight"] > 0:
             block = encoder.blocks_[PLACEMENT_PREFIX + limb]
             w = gated_band_weight(model["weight"], model["scale"], residuals[limb])
+            ref = model.get("std_ref")
+            if std is not None and limb in std and ref is not None and ref > 0:
+                w = w * np.minimum(1.0, (np.asarray(std[limb], float) / ref) ** 2)
             Y[:, block] = blend_placements(Y[:, block], F_band[limb], w)
     return Y

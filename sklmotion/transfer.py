@@ -96,15 +96,16 @@ class MotionTransfer(BaseEstimator):
         pulled toward the one its predicted band implies
         (:func:`sklmotion.limbs.band_placements`). ``"auto"``: per limb, the weight that
         placed it best on the training motions held out in turn (GPs re-conditioned at
-        the fitted hyperparameters: one exact GP per root, limb and limb placement block
-        and motion, on at most 1500 pairs), cut on frames whose predicted bands fit each
-        other worse than there (:func:`sklmotion.limbs.gated_band_weight`); the weights
-        are in ``limb_band_weights_``. A number: that weight everywhere (``0``: the
-        regressed placement alone). Why ``"auto"``: better than the regressed placement
-        alone on all five synthetic novel motions (run_to_walk 14.6 -> 11.8 mm), and the
-        gate keeps most gains where the band fails on unseen realistic poses (17 of 20
-        better, the worst 9% worse). [MotionTransfer joint placement: limb shape input
-        and ``limb_band_weight``]
+        the fitted hyperparameters, on at most 1500 pairs), cut on frames whose predicted
+        bands fit each other worse than there (:func:`sklmotion.limbs.gated_band_weight`)
+        and, by ``(p / r)**2``, where the regression is surer (posterior std ``p``) than
+        there (median ``r``); in ``limb_band_weights_``. A number: that weight everywhere
+        (``0``: the regressed placement alone). Why ``"auto"``: better than the regressed
+        placement alone on all five synthetic novel motions (run_to_walk 14.6 -> 11.8
+        mm); the gate keeps most gains where the band fails on unseen realistic poses,
+        and the posterior-std cut lowered the realistic shape RMSE by 1.5% on average
+        (up to 10%; synthetic 0.5-1.5%). [MotionTransfer joint placement: limb shape
+        input and ``limb_band_weight``; ``limb_band_weight``: the band mix, re-measured]
     child_alignment_radius : float or None, default=1.0
         With ``part_alignment="rigid"``, a limb's vertices weigh ``exp(-(d / (r L))**2)``
         in its alignment (``d``: distance from the joint, ``L``: the limb's length;
@@ -216,8 +217,10 @@ class MotionTransfer(BaseEstimator):
         ``child_placement="joint"`` only: the priors the limb placement blocks correct
         (:func:`sklmotion.limbs.fit_limb_priors`; copy the source limb's rotation).
     limb_band_weights_ : dict
-        ``child_placement="joint"`` only: limb name -> ``{"weight": w, "scale": s}``, its
-        band estimate's weight and the band residual above which it is cut.
+        ``child_placement="joint"`` only: limb name -> ``{"weight": w, "scale": s,
+        "std_ref": r}``, its band estimate's weight, the band residual above which it is
+        cut, and the placement's median posterior std on the held-out motions below
+        which it is cut.
     reconstructor_ : MeshReconstructor
     placement_ : GroundedPlacement or None
         Fitted with ``placement="grounded"``.

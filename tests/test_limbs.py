@@ -137,6 +137,31 @@ def test_band_placements_of_true_shapes_are_the_true_placements(subject_frames):
                   - Y[:, pca.blocks_["placement:left_arm"]]).max() > 1e-3
 
 
+def test_band_weight_shrinks_where_the_regression_is_surer_than_held_out(subject_frames):
+    subject, Z = subject_frames
+    pca = BodyPartPCA(segmentation=subject.segmentation, n_components=44,
+                      child_placement="joint").fit(Z)
+    Y = pca.transform(Z)
+    wrong = Y.copy()  # wrong arm shapes: its band estimate differs from the joint one
+    wrong[:, pca.blocks_["left_arm"]] += 0.3 * Y[:, pca.blocks_["left_arm"]].std(axis=0)
+    F_band = band_placements(pca, wrong)
+    block = pca.blocks_["placement:left_arm"]
+    ref = 0.2
+    std = ref * np.linspace(0.0, 2.0, len(Y))  # from sure to twice as unsure as held out
+    model = {"left_arm": {"weight": 0.8, "scale": np.inf, "std_ref": ref}}
+    out = apply_band_weights(pca, wrong, model, {"left_arm": std})
+    expected = blend_placements(wrong[:, block], F_band["left_arm"],
+                                0.8 * np.minimum(1.0, (std / ref) ** 2))
+    np.testing.assert_allclose(out[:, block], expected, atol=1e-12)
+    np.testing.assert_allclose(out[0, block], blend_placements(
+        wrong[:1, block], F_band["left_arm"][:1], 0.0)[0], atol=1e-12)  # sure: joint only
+    # without the std, or a model saved before std_ref, the weight is the fitted one
+    plain = apply_band_weights(pca, wrong, {"left_arm": {"weight": 0.8, "scale": np.inf}})
+    np.testing.assert_allclose(apply_band_weights(pca, wrong, model)[:, block], plain[:, block])
+    np.testing.assert_allclose(plain[:, block], blend_placements(
+        wrong[:, block], F_band["left_arm"], 0.8), atol=1e-12)
+
+
 def test_blend_moves_along_the_arc_between_the_estimates():
     rng = np.random.default_rng(5)
     Ra, Rb = _rotations(20, seed=6, scale=0.5), _rotations(20, seed=7, scale=0.5)
@@ -296,6 +321,8 @@ def test_the_facade_mixes_regressed_and_band_placements(transfer_data, joint_mod
     assert all(0.0 <= w["weight"] <= 1.0 and 0.0 < w["scale"] < np.inf
                for w in weights.values())
     assert any(w["weight"] > 0 for w in weights.values())
+    # and how unsure the held-out placements were, which scales them per frame
+    assert all(np.isfinite(w["std_ref"]) and w["std_ref"] > 0 for w in weights.values())
     X = src.transform(model.source_rigid_.transform(seq.to_X()))
     mean, std = reg.predict(X, return_std=True)
     blocks = list(model.limb_priors_)
