@@ -25,7 +25,7 @@ def root_points(reference, root, attachments, up, joints=()) -> dict:
     centre = reference[root].mean(axis=0)
     low = [reference[np.asarray(a)].mean(axis=0) for a in attachments or ()
            if len(a) and (reference[np.asarray(a)].mean(axis=0) - centre) @ up < 0]
-    hips = [np.asarray(centre, dtype=float) for _, centre in joints or ()]
+    hips = [np.asarray(joint, dtype=float) for _, joint in joints or ()]
     return {"torso": centre, **({"pelvis": np.mean(low, axis=0)} if low else {}),
             **({"hips": np.mean(hips, axis=0)} if hips else {})}
 
@@ -80,9 +80,9 @@ def hips_path(reference, frames, root, joints, radius: float):
     """Rotation of the root part of ``frames`` from ``reference``, and the mean of the hip
     joints, each carried by the root part's vertices near it (a bending spine does not
     move it; the limb's own vertices would add the skin the thigh drags)."""
-    R, _ = rigid_align(reference[root], frames[:, root])
-    points = [carried_point(reference[root], frames[:, root], centre, radius)
-              for _, centre in joints]
+    ref, moved = reference[root], frames[:, root]
+    R, _ = rigid_align(ref, moved)
+    points = [carried_point(ref, moved, centre, radius) for _, centre in joints]
     return R, np.mean(points, axis=0)
 
 

@@ -439,9 +439,9 @@ class GroundedPlacement(BaseEstimator):
         """Set ``root_point_`` and the two anchors (see ``root_point``); return every
         candidate point both subjects have, name -> (source anchor, target anchor)."""
         cand_s = root_points(self.source_reference_, self.source_root_, source_attachments,
-                              self.source_up_, self.source_joints_)
+                             self.source_up_, self.source_joints_)
         cand_t = root_points(self.target_reference_, self.target_root_, target_attachments,
-                              self.target_up_, self.target_joints_)
+                             self.target_up_, self.target_joints_)
         names = [n for n in cand_s if n in cand_t]
         if self.root_point == "hips" and "hips" not in names:
             raise ValueError("root_point='hips' needs the joints of the limbs that hold the "
@@ -478,9 +478,9 @@ class GroundedPlacement(BaseEstimator):
         frames = np.asarray(frames, dtype=float)
         if point == "hips":
             return hips_path(getattr(self, f"{who}_reference_"), frames, root,
-                              getattr(self, f"{who}_joints_"), radius)
+                             getattr(self, f"{who}_joints_"), radius)
         return root_path(getattr(self, f"{who}_reference_")[root], frames[:, root], anchor,
-                          radius)
+                         radius)
 
     def _start_points(self, frames, who: str) -> np.ndarray:
         """Where the start point (``start_point_``) of each frame is."""
