@@ -10,13 +10,18 @@ transfer with each predicted block replaced by its true value and reports
 
 - ``floor``: every block true, decoded and reconstructed: the best the model can do;
 - ``raw`` and ``corrected``: the prediction before and after correction and stitching;
+- ``world placement``: every block true, placed in the world by the model's own
+  placement: the placement's own error (in the world only);
 - ``rigid``: the true global displacement (changes the error in the world only);
 - ``part <name>`` / ``parts``: that part's (every part's) true shape coefficients;
 - ``placement <limb>`` / ``placements``: the limb (every limb) moved to where the true
   limb sits relative to the torso, its predicted shape kept.
 
 The *share* of a row is the part of the corrected output's mean squared shape error that
-goes away with it. The same table is printed by ``sklmotion inspect MODEL SOURCE TRUTH``.
+goes away with it. In the world (the ``placed`` column of the printed table) every variant
+is placed anew by the model's grounded placement, which depends on the shape: a leg
+predicted too long lifts the whole body, so fixing that leg can fix the placement too.
+The same table is printed by ``sklmotion inspect MODEL SOURCE TRUTH``.
 
 Run ``python examples/plot_error_budget.py --output error_budget.png`` (about half a
 minute).
@@ -72,7 +77,8 @@ def budget_of(data, model):
 def plot(budgets: dict):
     fig, axes = plt.subplots(1, len(budgets), figsize=(6 * len(budgets), 4.5), squeeze=False)
     for ax, (title, budget) in zip(axes[0], budgets.items(), strict=True):
-        names = [r["name"] for r in budget.rows if r["name"] != "rigid"]
+        names = [r["name"] for r in budget.rows
+                 if r["name"] not in ("rigid", "world placement")]  # the world only
         values = [1000 * budget[n]["shape"] for n in names]
         colors = ["grey" if n in ("floor", "raw", "corrected") else
                   "C3" if n.startswith("placement") else "C0" for n in names]

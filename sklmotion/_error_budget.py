@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sklmotion._transfer_placement import grounded_placed
 from sklmotion.metrics import floor_error, foot_skating, shape_rmse, vertex_rmse
 from sklmotion.procrustes import apply_rigid, rigid_align
 from sklmotion.sequence import MeshSequence
@@ -78,7 +79,8 @@ class ErrorBudget:
         lines = [f"{'variant':<24}{'shape' + u:>14}{'placed' + u:>14}{'share':>8}  what"]
         for row in self.rows:
             placed = "-" if np.isnan(row["placed"]) else f"{scale * row['placed']:.4g}"
-            share = "" if row["name"] in ("raw", "corrected", "floor", "rigid") else \
+            share = "" if row["name"] in ("raw", "corrected", "floor", "world placement",
+                                          "rigid") else \
                 f"{100 * self.share(row['name']):.0f}%"
             lines.append(f"{row['name']:<24}{scale * row['shape']:>14.4g}{placed:>14}"
                          f"{share:>8}  {row['what']}")
@@ -138,11 +140,20 @@ def error_budget(model, source_sequence: MeshSequence, target_truth: MeshSequenc
     - ``floor``: every block true (the true target features of each frame decoded and
       reconstructed by the model's own reconstruction, true world placement): what the
       representation can reach at best;
+    - ``world placement``: every block true, placed in the world by the model's own
+      world placement (``placement="grounded"`` only): the placement's own error, with
+      a perfect shape to place;
     - ``rigid``: the true global displacement (changes the placed error only);
     - ``part <name>``: that part's true shape coefficients;
     - ``parts``: every part's true shape coefficients;
     - ``placement <limb>``: the limb moved rigidly to where the true limb sits relative
       to the torso (its predicted shape kept); ``placements``: all limbs at once.
+
+    The placed error of the ``part`` and ``placement`` rows is that of the variant as
+    the transfer would place it: with ``placement="grounded"`` the world placement
+    depends on the shape (the lowest vertex stands on the floor, the contact feet are
+    planted, the torso's orientation turns the body), so each variant is placed anew;
+    with ``placement="integrated"`` each takes the output's own placement.
 
     Parameters
     ----------
@@ -207,9 +218,16 @@ def error_budget(model, source_sequence: MeshSequence, target_truth: MeshSequenc
         placed = _limbs_placed_as_truth(rec.stitcher_.place(parts), truth, seg, limbs)
         return rec.reconstruct(placed, align_children=False)
 
-    # the transfer's own world placement of each frame, applied to every variant
+    # each variant placed in the world as the transfer would place it: anew by a
+    # grounded placement (it depends on the shape), else by the output's own placement
     pred_aligned = aligned(Y_pred)
     R_out, t_out = rigid_align(pred_aligned, out)
+    source_model_units = model.in_model_units(source_sequence, "source")
+
+    def world(mesh):
+        if model.placement_ is None:
+            return apply_rigid(mesh, R_out, t_out)
+        return grounded_placed(model, source_model_units, mesh)[0]
 
     rows = []
 
@@ -225,28 +243,30 @@ def error_budget(model, source_sequence: MeshSequence, target_truth: MeshSequenc
     R_true, T_true = rigid_align(floor, truth)
     add("floor", "every block true: the representation's best",
         floor, apply_rigid(floor, R_true, T_true))
+    if model.placement_ is not None:
+        add("world placement", "every block true, placed by the model: the placement's own",
+            floor, world(floor))
     add("rigid", "true global displacement", out, apply_rigid(pred_aligned, R_true, T_true))
     shape_blocks = [p for p in seg.names if p in blocks]
     for p in shape_blocks:
         Y = Y_pred.copy()
         Y[:, blocks[p]] = Y_true[:, blocks[p]]
         mesh = aligned(Y)
-        add(f"part {p}", f"true shape coefficients of {p}", mesh, apply_rigid(mesh, R_out, t_out))
+        add(f"part {p}", f"true shape coefficients of {p}", mesh, world(mesh))
     if len(shape_blocks) > 1:
         Y = Y_pred.copy()
         for p in shape_blocks:
             Y[:, blocks[p]] = Y_true[:, blocks[p]]
         mesh = aligned(Y)
-        add("parts", "true shape coefficients of every part", mesh,
-            apply_rigid(mesh, R_out, t_out))
+        add("parts", "true shape coefficients of every part", mesh, world(mesh))
     for c in children:
         mesh = aligned(Y_pred, [c])
         add(f"placement {c}", f"{c} placed as the true one relative to {seg.root}", mesh,
-            apply_rigid(mesh, R_out, t_out))
+            world(mesh))
     if len(children) > 1:
         mesh = aligned(Y_pred, children)
         add("placements", f"every limb placed as the true one relative to {seg.root}", mesh,
-            apply_rigid(mesh, R_out, t_out))
+            world(mesh))
     elif children:
         rows.append({**rows[-1], "name": "placements"})
     return ErrorBudget(rows, list(seg.names), children,

@@ -6,9 +6,11 @@ model's ``up_axis`` and ``floor``, the floor brought from the captures' units to
 model's, or None for the paper's integrated displacements); :func:`limb_joints` gives it
 the limbs' joint centres (its ``"hips"`` root point), and :func:`target_leg_weights`
 the legs the foot lock bends (``target_leg_weights_``). At transfer,
-:func:`placed_target` puts the predicted parts together and places them, and
+:func:`placed_target` puts the predicted parts together and places them
+(:func:`grounded_placed` places any target shapes the same way), and
 :func:`lock_target_feet` holds the target's standing feet by bending the legs that carry
-them (``MotionTransfer(foot_lock=True)``). Private module, used by :mod:`sklmotion.transfer`.
+them (``MotionTransfer(foot_lock=True)``). Private module, used by :mod:`sklmotion.transfer`
+and the error budget.
 """
 
 from __future__ import annotations
@@ -20,8 +22,8 @@ from sklmotion.placement import GroundedPlacement, leg_weights, lock_feet
 from sklmotion.procrustes import apply_rigid, rigid_align
 from sklmotion.sequence import MeshSequence
 
-__all__ = ["world_placement", "fit_world_placement", "placed_target", "target_leg_weights",
-           "lock_target_feet", "limb_joints"]
+__all__ = ["world_placement", "fit_world_placement", "placed_target", "grounded_placed",
+           "target_leg_weights", "lock_target_feet", "limb_joints"]
 
 
 def world_placement(model) -> GroundedPlacement | None:
@@ -90,15 +92,29 @@ def placed_target(model, sequence, reconstructor, parts, Y, initial_rotation,
             parts, rigid=Y[:, model.target_parts_.blocks_["rigid"]],
             initial_rotation=initial_rotation, initial_translation=initial_translation,
             as_sequence=True, fps=sequence.fps)
-    aligned = reconstructor.reconstruct(parts)
+    placed, contacts = grounded_placed(model, sequence, reconstructor.reconstruct(parts),
+                                       initial_rotation, initial_translation)
+    out = MeshSequence(placed, model.target_faces_, fps=sequence.fps)
+    out.metadata["contacts"] = contacts
+    return out
+
+
+def grounded_placed(model, sequence, aligned, initial_rotation=None,
+                    initial_translation=None) -> tuple[np.ndarray, np.ndarray]:
+    """The target shapes ``aligned`` (one per frame of the source motion ``sequence``,
+    in the target's reference frame) placed in the world by the fitted grounded
+    placement, feet locked with ``foot_lock``, and the source contacts they were
+    planted on.
+
+    ``model`` is a fitted MotionTransfer with ``placement_`` set; everything in model
+    units.
+    """
     R, T, contacts = model.placement_.place(
         sequence.vertices, aligned, sequence.fps, initial_rotation, initial_translation)
     placed = apply_rigid(aligned, R, T)
     if getattr(model, "foot_lock", False):
         placed = lock_target_feet(model, placed, contacts)
-    out = MeshSequence(placed, model.target_faces_, fps=sequence.fps)
-    out.metadata["contacts"] = contacts
-    return out
+    return placed, contacts
 
 
 def target_leg_weights(model) -> list:

@@ -69,6 +69,41 @@ def test_budget_of_the_output_itself_is_zero(source, model, output):
     assert budget["raw"]["shape"] > 1e-6 * scale  # the stitching does change it
     for limb in budget.children:  # a limb already where the truth has it stays there
         assert budget[f"placement {limb}"]["shape"] < 1e-4 * scale
+        # and, placed anew by the grounded placement, lands where the output stands
+        assert budget[f"placement {limb}"]["placed"] < 1e-3 * scale
+    # the truth is a shape the model itself placed: placing its floor lands on it too
+    assert budget["world placement"]["shape"] == budget["floor"]["shape"]
+    assert budget["world placement"]["placed"] < 1e-3 * scale
+
+
+def test_world_placement_row_finds_a_target_standing_elsewhere(source, model, output):
+    # the same motion captured 0.3 m to the side: every shape is right, only the world
+    # placement is wrong, and every variant placed by the model keeps that error
+    V = output.vertices.copy()
+    V[..., 0] += 0.3
+    budget = error_budget(model, source, MeshSequence(V, output.faces, fps=output.fps),
+                          np.arange(source.n_frames))
+    assert budget["world placement"]["placed"] == pytest.approx(0.3, rel=0.01)
+    assert budget["parts"]["placed"] == pytest.approx(0.3, rel=0.01)
+    assert budget["rigid"]["placed"] < 1e-3  # the true placement fixes it
+    assert budget["world placement"]["shape"] == pytest.approx(budget["floor"]["shape"])
+    assert "world placement" in budget.to_table(1000, "mm")
+
+
+def test_integrated_placement_has_no_world_placement_row(data, source):
+    model = MotionTransfer(n_components=6, correction=False, child_placement=False,
+                           placement="integrated", random_state=0).fit(
+        [p.source for p in data.train], [p.target for p in data.train],
+        [p.keyposes for p in data.train],
+        source_segmentation=data.source.segmentation,
+        target_segmentation=data.target.segmentation)
+    output = model.transfer(source)
+    budget = error_budget(model, source, output, np.arange(source.n_frames))
+    names = [row["name"] for row in budget.rows]
+    assert "world placement" not in names and "floor" in names
+    scale = np.ptp(output.vertices[0], axis=0).max()
+    for limb in budget.children:  # each variant takes the output's own placement
+        assert budget[f"placement {limb}"]["placed"] < 1e-4 * scale
 
 
 def test_a_misplaced_limb_is_found(source, model, output):
