@@ -23,6 +23,7 @@ __all__ = [
     "sole_steps",
     "heading_rotation",
     "leg_weights",
+    "holding_limb",
     "lock_feet",
 ]
 
@@ -314,6 +315,26 @@ def sole_steps(foot, up, tol: float) -> tuple[np.ndarray, np.ndarray]:
 
 def heading_rotation(angle, up) -> np.ndarray:
     return Rotation.from_rotvec(np.asarray(angle)[:, None] * up).as_matrix()
+
+
+def holding_limb(foot, limbs) -> int | None:
+    """Index of the limb in ``limbs`` (lists of vertex indices) that holds ``foot`` (its
+    vertices): the one with most of them, if it has more than half; else None (a foot
+    split between parts, or on none of them).
+
+    Examples
+    --------
+    >>> holding_limb([1, 2, 3, 4], [[0, 1], [2, 3, 4, 5]])
+    1
+    >>> holding_limb([1, 2, 3, 4], [[0, 1, 2], [3, 4, 5]]) is None  # half each
+    True
+    """
+    foot = np.asarray(foot, dtype=np.int64)
+    counts = [int(np.isin(foot, np.asarray(limb, dtype=np.int64)).sum()) for limb in limbs]
+    if not counts:
+        return None
+    best = int(np.argmax(counts))
+    return best if 2 * counts[best] > len(foot) else None
 
 
 def leg_weights(reference, leg, foot, hip) -> np.ndarray:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from sklmotion._ground import holding_limb
 from sklmotion.procrustes import rigid_align
 
 __all__ = ["root_points", "hip_joints", "root_path", "carried_point", "hips_path",
@@ -40,8 +41,8 @@ def hip_joints(joints, feet) -> list:
         Per limb attached to the root part: its vertices and its joint centre (the pivot
         it turns about relative to the root part), in reference coordinates.
     feet : list of array-like of int
-        Each foot's vertices (:func:`find_feet`); a limb holds a foot when it has most of
-        its vertices.
+        Each foot's vertices (:func:`find_feet`); a limb holds a foot when it has more
+        than half of its vertices (:func:`holding_limb`).
 
     Returns
     -------
@@ -52,10 +53,10 @@ def hip_joints(joints, feet) -> list:
         centre = np.asarray(centre, dtype=float)
         if centre.shape != (3,):
             raise ValueError(f"a joint centre must be a 3-D point; got shape {centre.shape}")
-        limb = np.asarray(limb, dtype=np.int64)
-        if any(2 * np.isin(foot, limb).sum() > len(foot) for foot in feet):
-            out.append((limb, centre))
-    return out
+        out.append((np.asarray(limb, dtype=np.int64), centre))
+    # a foot on one of these limbs makes its joint a hip
+    holders = {holding_limb(foot, [limb for limb, _ in out]) for foot in feet}
+    return [joint for k, joint in enumerate(out) if k in holders]
 
 
 def root_path(reference, frames, anchor, radius: float | None):

@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 from sklearn.base import clone
 
+from sklmotion._ground import holding_limb
 from sklmotion.placement import GroundedPlacement, leg_weights, lock_feet
 from sklmotion.procrustes import apply_rigid, rigid_align
 from sklmotion.sequence import MeshSequence
@@ -131,10 +132,10 @@ def target_leg_weights(model) -> list:
     limbs = [c for c in seg.names if seg.parents[c] is not None]
     legs = []
     for k, foot in enumerate(gp.target_feet_):
-        share = {c: int(np.isin(foot, seg.parts[c]).sum()) for c in limbs}
-        limb = max(share, key=share.get) if share else None
-        if limb is None or 2 * share[limb] < len(foot):
+        held = holding_limb(foot, [seg.parts[c] for c in limbs])
+        if held is None:
             continue
+        limb = limbs[held]
         hip = ref[seg.bands[limb]].mean(axis=0)
         legs.append((k, seg.parts[limb], leg_weights(ref, seg.parts[limb], foot, hip)))
     return legs
