@@ -85,6 +85,11 @@ __all__ = [
     "hip_joints",
 ]
 
+# how much closer the hips' training paths must be (relative mismatch) for "auto" to
+# follow them rather than the torso's or pelvis' (see GroundedPlacement's root_point)
+_HIPS_MARGIN = 0.1
+
+
 def _group_rates(fps, groups) -> dict:
     """Frame rate of each training pair: one for all, or one per pair (``groups`` label
     the pairs ``0 .. n - 1``)."""
@@ -167,15 +172,20 @@ class GroundedPlacement(BaseEstimator):
           part's vertices within about ``anchor_radius`` body heights of it;
         - ``"auto"``: of ``"pelvis"`` and ``"torso"``, the one whose paths differ least
           between the two subjects on the training pairs, after one scale, turn and
-          shift per pair (``root_point_mismatch_``). How a
+          shift per pair (``root_point_mismatch_``); the hips instead when their paths
+          differ clearly less, by more than 10% of the best of the other two. How a
           body's skin follows its pelvis depends on the body and its rig: on one
           captured pair the pelvis path transfers 2-5x better than the torso centroid's
           (a crouch moves the centroid), on another the centroid's does (the pelvis skin
-          follows the thighs). The hips' paths came within 0.1-5% of the best of the
-          two on the synthetic set and on four captured pairs; following them changed
-          the placed error by -11 to +5% on the captured pairs and by up to +37% on the
-          synthetic set, so "auto" does not pick them as the path. They place the start
-          better (``start_point_``).
+          follows the thighs). On one captured pair (a tall slim source, a short heavy
+          target) the hips' paths differ 14-27% less than the torso's, and following
+          them cut the placed error by 1-39% (most on bending and sitting motions); on
+          another (14% less) it changed it by -9 to +11%. On three more pairs and on
+          the synthetic set the hips come within 0.1-5% of the best of the other two,
+          and following them on such a near tie changed the placed error by -25 to
+          +21% on captured pairs and by up to +85% on the synthetic duck walk, so there
+          "auto" keeps the torso or pelvis. The hips place the start better
+          (``start_point_``).
     anchor_radius : float, default=0.2
         See ``root_point="pelvis"`` and ``"hips"``.
     ground : {"scaled", "shared"}, default="scaled"
@@ -452,19 +462,24 @@ class GroundedPlacement(BaseEstimator):
                              f"root part's centre on both subjects (the hips); these "
                              f"subjects allow {names}")
         self.root_point_mismatch_ = {}
-        # the path "auto" follows: the hips are a start point only (below)
-        paths = [n for n in names if n != "hips"]
-        if self.root_point == "auto" and len(paths) > 1:
+        if self.root_point == "auto" and len(names) > 1:
             basis_s = horizontal_basis(self.source_up_)
             basis_t = horizontal_basis(self.target_up_)
-            for name in paths:
+            for name in names:
                 Ps = self._root_path(Vs[rs], "source", name, cand_s[name])[1] @ basis_s.T
                 Pt = self._root_path(Vt[rt], "target", name, cand_t[name])[1] @ basis_t.T
                 self.root_point_mismatch_[name] = path_mismatch(
                     Ps, Pt, groups) / self.target_height_
-            name = min(self.root_point_mismatch_, key=self.root_point_mismatch_.get)
+            mismatch = self.root_point_mismatch_
+            others = {n: m for n, m in mismatch.items() if n != "hips"}
+            name = min(others, key=others.get)
+            # the hips only when their paths agree clearly better: near a tie the
+            # choice is noise, and following the hips then cost up to +85% (below)
+            if "hips" in mismatch and mismatch["hips"] < (1 - _HIPS_MARGIN) * others[name]:
+                name = "hips"
         else:
-            name = paths[-1] if self.root_point == "auto" else self.root_point
+            name = [n for n in names if n != "hips"][-1] if self.root_point == "auto" \
+                else self.root_point
         self.root_point_ = name
         self.source_anchor_, self.target_anchor_ = cand_s[name], cand_t[name]
         return {n: (cand_s[n], cand_t[n]) for n in names}

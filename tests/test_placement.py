@@ -236,6 +236,34 @@ def test_auto_root_point_picks_the_path_that_transfers(data):
     assert mismatch["pelvis"] == pytest.approx(plain["pelvis"], rel=0.02)
 
 
+def test_auto_follows_the_hips_only_when_their_paths_agree_clearly_better(data, monkeypatch):
+    joints = {"source_joints": _band_joints(data, "source"),
+              "target_joints": _band_joints(data, "target")}
+    plain = _fit(data, **joints)
+    mismatch = plain.root_point_mismatch_
+    assert set(mismatch) == {"torso", "pelvis", "hips"}
+    # on this synthetic pair the three nearly tie: the torso or pelvis is kept
+    others = min(mismatch["torso"], mismatch["pelvis"])
+    assert abs(mismatch["hips"] - others) < 0.1 * others and plain.root_point_ != "hips"
+    # the target's torso and pelvis paths made to wander (as a bending body's skin
+    # does), its hips not: the hips are followed
+    root_path = GroundedPlacement._root_path
+
+    def wandering(self, frames, who, point, anchor):
+        R, P = root_path(self, frames, who, point, anchor)
+        if who == "target" and point != "hips" and len(P) > 100:
+            P = P + 0.05 * np.stack([np.sin(np.arange(len(P)) * 0.3),
+                                     np.cos(np.arange(len(P)) * 0.2), np.zeros(len(P))], 1)
+        return R, P
+
+    monkeypatch.setattr(GroundedPlacement, "_root_path", wandering)
+    hips = _fit(data, **joints)
+    assert hips.root_point_ == "hips"
+    assert hips.root_point_mismatch_["hips"] == pytest.approx(mismatch["hips"])
+    assert hips.root_point_mismatch_["hips"] < 0.9 * min(
+        hips.root_point_mismatch_["torso"], hips.root_point_mismatch_["pelvis"])
+
+
 def _torso_tilt(frames, seg, up=(0, 0, 1.0)):
     """Angle (deg) of each frame's torso axis (torso centre to shoulders) to up."""
     torso = frames[:, seg.parts[seg.root]].mean(1)
