@@ -18,6 +18,7 @@ __all__ = [
     "find_feet",
     "ground_contacts",
     "support_height",
+    "through_floor",
     "swing_twist",
     "horizontal_basis",
     "sole_steps",
@@ -233,6 +234,36 @@ def ground_contacts(frames, feet, up, floor, fps, speed_tol: float = 0.05,
         out[:, k] = ((speed < speed_tol * body_height)
                      & (h[:, idx].min(axis=1) - lowest < height_tol * body_height))
     return out
+
+
+def through_floor(lift, foot_lift, tol: float) -> np.ndarray:
+    """How surely a body's lowest point went *through* the floor, per frame, in [0, 1].
+
+    A floor bears what stands on it: a point of the body below it while the feet stand on
+    or above it (a hand, an elbow) is an artefact of the capture or of its retargeting,
+    not something to copy. 0 while the lowest point is within ``tol`` of the feet (or of
+    the floor, for feet above it), rising to 1 at ``2 * tol`` below.
+
+    Parameters
+    ----------
+    lift : array-like of shape (n_frames,)
+        Height of the body's lowest point above the floor.
+    foot_lift : array-like of shape (n_frames,)
+        Height of the lowest point of its feet above the floor.
+    tol : float
+
+    Returns
+    -------
+    ndarray of shape (n_frames,)
+
+    Examples
+    --------
+    >>> through_floor([0.0, -0.1, -0.03, 0.2], [0.0, 0.0, 0.0, 0.3], tol=0.02).tolist()
+    [0.0, 1.0, 0.5, 0.0]
+    """
+    lift = np.asarray(lift, dtype=float)
+    stand = np.minimum(np.asarray(foot_lift, dtype=float), 0.0)
+    return np.clip((stand - lift) / tol - 1.0, 0.0, 1.0)
 
 
 def support_height(lowest, standing) -> np.ndarray:

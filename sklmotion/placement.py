@@ -16,7 +16,9 @@ placement as its own problem and splits it into what is absolute and what is int
     ground when the source stands, the scaled clearance in a jump, the scaled rise of a
     stair); with ``ground="shared"`` (both captured on the same floor, stairs and props)
     the target stands on the very ground the source stands on (:func:`support_height`)
-    and only its clearance above that ground is scaled;
+    and only its clearance above that ground is scaled. A source hand (or any point
+    but a foot) below the floor while the feet stand went through it
+    (:func:`through_floor`): there the target's feet stand as high as the source's;
 
 - **integrated, "zero in, zero out"** (a still source gives a still target):
 
@@ -66,6 +68,7 @@ from sklmotion._ground import (
     sole_steps,
     support_height,
     swing_twist,
+    through_floor,
     up_axis_and_floor,
 )
 from sklmotion._planting import planted_path
@@ -80,6 +83,7 @@ __all__ = [
     "ground_contacts",
     "swing_twist",
     "support_height",
+    "through_floor",
     "leg_weights",
     "lock_feet",
     "hip_joints",
@@ -563,13 +567,23 @@ class GroundedPlacement(BaseEstimator):
         W -= centre[:, None]  # placed root point = T + centre
 
         # height: the lowest vertex as high above the floor as the source's, scaled (with
-        # ground="shared" only its clearance above the ground the source stands on)
+        # ground="shared" only its clearance above the ground the source stands on); where
+        # a source hand goes through the floor its feet are what stands: the target's
+        # lowest foot point instead stands as high as the source's
         contacts = self.source_contacts(Vs, fps)
-        lift = (Vs @ up_s).min(axis=1) - self.source_floor_
+        h_s, h_t = Vs @ up_s, W @ up_t
+        lift = h_s.min(axis=1) - self.source_floor_
+        low_t = h_t.min(axis=1)
+        if self.source_feet_ and self.target_feet_:
+            foot_lift = np.min([h_s[:, f].min(axis=1) for f in self.source_feet_],
+                               axis=0) - self.source_floor_
+            through = through_floor(lift, foot_lift, self.height_tol * self.source_height_)
+            lift = lift + through * (np.minimum(foot_lift, 0.0) - lift)
+            low_feet = np.min([h_t[:, f].min(axis=1) for f in self.target_feet_], axis=0)
+            low_t = low_t + through * (low_feet - low_t)
         ground = np.zeros(n) if getattr(self, "ground", "scaled") == "scaled" else support_height(
             lift, contacts.any(axis=1))
-        height = (self.target_floor_ + ground + self.height_scale_ * (lift - ground)
-                  - (W @ up_t).min(axis=1))
+        height = self.target_floor_ + ground + self.height_scale_ * (lift - ground) - low_t
 
         # horizontal: scaled source travel, contact feet planted
         H_s = heading_rotation(yaw_s, up_s)

@@ -128,6 +128,28 @@ def test_still_source_gives_still_target(data, placement):
     assert drift < 0.01 and contacts.any(axis=1).all()
 
 
+def test_a_source_hand_through_the_floor_does_not_sink_the_target(data, placement):
+    # the source's hand pushed 12 cm under the floor for some frames (a capture or
+    # retargeting artefact): its feet still stand, and the target stays where it was
+    pair = data.test[0]
+    seg = data.source.segmentation
+    arm = seg.parts[[c for c in seg.children(seg.root) if "arm" in c][0]]
+    src = pair.source.vertices.copy()
+    shapes = pair.target.vertices[pair.correspondence]
+    frames = np.arange(10, 16)
+    lowest_arm = src[frames][:, arm, 2].min(axis=1)
+    src[frames[:, None], arm, 2] -= (lowest_arm - placement.source_floor_ + 0.12)[:, None]
+    assert (src[frames].min(axis=1)[:, 2] < placement.source_floor_ - 0.11).all()
+    R0, T0, _ = placement.place(pair.source.vertices, shapes, pair.source.fps)
+    R1, T1, _ = placement.place(src, shapes, pair.source.fps)
+    up = placement.target_up_
+    # the feet of every frame stand as high as they did (the source's feet did not move)
+    h0, h1 = apply_rigid(shapes, R0, T0) @ up, apply_rigid(shapes, R1, T1) @ up
+    feet = np.concatenate(placement.target_feet_)
+    np.testing.assert_allclose(h1[:, feet].min(axis=1), h0[:, feet].min(axis=1), atol=0.01)
+    assert np.abs(h1.min(axis=1) - h0.min(axis=1)).max() < 0.02
+
+
 def test_planted_feet_stay_planted_and_walk_travels_the_true_distance(data, placement):
     # exact target shapes, placed from the source alone: the feet the source stands on
     # stay put, on the floor, and the body covers the target's own distance
