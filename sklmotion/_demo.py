@@ -181,12 +181,23 @@ def _placement_summary(model, out, truth) -> str:
             f"{1000 * m['floor_error']:.0f} mm ({100 * m['contact_share']:.0f}% contact frames)")
 
 
+def truth_at_source_frames(pair):
+    """The true target frame of each source frame of a dataset ``pair``, as a sequence
+    at the source's frame rate (its frame ``i`` shows the moment of source frame ``i``,
+    so drawn frames are labelled with the source's times)."""
+    from sklmotion.sequence import MeshSequence
+
+    picked = pair.target[pair.correspondence]
+    return MeshSequence(picked.vertices, picked.faces, fps=pair.source.fps,
+                        name=picked.name, metadata=picked.metadata)
+
+
 def _step_transfer_preview(ctx: DemoContext) -> None:
     from sklmotion.plotting import render_frames
 
     pair = ctx.dataset.test[0]
     out = ctx.transferred[pair.kind]
-    truth = pair.target[pair.correspondence]
+    truth = truth_at_source_frames(pair)
     path = ctx.out / "transfer.png"
     frames = np.linspace(0, pair.source.n_frames - 1, 6).round().astype(int)
     render_frames([pair.source, out, truth], frames=frames.tolist(), path=path,

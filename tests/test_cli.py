@@ -90,6 +90,19 @@ def test_demo_transfers_the_novel_motion(demo_dir, capsys):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_demo_draws_the_truth_at_the_source_s_frame_times():
+    from sklmotion._demo import truth_at_source_frames
+    from sklmotion.datasets.transfer import make_transfer_dataset
+
+    pair = make_transfer_dataset(0, train_kinds=("walk",), test_kinds=("duck",)).test[0]
+    assert pair.target.fps == 2 * pair.source.fps  # the labels would say half the time
+    truth = truth_at_source_frames(pair)
+    assert truth.fps == pair.source.fps and truth.n_frames == pair.source.n_frames
+    np.testing.assert_array_equal(truth.vertices[7], pair.target.vertices[pair.correspondence[7]])
+    np.testing.assert_array_equal(truth.metadata["phase"],
+                                  pair.target.metadata["phase"][pair.correspondence])
+
+
 def test_fit_and_transfer_own_captures(tmp_path, demo_dir, capsys):
     pairs = demo_dir / "dataset" / "train_pairs.json"  # written by the demo for `fit`
     model = tmp_path / "model.skops"
