@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from sklmotion._cli_errors import UsageError, as_options, check_can_draw
+from sklmotion.sequence import MeshSequence
 
 __all__ = ["DemoContext", "DEMO_STEPS", "demo_outputs", "run_demo"]
 
@@ -181,12 +182,10 @@ def _placement_summary(model, out, truth) -> str:
             f"{1000 * m['floor_error']:.0f} mm ({100 * m['contact_share']:.0f}% contact frames)")
 
 
-def truth_at_source_frames(pair):
+def truth_at_source_frames(pair) -> MeshSequence:
     """The true target frame of each source frame of a dataset ``pair``, as a sequence
     at the source's frame rate (its frame ``i`` shows the moment of source frame ``i``,
     so drawn frames are labelled with the source's times)."""
-    from sklmotion.sequence import MeshSequence
-
     picked = pair.target[pair.correspondence]
     return MeshSequence(picked.vertices, picked.faces, fps=pair.source.fps,
                         name=picked.name, metadata=picked.metadata)
