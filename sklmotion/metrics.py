@@ -36,6 +36,18 @@ def _as_vertices(A, name: str) -> np.ndarray:
     return A
 
 
+def _paired_vertices(y_true, y_pred) -> tuple[np.ndarray, np.ndarray]:
+    """``y_true`` and ``y_pred`` as (n_frames, n_vertices, 3) arrays of one shape."""
+    true = _as_vertices(y_true, "y_true")
+    pred = _as_vertices(y_pred, "y_pred")
+    if true.shape != pred.shape:
+        raise ValueError(
+            f"y_true and y_pred have different shapes (frames, vertices, 3): "
+            f"{true.shape} vs {pred.shape}"
+        )
+    return true, pred
+
+
 def vertex_errors(y_true, y_pred) -> np.ndarray:
     """Euclidean distance of each predicted vertex to its true position.
 
@@ -54,13 +66,7 @@ def vertex_errors(y_true, y_pred) -> np.ndarray:
     >>> vertex_errors(np.zeros((1, 6)), np.array([[3.0, 4.0, 0.0, 0.0, 0.0, 1.0]]))
     array([[5., 1.]])
     """
-    true = _as_vertices(y_true, "y_true")
-    pred = _as_vertices(y_pred, "y_pred")
-    if true.shape != pred.shape:
-        raise ValueError(
-            f"y_true and y_pred have different shapes (frames, vertices, 3): "
-            f"{true.shape} vs {pred.shape}"
-        )
+    true, pred = _paired_vertices(y_true, y_pred)
     return np.linalg.norm(pred - true, axis=2)
 
 
@@ -107,13 +113,7 @@ def shape_rmse(y_true, y_pred) -> float:
     """
     from sklmotion.procrustes import apply_rigid, rigid_align
 
-    true = _as_vertices(y_true, "y_true")
-    pred = _as_vertices(y_pred, "y_pred")
-    if true.shape != pred.shape:
-        raise ValueError(
-            f"y_true and y_pred have different shapes (frames, vertices, 3): "
-            f"{true.shape} vs {pred.shape}"
-        )
+    true, pred = _paired_vertices(y_true, y_pred)
     R, t = rigid_align(pred, true)
     return vertex_rmse(true, apply_rigid(pred, R, t))
 
