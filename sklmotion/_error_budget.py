@@ -221,13 +221,16 @@ def error_budget(model, source_sequence: MeshSequence, target_truth: MeshSequenc
     # each variant placed in the world as the transfer would place it: anew by a
     # grounded placement (it depends on the shape), else by the output's own placement
     pred_aligned = aligned(Y_pred)
-    R_out, t_out = rigid_align(pred_aligned, out)
-    source_model_units = model.in_model_units(source_sequence, "source")
+    if model.placement_ is None:
+        R_out, t_out = rigid_align(pred_aligned, out)
 
-    def world(mesh):
-        if model.placement_ is None:
+        def world(mesh):
             return apply_rigid(mesh, R_out, t_out)
-        return grounded_placed(model, source_model_units, mesh)[0]
+    else:
+        source_model_units = model.in_model_units(source_sequence, "source")
+
+        def world(mesh):
+            return grounded_placed(model, source_model_units, mesh)[0]
 
     rows = []
 

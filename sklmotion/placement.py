@@ -478,12 +478,11 @@ class GroundedPlacement(BaseEstimator):
             others = {n: m for n, m in mismatch.items() if n != "hips"}
             name = min(others, key=others.get)
             # the hips only when their paths agree clearly better: near a tie the
-            # choice is noise, and following the hips then cost up to +85% (below)
+            # choice is noise, and following the hips then cost up to +85% (root_point)
             if "hips" in mismatch and mismatch["hips"] < (1 - _HIPS_MARGIN) * others[name]:
                 name = "hips"
         else:
-            name = [n for n in names if n != "hips"][-1] if self.root_point == "auto" \
-                else self.root_point
+            name = names[0] if self.root_point == "auto" else self.root_point  # the torso
         self.root_point_ = name
         self.source_anchor_, self.target_anchor_ = cand_s[name], cand_t[name]
         return {n: (cand_s[n], cand_t[n]) for n in names}
@@ -577,8 +576,9 @@ class GroundedPlacement(BaseEstimator):
         if self.source_feet_ and self.target_feet_:
             foot_lift = np.min([h_s[:, f].min(axis=1) for f in self.source_feet_],
                                axis=0) - self.source_floor_
-            through = through_floor(lift, foot_lift, self.height_tol * self.source_height_)
-            lift = lift + through * (np.minimum(foot_lift, 0.0) - lift)
+            stand = np.minimum(foot_lift, 0.0)  # where the feet bear on the floor
+            through = through_floor(lift, stand, self.height_tol * self.source_height_)
+            lift = lift + through * (stand - lift)
             low_feet = np.min([h_t[:, f].min(axis=1) for f in self.target_feet_], axis=0)
             low_t = low_t + through * (low_feet - low_t)
         ground = np.zeros(n) if getattr(self, "ground", "scaled") == "scaled" else support_height(
