@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sklmotion._transfer_placement import grounded_placed
+from sklmotion.limbs import band_offsets
 from sklmotion.metrics import floor_error, foot_skating, shape_rmse, vertex_rmse
 from sklmotion.procrustes import apply_rigid, rigid_align
 from sklmotion.sequence import MeshSequence
@@ -144,7 +145,9 @@ def error_budget(model, source_sequence: MeshSequence, target_truth: MeshSequenc
       world placement (``placement="grounded"`` only): the placement's own error, with
       a perfect shape to place;
     - ``rigid``: the true global displacement (changes the placed error only);
-    - ``part <name>``: that part's true shape coefficients;
+    - ``part <name>``: that part's true shape coefficients (with
+      ``limb_offset="band"`` the limbs' offsets then follow the true shape, as the
+      transfer would place them);
     - ``parts``: every part's true shape coefficients;
     - ``placement <limb>``: the limb moved rigidly to where the true limb sits relative
       to the torso (its predicted shape kept); ``placements``: all limbs at once.
@@ -251,16 +254,21 @@ def error_budget(model, source_sequence: MeshSequence, target_truth: MeshSequenc
             floor, world(floor))
     add("rigid", "true global displacement", out, apply_rigid(pred_aligned, R_true, T_true))
     shape_blocks = [p for p in seg.names if p in blocks]
-    for p in shape_blocks:
+    # limbs whose offsets follow the predicted bands follow the swapped-in true shapes
+    band = getattr(model, "limb_offset", "regressed") == "band" and \
+        hasattr(model, "limb_band_weights_")  # set by child_placement="joint" only
+
+    def with_true(names):
         Y = Y_pred.copy()
-        Y[:, blocks[p]] = Y_true[:, blocks[p]]
-        mesh = aligned(Y)
+        for p in names:
+            Y[:, blocks[p]] = Y_true[:, blocks[p]]
+        return band_offsets(enc, Y) if band else Y
+
+    for p in shape_blocks:
+        mesh = aligned(with_true([p]))
         add(f"part {p}", f"true shape coefficients of {p}", mesh, world(mesh))
     if len(shape_blocks) > 1:
-        Y = Y_pred.copy()
-        for p in shape_blocks:
-            Y[:, blocks[p]] = Y_true[:, blocks[p]]
-        mesh = aligned(Y)
+        mesh = aligned(with_true(shape_blocks))
         add("parts", "true shape coefficients of every part", mesh, world(mesh))
     for c in children:
         mesh = aligned(Y_pred, [c])

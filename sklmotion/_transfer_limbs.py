@@ -7,7 +7,8 @@ then chooses, on training motions held out one at a time, how far each limb is p
 toward the placement its predicted band implies (``limb_band_weights_``). At transfer,
 :func:`limb_placements` turns the regressed corrections back into placements: shrunk
 where the posterior is wide, the copy added back, pulled toward the band estimate (less
-where the regression is surer than on the held-out motions).
+where the regression is surer than on the held-out motions), and (``limb_offset="band"``)
+each limb's offset set where its predicted band lies on its parent's.
 Private module, used by :mod:`sklmotion.transfer`.
 """
 
@@ -19,6 +20,7 @@ from sklmotion._joint_features import PLACEMENT_PREFIX
 from sklmotion.limbs import (
     apply_band_weights,
     apply_limb_priors,
+    band_offsets,
     fit_limb_band_weights,
     shrink_corrections,
 )
@@ -48,7 +50,7 @@ def fit_transfer_band_weights(model, dense, Y) -> dict:
     return fit_limb_band_weights(
         model.regressor_, model.target_parts_, dense.X[rows],
         apply_limb_priors(dense.X[rows], Y[rows], model.limb_priors_, 1.0),
-        dense.pair[rows], model.limb_priors_)
+        dense.pair[rows], model.limb_priors_, limb_offset=model.limb_offset)
 
 
 def limb_placements(model, X: np.ndarray, Y: np.ndarray, std: np.ndarray) -> np.ndarray:
@@ -65,4 +67,8 @@ def limb_placements(model, X: np.ndarray, Y: np.ndarray, std: np.ndarray) -> np.
     models = getattr(model, "limb_band_weights_", {})
     placement_std = {limb: std[:, names.index(PLACEMENT_PREFIX + limb)] for limb in models
                      if PLACEMENT_PREFIX + limb in names}
-    return apply_band_weights(model.target_parts_, Y, models, placement_std)
+    Y = apply_band_weights(model.target_parts_, Y, models, placement_std)
+    # absent in a model saved before the band offsets: the offsets as regressed
+    if getattr(model, "limb_offset", "regressed") == "band":
+        Y = band_offsets(model.target_parts_, Y)
+    return Y

@@ -11,7 +11,8 @@ moves ``t``) and the rotation vector wraps at pi, so a regressor extrapolates it
   Gaussian process or a linear model can interpolate and extrapolate, turned back into a
   rotation by Gram-Schmidt (:func:`rotation_from_6d`);
 - the joint's offset ``d = R c_limb + t - c_torso``: how far the joint centre moved in
-  the torso's coordinates (small and nearly constant for a real joint).
+  the torso's coordinates (nearly constant for a rigid limb on a real joint; a bending
+  limb's rigid fit moves it by centimetres, which :func:`band_offsets` corrects).
 
 ``c_limb`` / ``c_torso`` is one point seen from both parts' reference coordinates: the
 pivot about which the limb turns over the training frames (:func:`fit_joint_centre`).
@@ -42,6 +43,12 @@ the band, and :func:`gated_band_weight` cuts that weight on frames where the pre
 child and torso bands fit each other worse than they did there: the shapes are then
 predicted far from the training poses and the band estimate is the one that can be far
 off, while the joint one falls back to copying the source limb.
+
+Where the joint sits, the offset, is then taken from the shapes (:func:`band_offsets`,
+``MotionTransfer(limb_offset="band")``): the offset of a rigid fit of the whole limb
+moves with the limb's bend by centimetres, while a limb and its parent share their band
+vertices, so the limb, turned by its estimated rotation, is laid with its band on its
+parent's.
 """
 
 from __future__ import annotations
@@ -79,6 +86,7 @@ __all__ = [
     "apply_limb_priors",
     "shrink_corrections",
     "band_placements",
+    "band_offsets",
     "placement_inputs",
     "blend_placements",
     "fit_band_weights",
@@ -140,6 +148,58 @@ def band_placements(encoder, Y: np.ndarray, return_residuals: bool = False):
         features[child] = joint_features(R, t, *encoder.joint_centres_[child])
         residuals[child] = residual
     return (features, residuals) if return_residuals else features
+
+
+def band_offsets(encoder, Y: np.ndarray) -> np.ndarray:
+    """Each limb's joint offset where its predicted band lies on its parent's.
+
+    A limb's offset (the last three of its joint features) comes from a rigid fit of
+    the whole limb, so it moves with the limb's bend as much as with the joint: on the
+    unseen motions of realistic bodies the true offsets spread by 2-10 cm and their
+    regression misses them by 1-11 cm. A limb and its parent share their band
+    vertices, so consistent shapes put the limb where its band lies on the parent's.
+    Keeping each limb's rotation (in ``Y``), this replaces its offset by the one of the
+    least-squares translation for that: the limb's band centroid, turned by the
+    rotation, laid on the parent's band centroid as the parent is placed (parents
+    first, the root in its reference placement). Given the true shape coefficients
+    and rotations it gives back the true offsets, up to what each part's PCA keeps.
+
+    Parameters
+    ----------
+    encoder : BodyPartPCA
+        Fitted with ``child_placement="joint"``.
+    Y : ndarray of shape (n_frames, n_features)
+        Target features in ``encoder.blocks_`` layout.
+
+    Returns
+    -------
+    ndarray
+        A copy of ``Y`` with each limb's offset replaced (its rotation columns
+        re-orthonormalised).
+    """
+    Y = np.array(Y, dtype=float, copy=True)
+    seg = encoder.segmentation_
+    parts = _reference_parts(encoder, Y, seg.names)
+    n = len(Y)
+
+    def centroid(name, band):  # of the band's vertices on the part, (n, 3)
+        return parts[name][:, np.searchsorted(seg.parts[name], band)].mean(axis=1)
+
+    placed = {seg.root: (np.tile(np.eye(3), (n, 1, 1)), np.zeros((n, 3)))}
+    for child in seg.names:
+        parent = seg.parents[child]
+        if parent is None:
+            continue
+        band = seg.bands[child]
+        block = encoder.blocks_[PLACEMENT_PREFIX + child]
+        c_limb, c_torso = encoder.joint_centres_[child]
+        R = placement_from_joint_features(Y[:, block], c_limb, c_torso)[0]
+        R_parent, t_parent = placed[parent]
+        on_parent = np.einsum("nab,nb->na", R_parent, centroid(parent, band)) + t_parent
+        t = on_parent - np.einsum("nab,nb->na", R, centroid(child, band))
+        placed[child] = (R, t)
+        Y[:, block] = joint_features(R, t, c_limb, c_torso)
+    return Y
 
 
 def blend_placements(F_joint: np.ndarray, F_band: np.ndarray, weight) -> np.ndarray:
@@ -318,7 +378,8 @@ def held_out_predictions(regressor, X: np.ndarray, Y: np.ndarray, groups: np.nda
 
 
 def fit_limb_band_weights(regressor, encoder, X: np.ndarray, Y: np.ndarray,
-                          groups: np.ndarray, priors: dict) -> dict:
+                          groups: np.ndarray, priors: dict,
+                          limb_offset: str = "regressed") -> dict:
     """Each limb's gated band weight, chosen on training motions held out one at a time.
 
     The regressor's root, limb and limb placement blocks are re-conditioned without
@@ -340,6 +401,9 @@ def fit_limb_band_weights(regressor, encoder, X: np.ndarray, Y: np.ndarray,
         every weight is 0 (the joint estimate).
     priors : dict
         From :func:`fit_limb_priors`.
+    limb_offset : {"regressed", "band"}, default="regressed"
+        ``"band"``: both estimates are compared with each limb's offset set where its
+        band lies (:func:`band_offsets`), as a transfer with that setting uses them.
 
     Returns
     -------
@@ -360,6 +424,12 @@ def fit_limb_band_weights(regressor, encoder, X: np.ndarray, Y: np.ndarray,
     pred = apply_limb_priors(X, pred, priors, 1.0)
     F_band, residuals = band_placements(encoder, pred, return_residuals=True)
     blocks = encoder.blocks_
+    if limb_offset == "band":  # both estimates as the transfer will use them
+        by_band = pred.copy()
+        for c in children:
+            by_band[:, blocks[PLACEMENT_PREFIX + c]] = F_band[c]
+        pred, by_band = band_offsets(encoder, pred), band_offsets(encoder, by_band)
+        F_band = {c: by_band[:, blocks[PLACEMENT_PREFIX + c]] for c in children}
     F_joint = {c: pred[:, blocks[PLACEMENT_PREFIX + c]] for c in children}
     F_true = {c: Y[:, blocks[PLACEMENT_PREFIX + c]] for c in children}
     points = {c: _limb_points(encoder, c) for c in children}

@@ -123,6 +123,17 @@ class MotionTransfer(BaseEstimator):
         far beyond any training correction (synthetic push, exact keyposes: 89.6 mm,
         52.1 shrunk); neutral on realistic pairs (0.997), where ``1.0`` costs up to
         14%. [MotionTransfer ``limb_correction_scale``]
+    limb_offset : {"band", "regressed"}, default="band"
+        With ``child_placement="joint"``, where each limb's joint sits on the torso.
+        ``"band"``: where the limb's predicted band lies on its parent's predicted band,
+        the limb turned by its placement's rotation
+        (:func:`sklmotion.limbs.band_offsets`); ``"regressed"``: the offset as its
+        placement block regresses it. Why ``"band"``: the offset of a limb's rigid fit
+        moves with its bend (true offsets spread 2-10 cm on unseen realistic motions,
+        regressed ones miss by 1-11 cm) where the predicted bands stay within the shape
+        error; lower shape RMSE on 64 of 72 unseen cases of seven realistic pairs
+        (geometric mean 0.93, at worst +7%) and on four of the five synthetic novel
+        motions (the fifth equal). [MotionTransfer ``limb_offset``]
     unit_scale : "auto" or float, default="auto"
         Factor from the captures' length unit to the model's, applied to each subject's
         vertices on the way in (``fit``, ``transfer``, ``predict_features``) and undone on
@@ -286,6 +297,7 @@ class MotionTransfer(BaseEstimator):
         "limb_band_weight": [Interval(numbers.Real, 0, 1, closed="both"), Options("auto")],
         "child_alignment_radius": [None, Interval(numbers.Real, 0, None, closed="neither")],
         "limb_correction_scale": [None, Interval(numbers.Real, 0, None, closed="neither")],
+        "limb_offset": [Options("band", "regressed")],
         "unit_scale": [Options("auto"), Interval(numbers.Real, 0, None, closed="neither")],
         "foot_lock": [Bool()],
         "alpha": [Interval(numbers.Real, 0, None, closed="neither"), Options("learn")],
@@ -328,6 +340,7 @@ class MotionTransfer(BaseEstimator):
         limb_band_weight="auto",
         child_alignment_radius: float | None = 1.0,
         limb_correction_scale: float | None = 3.0,
+        limb_offset: str = "band",
         unit_scale="auto",
         foot_lock: bool = True,
     ):
@@ -356,6 +369,7 @@ class MotionTransfer(BaseEstimator):
         self.limb_band_weight = limb_band_weight
         self.child_alignment_radius = child_alignment_radius
         self.limb_correction_scale = limb_correction_scale
+        self.limb_offset = limb_offset
         self.unit_scale = unit_scale
         self.foot_lock = foot_lock
 

@@ -171,3 +171,34 @@ def test_cli_inspect_prints_the_budget(tmp_path, source, model, output, capsys):
                  str(tmp_path / "truth.npz"), "--frame-map", str(tmp_path / "short.npy"),
                  "--trust-model"]) != 0
     assert "one target frame per source frame" in capsys.readouterr().err
+
+
+def test_true_shapes_move_the_limbs_with_their_bands(data, source):
+    # with limb_offset="band" (the default) a limb's joint sits where its predicted band
+    # lies on the torso's: the "parts" row swaps in the true shapes and so moves the
+    # limbs with the true bands, as the transfer would
+    from sklmotion.limbs import band_offsets
+    from sklmotion.metrics import shape_rmse
+
+    model = MotionTransfer(n_components=6, correction=False, random_state=0).fit(
+        [p.source for p in data.train], [p.target for p in data.train],
+        [p.keyposes for p in data.train], source_segmentation=data.source.segmentation,
+        target_segmentation=data.target.segmentation)
+    assert model.limb_offset == "band"
+    pair = data.test[0]
+    truth = MeshSequence(pair.target.vertices[pair.correspondence[:source.n_frames]],
+                         pair.target.faces, fps=pair.target.fps)
+    budget = error_budget(model, source, truth, np.arange(source.n_frames))
+    enc, rec = model.target_parts_, model.reconstructor_
+    Y_pred = model.predict_features(source)
+    Y_true = enc.transform(model.target_rigid_.transform(truth.to_X()))
+    swapped = Y_pred.copy()
+    for name in enc.segmentation_.names:
+        swapped[:, enc.blocks_[name]] = Y_true[:, enc.blocks_[name]]
+
+    def shape_of(Y):
+        return shape_rmse(truth.vertices, rec.reconstruct(enc.inverse_transform_parts(Y)))
+
+    assert budget["parts"]["shape"] == pytest.approx(shape_of(band_offsets(enc, swapped)),
+                                                     rel=1e-9)
+    assert abs(shape_of(swapped) - budget["parts"]["shape"]) > 1e-4

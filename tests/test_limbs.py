@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from _datasets import finer_legs_segmentation
 from scipy.spatial.transform import Rotation
 
 from sklmotion.datasets.body import make_subject
@@ -9,6 +10,7 @@ from sklmotion.datasets.motions import make_motion
 from sklmotion.limbs import (
     apply_band_weights,
     apply_limb_priors,
+    band_offsets,
     band_placements,
     blend_placements,
     fit_band_weights,
@@ -135,6 +137,40 @@ def test_band_placements_of_true_shapes_are_the_true_placements(subject_frames):
                                   Y[:, pca.blocks_["placement:right_arm"]])
     assert np.abs(moved[:, pca.blocks_["placement:left_arm"]]
                   - Y[:, pca.blocks_["placement:left_arm"]]).max() > 1e-3
+
+
+@pytest.mark.parametrize("finer", [False, True])
+def test_band_offsets_put_each_limb_where_its_band_lies(subject_frames, finer):
+    # true shapes: the true offsets come back (all components kept), whatever the
+    # offsets were; on chains (thigh, then shin) as well, parents placed first
+    subject, Z = subject_frames
+    seg = finer_legs_segmentation(subject) if finer else subject.segmentation
+    pca = BodyPartPCA(segmentation=seg, n_components=44, child_placement="joint").fit(Z)
+    Y = pca.transform(Z)
+    limbs = [c for c in seg.names if seg.parents[c] is not None]
+    assert len(limbs) == (6 if finer else 4)
+    np.testing.assert_allclose(band_offsets(pca, Y), Y, atol=1e-8)
+    wrong = Y.copy()
+    for limb in limbs:
+        block = pca.blocks_["placement:" + limb]
+        wrong[:, block.start + 6:block.stop] += [0.05, -0.03, 0.04]
+    np.testing.assert_allclose(band_offsets(pca, wrong), Y, atol=1e-8)
+    # the rotation is kept: a turned limb's band centroid still lies on its parent's
+    limb = limbs[0]
+    block = pca.blocks_["placement:" + limb]
+    c_limb, c_torso = pca.joint_centres_[limb]
+    R, _ = placement_from_joint_features(Y[:, block], c_limb, c_torso)
+    turned = Y.copy()
+    turned[:, block] = joint_features(R @ Rotation.from_rotvec([0.0, 0.0, 0.4]).as_matrix(),
+                                      np.zeros((len(Y), 3)), c_limb, c_torso)
+    out = band_offsets(pca, turned)
+    np.testing.assert_allclose(out[:, block.start:block.start + 6],
+                               turned[:, block.start:block.start + 6], atol=1e-12)
+    parts = pca.inverse_transform_parts(out)
+    band = seg.bands[limb]
+    on = {name: parts[name][:, np.searchsorted(seg.parts[name], band)].mean(axis=1)
+          for name in (limb, seg.parents[limb])}
+    np.testing.assert_allclose(on[limb], on[seg.parents[limb]], atol=1e-9)
 
 
 def test_band_weight_shrinks_where_the_regression_is_surer_than_held_out(subject_frames):
@@ -329,17 +365,25 @@ def test_the_facade_mixes_regressed_and_band_placements(transfer_data, joint_mod
     mean = shrink_corrections(mean, std[:, [reg.block_names_.index(b) for b in blocks]], reg,
                               blocks, model.limb_correction_scale)
     regressed = apply_limb_priors(X, mean, model.limb_priors_, 1.0)
-    mixed = model.predict_features(seq)
-    alone = copy.copy(model)
+    as_regressed = copy.copy(model)
+    as_regressed.limb_offset = "regressed"
+    mixed = as_regressed.predict_features(seq)
+    alone = copy.copy(as_regressed)
     alone.limb_band_weights_ = {c: {"weight": 0.0, "scale": 1.0} for c in weights}
     np.testing.assert_allclose(alone.predict_features(seq), regressed)
     enc = model.target_parts_
+    # by default each limb's offset is then where its predicted band lies
+    assert model.limb_offset == "band"
+    np.testing.assert_allclose(model.predict_features(seq), band_offsets(enc, mixed))
     for limb, w in weights.items():
         block = enc.blocks_["placement:" + limb]
         moved = np.abs(mixed[:, block] - regressed[:, block]).max()
         assert (moved > 1e-6) == (w["weight"] > 0)
     with pytest.raises(ValueError, match="limb_band_weight"):
         MotionTransfer(limb_band_weight=1.5).fit(
+            [seq], [transfer_data.test[0].target], [transfer_data.test[0].keyposes])
+    with pytest.raises(ValueError, match="limb_offset"):
+        MotionTransfer(limb_offset="joint").fit(
             [seq], [transfer_data.test[0].target], [transfer_data.test[0].keyposes])
 
 

@@ -6,7 +6,7 @@ import io
 import joblib
 import numpy as np
 import pytest
-from _datasets import small_transfer_dataset
+from _datasets import finer_legs_segmentation, small_transfer_dataset
 
 from sklmotion.evaluation import error_budget
 from sklmotion.metrics import shape_rmse
@@ -451,25 +451,7 @@ def test_placement_gets_the_hip_joints_the_limb_placements_pivot_about(data, mod
 def test_hips_found_when_the_legs_are_segmented_finer(data):
     # thighs and shins as parts of their own: the hip joints are the thighs', whose
     # limbs (thigh and shin below it) hold the feet
-    from sklmotion.segmentation import segment_from_labels
-
-    def finer(subject):
-        seg = subject.segmentation
-        labels = np.empty(len(subject.vertices), dtype=object)
-        for name in seg.names:  # cores: every vertex to the part that owns it first
-            labels[seg.parts[name]] = name
-        parents = {seg.root: None}
-        for c in seg.children(seg.root):
-            parents[c] = seg.root
-        for leg in [c for c in seg.children(seg.root) if "leg" in c]:
-            idx = np.flatnonzero(labels == leg)
-            low = idx[subject.vertices[idx, 2] < np.median(subject.vertices[idx, 2])]
-            labels[low] = f"{leg}_shin"
-            parents[f"{leg}_shin"] = leg
-        return segment_from_labels(len(labels), subject.faces, labels.astype(str), parents,
-                                   band_width=1)
-
-    seg_s, seg_t = finer(data.source), finer(data.target)
+    seg_s, seg_t = finer_legs_segmentation(data.source), finer_legs_segmentation(data.target)
     assert len(seg_t.names) == 7
     model = MotionTransfer(n_components=6, random_state=0).fit(
         [p.source for p in data.train], [p.target for p in data.train],
