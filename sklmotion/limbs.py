@@ -155,8 +155,8 @@ def band_offsets(encoder, Y: np.ndarray) -> np.ndarray:
 
     A limb's offset (the last three of its joint features) comes from a rigid fit of
     the whole limb, so it moves with the limb's bend as much as with the joint: on the
-    unseen motions of realistic bodies the true offsets spread by 2-10 cm and their
-    regression misses them by 1-11 cm. A limb and its parent share their band
+    unseen motions of realistic bodies the true offsets spread by up to 10 cm and their
+    regression missed them by up to 11 cm. A limb and its parent share their band
     vertices, so consistent shapes put the limb where its band lies on the parent's.
     Keeping each limb's rotation (in ``Y``), this replaces its offset by the one of the
     least-squares translation for that: the limb's band centroid, turned by the

@@ -129,11 +129,12 @@ class MotionTransfer(BaseEstimator):
         the limb turned by its placement's rotation
         (:func:`sklmotion.limbs.band_offsets`); ``"regressed"``: the offset as its
         placement block regresses it. Why ``"band"``: the offset of a limb's rigid fit
-        moves with its bend (true offsets spread 2-10 cm on unseen realistic motions,
-        regressed ones miss by 1-11 cm) where the predicted bands stay within the shape
-        error; lower shape RMSE on 64 of 72 unseen cases of seven realistic pairs
-        (geometric mean 0.93, at worst +7%) and on four of the five synthetic novel
-        motions (the fifth equal). [MotionTransfer ``limb_offset``]
+        moves with its bend (on unseen realistic motions the true offsets spread by up
+        to 10 cm, the regressed ones missed by up to 11 cm) where the predicted bands
+        are only as wrong as the predicted shapes; lower shape RMSE on 67 of 72 unseen
+        cases of seven realistic pairs (geometric mean 0.88, at worst +5%; placed 0.92)
+        and on four of the five synthetic novel motions (the fifth within 0.2%).
+        [MotionTransfer ``limb_offset``]
     unit_scale : "auto" or float, default="auto"
         Factor from the captures' length unit to the model's, applied to each subject's
         vertices on the way in (``fit``, ``transfer``, ``predict_features``) and undone on
