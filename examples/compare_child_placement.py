@@ -12,8 +12,10 @@ error in the predicted band then tilts the whole limb. The alternatives offered 
 - ``child_placement="joint"`` (the default): each limb's placement relative to the torso
   is its own regressed block, a rotation about the limb's joint centre and the joint's
   offset, learnt as a correction of the source limb's rotation and mixed with the band's
-  placement by weights chosen on held-out training motions (``limb_band_weight="auto"``);
-  ``limb_band_weight=0`` keeps the regressed placement alone;
+  placement by weights chosen on held-out training motions (``limb_band_weight="auto"``),
+  the joint then moved to where the limb's predicted band lies on the torso's
+  (``limb_offset="band"``); ``limb_band_weight=0`` keeps the regressed rotation alone,
+  ``limb_offset="regressed"`` the regressed joint offset;
 - ``child_placement=True``: each limb's rigid placement relative to the torso is its own
   regressed 6-number block (translation and rotation vector);
 - ``part_alignment="none"``: parts are kept in the body frame (no per-part alignment).
@@ -37,6 +39,7 @@ from sklmotion.transfer import MotionTransfer
 OPTIONS = {
     "joint (default)": {},
     "joint, no band mix": {"limb_band_weight": 0.0},
+    "joint, regressed offset": {"limb_offset": "regressed"},
     "paper (band)": {"child_placement": False},
     "placement block": {"child_placement": True},
     "body frame": {"part_alignment": "none"},
