@@ -10,8 +10,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sklmotion._transfer_limbs import with_band_offsets
 from sklmotion._transfer_placement import grounded_placed
-from sklmotion.limbs import band_offsets
 from sklmotion.metrics import floor_error, foot_skating, shape_rmse, vertex_rmse
 from sklmotion.procrustes import apply_rigid, rigid_align
 from sklmotion.sequence import MeshSequence
@@ -254,15 +254,12 @@ def error_budget(model, source_sequence: MeshSequence, target_truth: MeshSequenc
             floor, world(floor))
     add("rigid", "true global displacement", out, apply_rigid(pred_aligned, R_true, T_true))
     shape_blocks = [p for p in seg.names if p in blocks]
-    # limbs whose offsets follow the predicted bands follow the swapped-in true shapes
-    band = getattr(model, "limb_offset", "regressed") == "band" and \
-        hasattr(model, "limb_band_weights_")  # set by child_placement="joint" only
 
-    def with_true(names):
+    def with_true(names):  # limbs placed on bands follow the swapped-in true shapes
         Y = Y_pred.copy()
         for p in names:
             Y[:, blocks[p]] = Y_true[:, blocks[p]]
-        return band_offsets(enc, Y) if band else Y
+        return with_band_offsets(model, Y)
 
     for p in shape_blocks:
         mesh = aligned(with_true([p]))

@@ -26,7 +26,7 @@ from sklmotion.limbs import (
 )
 from sklmotion.subsampling import subsample_by_time
 
-__all__ = ["fit_transfer_band_weights", "limb_placements"]
+__all__ = ["fit_transfer_band_weights", "limb_placements", "with_band_offsets"]
 
 # Training rows the held-out choice of the limb band weights conditions on, at most.
 _BAND_WEIGHT_ROWS = 1500
@@ -67,8 +67,16 @@ def limb_placements(model, X: np.ndarray, Y: np.ndarray, std: np.ndarray) -> np.
     models = getattr(model, "limb_band_weights_", {})
     placement_std = {limb: std[:, names.index(PLACEMENT_PREFIX + limb)] for limb in models
                      if PLACEMENT_PREFIX + limb in names}
-    Y = apply_band_weights(model.target_parts_, Y, models, placement_std)
-    # absent in a model saved before the band offsets: the offsets as regressed
-    if getattr(model, "limb_offset", "regressed") == "band":
-        Y = band_offsets(model.target_parts_, Y)
+    return with_band_offsets(model, apply_band_weights(model.target_parts_, Y, models,
+                                                       placement_std))
+
+
+def with_band_offsets(model, Y: np.ndarray) -> np.ndarray:
+    """``Y`` with each limb's offset where its predicted band lies
+    (:func:`~sklmotion.limbs.band_offsets`) if the fitted ``model`` places its limbs so
+    (``child_placement="joint"``, ``limb_offset="band"``); else ``Y`` itself."""
+    # limb_offset: absent in a model saved before the band offsets (offsets as regressed)
+    if model.target_parts_.child_placement == "joint" and \
+            getattr(model, "limb_offset", "regressed") == "band":
+        return band_offsets(model.target_parts_, Y)
     return Y
