@@ -273,6 +273,37 @@ def test_degenerate_triangles_finite_output_one_warning(leg_data):
         quiet.correct(preds)
 
 
+def test_a_crease_the_training_meshes_share_is_not_regularised(leg_data):
+    # Skinned captures fold where thighs or buttocks press together, in the training
+    # meshes as much as in a prediction. A prediction folded where its neighbours are
+    # folded alike keeps its own rotations and is not counted; a fold no neighbour has
+    # is still counted.
+    train, truth, faces = leg_data
+    rest = train.mean(axis=0)  # the template: no crease
+    v = faces[40, 0]
+    ring = np.setdiff1d(faces[(faces == v).any(axis=1)], [v])
+
+    def creased(V):  # v pushed two edge lengths into the surface, past its one-ring
+        out = V.copy()
+        centre = V[..., ring, :].mean(axis=-2)
+        outward = V[..., v, :] - centre
+        outward /= np.linalg.norm(outward, axis=-1, keepdims=True)
+        edge = np.linalg.norm(V[..., ring, :] - V[..., [v], :], axis=-1).mean(axis=-1)
+        out[..., v, :] = centre - 2.0 * edge[..., None] * outward
+        return out
+
+    pc = PartCorrector().fit(creased(train), faces, reference=rest)
+    prediction = creased(truth)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        out, n_bad = pc.correct(prediction, return_n_degenerate=True)
+    assert n_bad == 0
+    assert np.linalg.norm(out[0, v] - prediction[v]) < 0.05 * _bbox_diag(truth)
+    plain = PartCorrector().fit(train, faces, reference=rest)
+    with pytest.warns(DegenerateTriangleWarning):
+        assert plain.correct(prediction, return_n_degenerate=True)[1] > 0
+
+
 def test_sharp_tip_of_the_template_is_not_a_fold():
     # A needle tip (valence-3 apex): its three triangles pass the fold test on the
     # template itself. Correcting a training mesh regularises nothing and stays silent;

@@ -52,8 +52,11 @@ Two options the paper does not have (both off by default):
 Robustness: a predicted triangle that is degenerate (area below ``degenerate_tol`` times
 its template area) or folded over (its normal opposes the area-weighted normals of the
 triangles sharing its vertices, where on the template it does not: the sides of a sharp
-tip pass that test at rest), and a degenerate neighbour triangle, have no meaningful
-rotation; there the neighbour's global rigid rotation onto the prediction is used. One
+tip pass that test at rest) where the neighbour's triangle is not folded alike, and a
+degenerate neighbour triangle, have no meaningful rotation; there the neighbour's global
+rigid rotation onto the prediction is used. A crease that the training meshes share
+(skinned captures fold where the thighs or the buttocks press together) keeps its
+per-triangle rotation and is not counted. One
 :class:`DegenerateTriangleWarning` with the count is emitted per
 :meth:`PartCorrector.correct` call. The Poisson matrix comes from the template, so a bad
 prediction can never make the solve singular; the output is always finite.
@@ -302,7 +305,7 @@ class PartCorrector(BaseEstimator):
     # skops files (about half of a model file) and rebuilt, identically, on load.
     _CACHES = ("_scale", "_ref_double_area", "_train_centroids", "_train_sqnorm",
                "_train_centred_t", "_screen_vertices", "_screen_centred_t", "_screen_sqnorm",
-               "_face_adjacency", "_folded_at_rest")
+               "_face_adjacency", "_folded_at_rest", "_folded_train")
 
     def _build_caches(self) -> None:
         """Arrays derived from the training meshes and the template, for fast queries."""
@@ -329,6 +332,11 @@ class PartCorrector(BaseEstimator):
         # tip, a valence-3 vertex) is the mesh's shape, not a failed prediction
         rest_cross = np.cross(ref[F[:, 1]] - ref[F[:, 0]], ref[F[:, 2]] - ref[F[:, 0]])
         self._folded_at_rest = self._folded(rest_cross.T[None])[0]
+        # the same test on every training mesh (in blocks: its normals are 3 x larger)
+        self._folded_train = np.concatenate([
+            self._folded(np.cross(b[:, F[:, 1]] - b[:, F[:, 0]],
+                                  b[:, F[:, 2]] - b[:, F[:, 0]]).transpose(0, 2, 1))
+            for b in np.array_split(train, max(1, len(train) // 64))])
 
     def __getstate__(self) -> dict:
         state = dict(super().__getstate__())
@@ -505,9 +513,13 @@ class PartCorrector(BaseEstimator):
         cos, sin = in_plane_rotation(lp, ln)  # (b, k, f)
 
         tol = self.degenerate_tol * self._ref_double_area
-        bad_p = ~(lp["double_area"] > tol) | (self._folded(lp["cross"])
-                                               & ~self._folded_at_rest)
-        bad = bad_p[:, None] | ~(ln["double_area"] > tol)
+        # a predicted triangle folded where a neighbour's is not (a crease that the
+        # training meshes share, e.g. where skinned thighs touch, keeps its rotation)
+        folded_p = self._folded(lp["cross"]) & ~self._folded_at_rest  # (b, f)
+        folded_n = self._folded_train[idx]  # (b, k, f)
+        flipped = folded_p[:, None] & ~folded_n
+        bad_p = ~(lp["double_area"] > tol) | (folded_p & ~folded_n.any(axis=1))
+        bad = bad_p[:, None] | flipped | ~(ln["double_area"] > tol)
         beta = float(self.prediction_weight)
         keep = np.where(bad_p, 0.0, beta) if beta else None  # (b, f) prediction's share
         w_f = w[:, :, None] if keep is None else w[:, :, None] * (1.0 - keep[:, None])
@@ -551,9 +563,9 @@ class PartCorrector(BaseEstimator):
 
         ``cross``: (b, 3, f) un-normalised normals. Returns (b, f) booleans.
         """
-        n_b, _, n_f = cross.shape
-        around = (cross.reshape(-1, n_f) @ self._face_adjacency).reshape(n_b, 3, n_f)
-        return np.einsum("bcf,bcf->bf", cross, around) <= 0
+        n_f = cross.shape[-1]
+        around = (cross.reshape(-1, n_f) @ self._face_adjacency).reshape(cross.shape)
+        return np.einsum("...cf,...cf->...f", cross, around) <= 0
 
     def triangle_rotations(self, X) -> tuple[np.ndarray, np.ndarray]:
         """Per-triangle rotations from each nearest neighbour to each predicted mesh.
