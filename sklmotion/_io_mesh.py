@@ -4,6 +4,7 @@ processing), and the bytes of an OBJ/OFF/PLY frame (part of :mod:`sklmotion.io`)
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Callable
 from pathlib import Path
 
@@ -19,12 +20,57 @@ def _read_obj(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """Vertices and triangles of an OBJ file, in file order (``v``/``f`` lines only).
 
     Tokens are separated by any whitespace (spaces, tabs); a UTF-8 byte order mark is
-    ignored.
+    ignored. Polygons are split into fans of triangles.
     """
     try:
         text = path.read_text(encoding="utf-8-sig", errors="strict")
     except (OSError, UnicodeDecodeError) as exc:
         raise SequenceFormatError(f"{path}: cannot read OBJ file ({exc})") from None
+    mesh = _parse_obj_fast(text)
+    return mesh if mesh is not None else _parse_obj_checked(path, text)
+
+
+def _parse_obj_fast(text: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """The common case, vectorised: faces all with the same number of corners and
+    positive or negative indices in range. ``None`` for anything else (then
+    :func:`_parse_obj_checked` reads the file, naming the line of a problem)."""
+    lines = [line.split() for line in text.splitlines()]
+    heads = [parts[0] if parts else "" for parts in lines]
+    coords = [parts[1:4] for parts, head in zip(lines, heads, strict=True) if head == "v"]
+    rows = [parts[1:] for parts, head in zip(lines, heads, strict=True) if head == "f"]
+    if any(len(c) < 3 for c in coords):
+        return None
+    try:
+        vertices = np.array(coords, dtype=np.float64).reshape(-1, 3)
+    except ValueError:
+        return None
+    if not rows:
+        return vertices, np.empty((0, 3), dtype=np.int64)
+    corners = len(rows[0])
+    if corners < 3 or any(len(r) != corners for r in rows):
+        return None
+    tokens = " ".join(" ".join(r) for r in rows)
+    if "/" in tokens:  # v/vt/vn: the vertex index only
+        tokens = re.sub(r"/\S*", "", tokens)
+    try:
+        idx = np.fromiter(map(int, tokens.split()), np.int64, len(rows) * corners)
+    except ValueError:
+        return None
+    idx = idx.reshape(len(rows), corners)
+    if np.any(idx < 0):  # counted back from the last vertex read before the face
+        read = np.cumsum([head == "v" for head in heads])
+        seen = read[[i for i, head in enumerate(heads) if head == "f"]]
+        local = np.where(idx > 0, idx - 1, seen[:, None] + idx)
+    else:
+        local = idx - 1
+    if np.any(idx == 0) or np.any(local < 0):
+        return None
+    fan = [local[:, [0, k, k + 1]] for k in range(1, corners - 1)]
+    return vertices, np.stack(fan, axis=1).reshape(-1, 3)
+
+
+def _parse_obj_checked(path: Path, text: str) -> tuple[np.ndarray, np.ndarray]:
+    """Line by line, raising :class:`SequenceFormatError` naming the first bad line."""
     coords: list[list[str]] = []
     faces: list[tuple[int, int, int]] = []
     for lineno, line in enumerate(text.splitlines(), start=1):

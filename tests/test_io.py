@@ -131,6 +131,43 @@ def test_obj_polygons_and_negative_indices(tmp_path):
     assert seq.faces.tolist() == [[0, 1, 2], [0, 2, 3]]
 
 
+_QUAD = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\n"
+
+
+@pytest.mark.parametrize("text, vectorised", [
+    (_QUAD + "f 1 2 3\nf 1 3 4\n", True),
+    (_QUAD + "f 1 2 3 4\n", True),  # a quad: a fan of two triangles
+    ("vt 0 0\n" + _QUAD + "vn 0 0 1\nf 1/1/1 2/1/1 3/1/1\nf 1//1 3//1 4//1\n", True),
+    ("v 0 0 0\nv 1 0 0\nv 1 1 0\nf -3 -2 -1\nv 0 1 0\nf -4 -2 -1\n", True),
+    ("# comment\r\n\tv 0 0 0 1\r\nv  1 0 0\r\nv 1 1 0\r\no part\r\nf\t1 2 3\r\n", True),
+    (_QUAD, True),  # a point cloud
+    (_QUAD + "f 1 2 3\nf 1 2 3 4\n", False),  # triangles and a quad mixed
+])
+def test_obj_reader_fast_path_equals_the_line_by_line_reader(tmp_path, text, vectorised):
+    from sklmotion._io_mesh import _parse_obj_checked, _parse_obj_fast
+
+    path = tmp_path / "frame.obj"
+    path.write_bytes(text.encode())
+    vertices, faces = smio.read_mesh(path)
+    expected = _parse_obj_checked(path, text)
+    assert np.array_equal(vertices, expected[0]) and np.array_equal(faces, expected[1])
+    assert faces.dtype == np.int64 and faces.shape[1] == 3
+    assert (_parse_obj_fast(text) is not None) == vectorised
+
+
+@pytest.mark.parametrize("face, message", [
+    ("f 1 2 0", "0 is not a valid OBJ index"),
+    ("f 1 2 -9", "out of range"),
+    ("f 1 2 x", "malformed face"),
+    ("f 1 2", "at least 3 vertices"),
+])
+def test_obj_face_errors_name_the_line(tmp_path, face, message):
+    path = tmp_path / "frame.obj"
+    path.write_text(_QUAD + "f 1 2 3\n" + face + "\n")
+    with pytest.raises(SequenceFormatError, match=f"line 6: .*{message}"):
+        smio.read_mesh(path)
+
+
 def test_natural_sort_of_frame_names(tmp_path):
     seq = make_sequence(n_frames=12)
     folder = tmp_path / "frames"
