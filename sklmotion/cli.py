@@ -278,8 +278,10 @@ def run_transfer(args: argparse.Namespace) -> int:
     if args.preview:
         from sklmotion.plotting import render_frames
 
+        placement = model.placement_  # the up axes the model found or was given
+        ups = None if placement is None else [placement.source_up_, placement.target_up_]
         render_frames([source, out], frames=6, path=args.preview, overwrite=args.overwrite,
-                      titles=["input (source)", "transferred (target)"])
+                      titles=["input (source)", "transferred (target)"], up_axis=ups)
         print(f"wrote {args.preview}")
     return 0
 

@@ -109,3 +109,35 @@ def test_bad_arguments(boxes):
         render_frames([np.zeros((3, 3))])
     with pytest.raises(ValueError, match="2 lists given for 1 sequences|1 lists"):
         render_frames([boxes[0]], frames=[[0], [1]])
+
+
+def _pixels(fig):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba()).copy()
+
+
+def test_a_y_up_capture_is_drawn_upright():
+    # The same walk stored y-up (facing +z, as most OBJ exports): drawn like the z-up one,
+    # whether its up axis is found or given; drawn as if z-up, the body lies on the floor.
+    from sklmotion.datasets.body import make_subject
+    from sklmotion.datasets.motions import make_motion
+
+    subject = make_subject(900, random_state=0)
+    z_up = make_motion(subject, "walk", n_frames=4, random_state=0)
+    z_up = MeshSequence(z_up.vertices, z_up.faces, fps=z_up.fps)  # no floor metadata
+    to_y_up = np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]]).T
+    y_up = MeshSequence(z_up.vertices @ to_y_up.T, z_up.faces, fps=z_up.fps)
+    reference = _pixels(render_frames(z_up, frames=[0, 3]))
+    assert np.array_equal(_pixels(render_frames(y_up, frames=[0, 3])), reference)
+    assert np.array_equal(_pixels(render_frames(y_up, frames=[0, 3], up_axis="y")), reference)
+    both = _pixels(render_frames([z_up, y_up], frames=[0, 3], up_axis=["z", [0, 1, 0]]))
+    assert np.array_equal(both, _pixels(render_frames([z_up, z_up], frames=[0, 3])))
+    lying = _pixels(render_frames(y_up, frames=[0, 3], up_axis="z"))
+    assert lying.shape != reference.shape or not np.array_equal(lying, reference)
+    with pytest.raises(ValueError, match="2 given for 1 sequences"):
+        render_frames(y_up, up_axis=["y", "z"])
+    with pytest.raises(ValueError, match="up_axis"):
+        render_frames(y_up, up_axis="w")

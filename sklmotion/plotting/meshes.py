@@ -15,7 +15,9 @@ from pathlib import Path
 
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
+from scipy.spatial.transform import Rotation
 
+from sklmotion._ground import check_up_axis, up_axis_and_floor
 from sklmotion.io import atomic_write
 from sklmotion.sequence import MeshSequence
 
@@ -160,6 +162,42 @@ def _per_sequence(value, n_seq: int, what: str) -> list:
     return [items] * n_seq
 
 
+def _up_axes(up_axis, n_seq: int) -> list:
+    """One up axis (or None) per sequence, validated."""
+    one_vector = isinstance(up_axis, np.ndarray | list | tuple) and all(
+        isinstance(v, numbers.Real) for v in up_axis)
+    if up_axis is None or isinstance(up_axis, str | numbers.Integral) or one_vector:
+        items = [up_axis] * n_seq
+    else:
+        items = list(up_axis)
+        if len(items) != n_seq:
+            raise ValueError(f"up_axis: {len(items)} given for {n_seq} sequences")
+    return [check_up_axis(v) for v in items]
+
+
+def _upright(sequence: MeshSequence, up) -> tuple[np.ndarray, np.ndarray]:
+    """The rotation turning ``sequence`` z-up, and its floor height in every frame.
+
+    The floor is ``metadata["floor_height"]`` if the sequence has it (heights along the
+    up axis, e.g. the steps of a staircase), else one height: a low percentile of the
+    frames' lowest vertices (a few frames through the floor do not move it).
+    """
+    V = sequence.vertices
+    if up is None:
+        up = up_axis_and_floor(V[:: max(1, len(V) // 25)])[0]
+    if np.allclose(up, [0.0, 0.0, 1.0]):
+        view = np.eye(3)
+    elif np.allclose(up, [0.0, 1.0, 0.0]):  # y-up, facing +z -> z-up, facing +y
+        view = np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
+    else:
+        view = Rotation.align_vectors([[0.0, 0.0, 1.0]], [up])[0].as_matrix()
+    if "floor_height" in sequence.metadata:
+        floor = np.asarray(sequence.metadata["floor_height"], dtype=float)
+    else:
+        floor = np.full(len(V), np.percentile((V @ up).min(axis=1), 5))
+    return view, floor
+
+
 # -------------------------------------------------------------------------- drawing
 
 
@@ -172,6 +210,7 @@ def render_frames(
     layout: str = "grid",
     azimuth: float = 35.0,
     elevation: float = 12.0,
+    up_axis=None,
     colors=None,
     titles=None,
     panel_size: float = 2.0,
@@ -196,7 +235,14 @@ def render_frames(
         body at the same scale. ``"path"``: one panel per sequence with the chosen frames
         overlaid where they are in space (earlier frames lighter).
     azimuth, elevation : float, default=35, 12
-        Camera direction in degrees (azimuth 0 looks at the front of a body facing +y).
+        Camera direction in degrees (azimuth 0 looks at the front of a body facing +y
+        in a z-up capture, or +z in a y-up one).
+    up_axis : str, int or array-like of shape (3,), or a list of them, optional
+        Up direction of the captures (``"z"``, ``"y"``, ``"-y"``, an axis index or a
+        vector), one for all sequences or one per sequence. Default: each sequence's
+        own, the axis its body is tallest along (as
+        :class:`~sklmotion.placement.GroundedPlacement` finds it); give it for motions
+        that lie or crawl.
     colors : list of RGB tuples, optional
         One body colour per sequence; default :data:`DEFAULT_COLORS`.
     titles : list of str, optional
@@ -244,11 +290,12 @@ def render_frames(
 
     # panels: (row, col, [(vertices, faces, colour, floor)...], centre)
     panels = []
-    for r, (seq, idx) in enumerate(zip(seqs, chosen, strict=True)):
+    ups = _up_axes(up_axis, len(seqs))
+    for r, (seq, idx, seq_up) in enumerate(zip(seqs, chosen, ups, strict=True)):
         sign = _orientation_sign(seq.vertices[0], seq.faces)
         faces = seq.faces if sign > 0 else seq.faces[:, ::-1]
-        floor = np.asarray(seq.metadata.get("floor_height", np.zeros(seq.n_frames)), float)
-        items = [(seq.vertices[i], faces, colors[r], float(floor[i])) for i in idx]
+        view, floor = _upright(seq, seq_up)
+        items = [(seq.vertices[i] @ view.T, faces, colors[r], float(floor[i])) for i in idx]
         if layout == "grid":
             for c, item in enumerate(items):
                 panels.append((r, c, [item]))
