@@ -71,6 +71,13 @@ from sklmotion._ground import (
     through_floor,
     up_axis_and_floor,
 )
+from sklmotion._placement_scales import (
+    group_rates,
+    half_second_steps,
+    heading_scale,
+    orientation_offset,
+    travel_scales,
+)
 from sklmotion._planting import planted_path
 from sklmotion._root_point import hip_joints, hips_path, path_mismatch, root_path, root_points
 from sklmotion._validation import Interval, Options, check_params
@@ -92,41 +99,6 @@ __all__ = [
 # how much closer the hips' training paths must be (relative mismatch) for "auto" to
 # follow them rather than the torso's or pelvis' (see GroundedPlacement's root_point)
 _HIPS_MARGIN = 0.1
-
-
-def _group_rates(fps, groups) -> dict:
-    """Frame rate of each training pair: one for all, or one per pair (``groups`` label
-    the pairs ``0 .. n - 1``)."""
-    labels = np.unique(groups)
-    rates = np.atleast_1d(np.asarray(fps, dtype=float))
-    if rates.size == 1:
-        rates = np.full(int(labels.max()) + 1 if len(labels) else 1, float(rates[0]))
-    if rates.ndim != 1 or (len(labels) and rates.size <= labels.max()):
-        raise ValueError(f"fps must be one frame rate or one per training pair "
-                         f"({int(labels.max()) + 1 if len(labels) else 0}); got {rates.size}")
-    if not np.all(np.isfinite(rates) & (rates > 0)):
-        raise ValueError(f"fps must be positive finite frame rates; got {rates.tolist()}")
-    return {int(k): float(rates[int(k)]) for k in labels}
-
-
-def _steps(groups, rates: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Half-second steps ``(a, b)`` between matched rows of the same training pair (rows
-    of a pair are consecutive), with the source frame rate of each step."""
-    a, b, rate = [], [], []
-    for k, fps in rates.items():
-        rows = np.flatnonzero(groups == k)
-        lag = max(1, int(round(fps / 2)))
-        n = max(len(rows) - lag, 0)
-        a.append(rows[:n]), b.append(rows[lag:lag + n]), rate.append(np.full(n, fps))
-    return np.concatenate(a).astype(int), np.concatenate(b).astype(int), np.concatenate(rate)
-
-
-def _shrunk_scale(a, b, prior: float, weight: float) -> float:
-    """Least-squares ``s`` in ``a ~ s b`` shrunk towards ``prior``."""
-    a, b = np.ravel(a), np.ravel(b)
-    bb = float(b @ b)
-    lam = weight * max(bb, 1e-12)
-    return float((a @ b + lam * prior) / (bb + lam))
 
 
 class GroundedPlacement(BaseEstimator):
@@ -377,14 +349,8 @@ class GroundedPlacement(BaseEstimator):
         # holds in every matched frame; its heading only at the starts (a target that
         # turns less than the source drifts apart in heading during a motion)
         first = np.flatnonzero(np.r_[True, g[1:] != g[:-1]])
-        M = np.einsum("nab,nac->bc", Q_s[rs], Q_t[rt])
-        U, _, Wt = np.linalg.svd(M)
-        tilt = swing_twist((U @ np.diag([1, 1, np.linalg.det(U @ Wt)]) @ Wt)[None],
-                           self.target_up_)[1][0]
-        turn0 = (swing_twist(Q_t[rt[first]], self.target_up_)[0]
-                 - swing_twist(np.matmul(Q_s[rs[first]], tilt), self.target_up_)[0])
-        turn0 = np.arctan2(np.sin(turn0).mean(), np.cos(turn0).mean())
-        self.orientation_offset_ = heading_rotation(np.array([turn0]), self.target_up_)[0] @ tilt
+        self.orientation_offset_ = orientation_offset(Q_s[rs], Q_t[rt], first,
+                                                      self.target_up_)
         # the source's heading as the target's would be (offset included): source travel
         # in this frame, re-expressed in the target's, keeps its world direction
         yaw_s = swing_twist(np.matmul(Q_s, self.orientation_offset_), self.source_up_)[0]
@@ -411,24 +377,15 @@ class GroundedPlacement(BaseEstimator):
         # scales from the lengths of the paths over half-second steps: per frame, the
         # correspondence's stalls (a target frame repeated) and the subjects' different
         # sway would dominate
-        a, b, rate = _steps(g, _group_rates(fps, g))
+        a, b, rate = half_second_steps(g, group_rates(fps, g))
         ds = local(yaw_s, self.source_up_, rs[a], Ts[rs[b]] - Ts[rs[a]])
         dt = local(yaw_t, self.target_up_, rt[a], Tt[rt[b]] - Tt[rt[a]])
-        # target step length = (a + b * source speed) * source step length: a target
-        # with another gait covers other ratios walking and running
-        ls, lt = np.linalg.norm(ds, axis=1), np.linalg.norm(dt, axis=1)
-        speed = ls * rate / (b - a) / self.source_height_
-        F = np.stack([ls, ls * speed], axis=1)
-        lam = self.prior_weight * max(float(ls @ ls), 1e-12)
-        coef = np.linalg.solve(F.T @ F + lam * np.eye(2), F.T @ lt + lam * np.array([prior, 0]))
-        self.travel_scale_, self.travel_speed_slope_ = float(coef[0]), float(coef[1])
-
-        def turn(yaw, i, j):
-            return (yaw[j] - yaw[i] + np.pi) % (2 * np.pi) - np.pi
-
-        self.heading_scale_ = _shrunk_scale(np.abs(turn(yaw_t, rt[a], rt[b])).sum(),
-                                            np.abs(turn(yaw_s, rs[a], rs[b])).sum(), 1.0,
-                                            self.prior_weight)
+        speed = np.linalg.norm(ds, axis=1) * rate / (b - a) / self.source_height_
+        self.travel_scale_, self.travel_speed_slope_ = travel_scales(
+            np.linalg.norm(ds, axis=1), np.linalg.norm(dt, axis=1), speed, prior,
+            self.prior_weight)
+        self.heading_scale_ = heading_scale(yaw_s[rs[a]], yaw_s[rs[b]], yaw_t[rt[a]],
+                                            yaw_t[rt[b]], self.prior_weight)
         self.height_scale_ = prior
         return self
 

@@ -1,0 +1,81 @@
+"""Constants of :class:`~sklmotion.placement.GroundedPlacement` fitted on the training
+pairs: the orientation offset between the two subjects, the speed-dependent travel ratio
+and the heading scale (private; arrays in, numbers out)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sklmotion._ground import heading_rotation, swing_twist
+
+
+def group_rates(fps, groups) -> dict:
+    """Frame rate of each training pair: one for all, or one per pair (``groups`` label
+    the pairs ``0 .. n - 1``)."""
+    labels = np.unique(groups)
+    rates = np.atleast_1d(np.asarray(fps, dtype=float))
+    if rates.size == 1:
+        rates = np.full(int(labels.max()) + 1 if len(labels) else 1, float(rates[0]))
+    if rates.ndim != 1 or (len(labels) and rates.size <= labels.max()):
+        raise ValueError(f"fps must be one frame rate or one per training pair "
+                         f"({int(labels.max()) + 1 if len(labels) else 0}); got {rates.size}")
+    if not np.all(np.isfinite(rates) & (rates > 0)):
+        raise ValueError(f"fps must be positive finite frame rates; got {rates.tolist()}")
+    return {int(k): float(rates[int(k)]) for k in labels}
+
+
+def half_second_steps(groups, rates: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Half-second steps ``(a, b)`` between matched rows of the same training pair (rows
+    of a pair are consecutive), with the source frame rate of each step."""
+    a, b, rate = [], [], []
+    for k, fps in rates.items():
+        rows = np.flatnonzero(groups == k)
+        lag = max(1, int(round(fps / 2)))
+        n = max(len(rows) - lag, 0)
+        a.append(rows[:n]), b.append(rows[lag:lag + n]), rate.append(np.full(n, fps))
+    return np.concatenate(a).astype(int), np.concatenate(b).astype(int), np.concatenate(rate)
+
+
+def shrunk_scale(a, b, prior: float, weight: float) -> float:
+    """Least-squares ``s`` in ``a ~ s b`` shrunk towards ``prior``."""
+    a, b = np.ravel(a), np.ravel(b)
+    bb = float(b @ b)
+    lam = weight * max(bb, 1e-12)
+    return float((a @ b + lam * prior) / (bb + lam))
+
+
+def orientation_offset(Q_s: np.ndarray, Q_t: np.ndarray, first: np.ndarray,
+                       up: np.ndarray) -> np.ndarray:
+    """The constant rotation turning the source's root into the target's holding the
+    same pose: its tilt from every matched frame ``(Q_s[i], Q_t[i])``, its heading only
+    from the first matches of the pairs, ``first`` (a target that turns less than the
+    source drifts apart in heading during a motion)."""
+    U, _, Wt = np.linalg.svd(np.einsum("nab,nac->bc", Q_s, Q_t))
+    tilt = swing_twist((U @ np.diag([1, 1, np.linalg.det(U @ Wt)]) @ Wt)[None], up)[1][0]
+    turn0 = (swing_twist(Q_t[first], up)[0]
+             - swing_twist(np.matmul(Q_s[first], tilt), up)[0])
+    turn0 = np.arctan2(np.sin(turn0).mean(), np.cos(turn0).mean())
+    return heading_rotation(np.array([turn0]), up)[0] @ tilt
+
+
+def travel_scales(source_lengths: np.ndarray, target_lengths: np.ndarray,
+                  speed: np.ndarray, prior: float, weight: float) -> tuple[float, float]:
+    """``(scale, slope)`` of target step length = (scale + slope * source speed) *
+    source step length, by least squares shrunk towards ``(prior, 0)``: a target with
+    another gait covers other ratios walking and running."""
+    ls, lt = np.asarray(source_lengths), np.asarray(target_lengths)
+    F = np.stack([ls, ls * speed], axis=1)
+    lam = weight * max(float(ls @ ls), 1e-12)
+    coef = np.linalg.solve(F.T @ F + lam * np.eye(2), F.T @ lt + lam * np.array([prior, 0]))
+    return float(coef[0]), float(coef[1])
+
+
+def heading_scale(source_from: np.ndarray, source_to: np.ndarray, target_from: np.ndarray,
+                  target_to: np.ndarray, weight: float) -> float:
+    """How much the target turns per source turn over the same steps (headings in
+    radians), shrunk towards 1."""
+    def turned(a, b):
+        return np.abs((b - a + np.pi) % (2 * np.pi) - np.pi).sum()
+
+    return shrunk_scale(turned(target_from, target_to), turned(source_from, source_to), 1.0,
+                        weight)
