@@ -264,6 +264,8 @@ def test_degenerate_triangles_finite_output_one_warning(leg_data):
     mine = [w for w in caught if issubclass(w.category, DegenerateTriangleWarning)]
     assert len(mine) == 1
     assert n_bad > 0 and str(n_bad) in str(mine[0].message)
+    share = f"({100 * n_bad / (2 * len(faces)):.2g}% of its {len(faces)} triangles"
+    assert share in str(mine[0].message)
     assert np.all(np.isfinite(out))
     # the damage stays local: far from the collapsed vertices the mesh is still good
     assert _edge_length_error(out[0], truth, faces) < 0.05

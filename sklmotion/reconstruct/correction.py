@@ -493,8 +493,10 @@ class PartCorrector(BaseEstimator):
     def warn_degenerate_triangles(self, n_bad: int, n_frames: int, stacklevel: int = 2):
         """Issue the :class:`DegenerateTriangleWarning` of ``n_bad`` regularised
         (frame, triangle) pairs over ``n_frames`` frames of this part."""
+        share = n_bad / max(n_frames * len(self.faces_), 1)
         warnings.warn(
-            f"{self._label}: {n_bad} predicted triangle(s) over {n_frames} frame(s) were "
+            f"{self._label}: {n_bad} predicted triangle(s) over {n_frames} frame(s) "
+            f"({100 * share:.2g}% of its {len(self.faces_)} triangles in those frames) were "
             "degenerate (near-zero area) or flipped relative to their training "
             "neighbours; their rotation was replaced by the neighbour's rigid rotation",
             DegenerateTriangleWarning,
