@@ -147,7 +147,8 @@ def _step_transfer(ctx: DemoContext) -> None:
 
     folder = ctx.out / "transfer"
     folder.mkdir(exist_ok=True)
-    ctx.log("  motion        shape RMSE raw -> full (m)   placed RMSE (m)   posterior std")
+    ctx.log("  motion        shape RMSE raw -> full (m)   placed RMSE (m)   part std (m)   "
+            "limb std (deg)")
     ctx.transferred = {}
     for pair in ctx.dataset.test:
         t0 = time.perf_counter()
@@ -159,16 +160,27 @@ def _step_transfer(ctx: DemoContext) -> None:
         ctx.log(f"  {pair.kind:<13} {shape_rmse(truth, raw.vertices):.4f} -> "
                 f"{shape_rmse(truth, out.vertices):.4f}            "
                 f"{vertex_rmse(truth, out.vertices):.3f}             "
-                f"{out.metadata['posterior_std'].mean():.3f}   ({rate:.0f} frames/s)")
+                f"{_mean_std(out.metadata['shape_std']):.4f}         "
+                f"{_mean_std(out.metadata['limb_angle_std']):4.1f}   ({rate:.0f} frames/s)")
         ctx.log(_placement_summary(ctx.model, out, truth))
         out.metadata.clear()
         pc2 = save_sequence(out, folder / f"{pair.kind}.pc2", overwrite=ctx.overwrite)
         ctx.written += [pc2, pc2.with_suffix(".obj"),
                         save_sequence(out, folder / f"{pair.kind}.npz", overwrite=ctx.overwrite)]
     ctx.log(f"  shape RMSE: after a rigid alignment per frame; placed RMSE: as placed in the "
-            f"world; skating: mean horizontal speed of the feet while the source's feet are "
-            f"in contact; floor: lowest vertex's distance to the ground under the true target "
-            f"then. Sequences in {folder}")
+            f"world; part std, limb std: the model's own expected deviation of the part "
+            f"shapes (RMS over their vertices) and of the limbs' rotations relative to the "
+            f"torso, its posterior std calibrated on training motions held out (root mean "
+            f"square over parts and frames); skating: mean horizontal speed of the feet while "
+            f"the source's feet are in contact; floor: lowest vertex's distance to the ground "
+            f"under the true target then. Sequences in {folder}")
+
+
+def _mean_std(per_part: dict) -> float:
+    """Root mean square over parts and frames (NaN without any)."""
+    if not per_part:
+        return float("nan")
+    return float(np.sqrt(np.mean([np.mean(v ** 2) for v in per_part.values()])))
 
 
 def _placement_summary(model, out, truth) -> str:

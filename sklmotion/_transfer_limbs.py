@@ -26,10 +26,23 @@ from sklmotion.limbs import (
 )
 from sklmotion.subsampling import subsample_by_time
 
-__all__ = ["fit_transfer_band_weights", "limb_placements", "with_band_offsets"]
+__all__ = ["fit_transfer_band_weights", "held_out_rows", "limb_placements",
+           "with_band_offsets"]
 
-# Training rows the held-out choice of the limb band weights conditions on, at most.
-_BAND_WEIGHT_ROWS = 1500
+# Training rows the held-out fits (the limb band weights, the calibration of the posterior
+# deviations) condition on, at most.
+_HELD_OUT_ROWS = 1500
+
+
+def held_out_rows(model, dense) -> np.ndarray:
+    """The training rows that held-out fits of ``model`` (a MotionTransfer being fitted)
+    condition on: its training rows, spread in time down to ``_HELD_OUT_ROWS`` (held-out
+    GPs are exact: cubic in the rows)."""
+    rows = model.training_rows_
+    if len(rows) > _HELD_OUT_ROWS:
+        rows = rows[subsample_by_time(dense.pair[rows], dense.is_keypose[rows],
+                                      _HELD_OUT_ROWS)]
+    return rows
 
 
 def fit_transfer_band_weights(model, dense, Y) -> dict:
@@ -43,10 +56,7 @@ def fit_transfer_band_weights(model, dense, Y) -> dict:
     if model.limb_band_weight != "auto":
         return {c: {"weight": float(model.limb_band_weight), "scale": np.inf}
                 for c in seg.names if seg.parents[c] is not None}
-    rows = model.training_rows_
-    if len(rows) > _BAND_WEIGHT_ROWS:  # held-out GPs are exact: cubic in the rows
-        rows = rows[subsample_by_time(dense.pair[rows], dense.is_keypose[rows],
-                                      _BAND_WEIGHT_ROWS)]
+    rows = held_out_rows(model, dense)
     return fit_limb_band_weights(
         model.regressor_, model.target_parts_, dense.X[rows],
         apply_limb_priors(dense.X[rows], Y[rows], model.limb_priors_, 1.0),

@@ -247,6 +247,7 @@ def run_fit(args: argparse.Namespace) -> int:
 
 
 def run_transfer(args: argparse.Namespace) -> int:
+    from sklmotion._uncertainty import uncertainty_summary
     from sklmotion.io import load_sequence, save_sequence
     from sklmotion.persistence import load_model
     from sklmotion.transfer import MotionTransfer
@@ -272,9 +273,9 @@ def run_transfer(args: argparse.Namespace) -> int:
     written = save_sequence(out, args.out, overwrite=args.overwrite, format=args.format)
     print(f"wrote {written}: {out.n_frames} frames of the target mesh "
           f"({out.n_vertices} vertices) at {out.fps:g} fps")
-    worst = std.max(axis=0)
-    print("posterior std (max over frames): " + ", ".join(
-        f"{b} {w:.3g}" for b, w in zip(blocks, worst, strict=True)))
+    print(uncertainty_summary(out, "the output's units"))
+    print("posterior std of every block, feature units (max over frames): " + ", ".join(
+        f"{b} {w:.3g}" for b, w in zip(blocks, std.max(axis=0), strict=True)))
     if args.preview:
         from sklmotion.plotting import render_frames
 

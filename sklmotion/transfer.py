@@ -33,8 +33,9 @@ from sklmotion._transfer_checks import (
     check_training_input,
     unpack_pairs,
 )
-from sklmotion._transfer_limbs import fit_transfer_band_weights, limb_placements
+from sklmotion._transfer_limbs import fit_transfer_band_weights, held_out_rows, limb_placements
 from sklmotion._transfer_placement import fit_world_placement, placed_target, target_leg_weights
+from sklmotion._uncertainty import fit_std_calibration, readable_std
 from sklmotion._units import (
     PERSON_HEIGHT,
     scaled_sequence,
@@ -233,6 +234,11 @@ class MotionTransfer(BaseEstimator):
         "std_ref": r}``, its band estimate's weight, the band residual above which it is
         cut, and the placement's median posterior std on the held-out motions below
         which it is cut.
+    std_calibration_ : dict
+        Block name -> how much larger the regression's errors were than its posterior
+        std on training motions held out one at a time (1 with one training motion); it
+        scales the deviations :meth:`transfer` reports (``shape_std``,
+        ``limb_angle_std``).
     reconstructor_ : MeshReconstructor
     placement_ : GroundedPlacement or None
         Fitted with ``placement="grounded"``.
@@ -482,6 +488,10 @@ class MotionTransfer(BaseEstimator):
         ).fit(dense.X[self.training_rows_], Y[self.training_rows_])
         if self._child_placement() == "joint":
             self.limb_band_weights_ = fit_transfer_band_weights(self, dense, Y)
+        rows = held_out_rows(self, dense)
+        self.std_calibration_ = fit_std_calibration(
+            self.regressor_, dense.X[rows], Y[rows], dense.pair[rows],
+            [b for b in self.regressor_.block_names_ if b != "rigid"])
         self.reconstructor_ = MeshReconstructor(
             correction=self.correction, stitching=self.stitching and len(seg_t.names) > 1,
             align_children=self.part_alignment == "rigid" and not self._child_placement(),
@@ -555,6 +565,13 @@ class MotionTransfer(BaseEstimator):
             ``metadata["posterior_std"]`` holds the regressor's posterior standard
             deviation per frame and block (``metadata["blocks"]`` names the blocks): the
             model's own estimate of how far each pose is from what it was trained on.
+            The same in units to read, scaled by ``std_calibration_``:
+            ``metadata["shape_std"]``, part name -> ``(n_frames,)`` RMS deviation of the
+            part's vertices in its own frame (in the target captures' units), and
+            ``metadata["limb_angle_std"]``, limb name -> ``(n_frames,)`` deviation of
+            its rotation relative to the torso, in degrees (joint placement only);
+            ``metadata["std_calibrated"]`` is False for a model fitted before the
+            calibration existed (factors of 1).
         """
         name = sequence.name
         sequence = self._checked_source(sequence)
@@ -575,6 +592,7 @@ class MotionTransfer(BaseEstimator):
         out.name = f"{name} -> target" if name else "transferred"
         out.metadata["posterior_std"] = std
         out.metadata["blocks"] = list(self.regressor_.block_names_)
+        out.metadata.update(readable_std(self, std))
         return out
 
     def score(self, X, y=None) -> float:

@@ -1,0 +1,137 @@
+"""How sure a :class:`~sklmotion.transfer.MotionTransfer` is, in units a user can read.
+
+The regressor's posterior standard deviation ``s`` is one number per frame and block, in
+the block's feature units (it is shared by the block's columns). Two conversions make it
+readable, and one calibration makes it honest:
+
+- a body part's shape coefficients with standard deviation ``s`` each, decoded by the
+  part's PCA (orthonormal components), move its vertices by ``s * sqrt(k / n)`` RMS
+  (``k`` coefficients, ``n`` vertices): :func:`part_shape_std`;
+- a limb's rotation as two columns of its matrix (the 6-D form) with ``s`` on each entry
+  turns, once Gram-Schmidt makes it a rotation again, by ``sqrt(3) * s`` radians RMS (the
+  first column's error across itself turns it about two axes, the second column's error
+  along the third axis about the first): :func:`limb_angle_std`;
+- the calibration (:func:`fit_std_calibration`): each training motion held out in turn,
+  the regression's errors on its frames against its posterior deviations there, per
+  block; the factor by which the errors were larger (1 when there is one training
+  motion only) multiplies the deviations reported at transfer.
+
+Private module, used by :mod:`sklmotion.transfer`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sklmotion._joint_features import PLACEMENT_PREFIX, ROTATION_COLUMNS
+from sklmotion._limb_priors import block_columns
+from sklmotion.limbs import held_out_predictions
+
+__all__ = ["fit_std_calibration", "part_shape_std", "limb_angle_std", "readable_std",
+           "uncertainty_summary", "ANGLE_PER_6D_STD"]
+
+#: RMS rotation angle (radians) per unit standard deviation of each 6-D entry.
+ANGLE_PER_6D_STD = float(np.sqrt(3.0))
+
+
+def _columns(regressor, block: str) -> np.ndarray:
+    """The block's target columns that its reported deviation is about (a limb: its
+    rotation's six, not its offset, which the bands decide)."""
+    cols = block_columns(regressor.target_slices_[list(regressor.block_names_).index(block)])
+    cols = np.arange(cols.start, cols.stop) if isinstance(cols, slice) else np.asarray(cols)
+    return cols[ROTATION_COLUMNS] if block.startswith(PLACEMENT_PREFIX) else cols
+
+
+def fit_std_calibration(regressor, X: np.ndarray, Y: np.ndarray, groups: np.ndarray,
+                        blocks) -> dict:
+    """Per block, how much larger the errors on held-out training motions were than the
+    posterior standard deviation there.
+
+    Each group (training motion) is predicted by Gaussian processes conditioned on the
+    others (:func:`~sklmotion.limbs.held_out_predictions`, the fitted kernels); the factor
+    is ``sqrt(mean ||error||^2 / (c * mean s^2))`` over the held-out rows, with ``c``
+    columns (:func:`_columns`), so 1 means the deviations were right on average. The
+    errors include what no source frame can tell (the noise the fit learned) while
+    ``s`` is the latent deviation, which follows how far each pose is from the training
+    poses; the factor folds the first into the second (adding the learned noise, a
+    constant per block, followed the realistic pairs' per-frame errors less well). With
+    fewer than two groups nothing can be held out and every factor is 1.
+    """
+    groups = np.asarray(groups)
+    if len(np.unique(groups)) < 2:
+        return {b: 1.0 for b in blocks}
+    mean, std = held_out_predictions(regressor, X, Y, groups, list(blocks))
+    out = {}
+    for k, b in enumerate(blocks):
+        cols = _columns(regressor, b)
+        err2 = ((mean[:, cols] - Y[:, cols]) ** 2).sum(axis=1).mean()
+        var = (std[:, k] ** 2).mean() * len(cols)
+        out[b] = float(np.sqrt(err2 / var)) if var > 0 else 1.0
+    return out
+
+
+def part_shape_std(parts_encoder, std: np.ndarray, block_names, calibration: dict,
+                   scale: float = 1.0) -> dict:
+    """Part name -> ``(n_frames,)`` RMS standard deviation of its vertex positions.
+
+    ``std`` is the regressor's ``(n_frames, n_blocks)`` posterior deviation with
+    ``block_names``; each part's is turned into vertex units by its PCA and multiplied by
+    its ``calibration`` factor (1 if absent), then divided by ``scale`` (model units per
+    capture unit). The part's shape in its own frame: where a limb is placed is
+    :func:`limb_angle_std`'s.
+    """
+    names = list(block_names)
+    seg = parts_encoder.segmentation_
+    out = {}
+    for part in seg.names:
+        if part not in names:
+            continue
+        k = parts_encoder.n_components_[part]
+        n = len(seg.parts[part])
+        out[part] = (std[:, names.index(part)] * np.sqrt(k / n)
+                     * calibration.get(part, 1.0) / scale)
+    return out
+
+
+def limb_angle_std(std: np.ndarray, block_names, calibration: dict) -> dict:
+    """Limb name -> ``(n_frames,)`` RMS standard deviation of its rotation relative to the
+    torso, in degrees (:data:`ANGLE_PER_6D_STD`, times its ``calibration`` factor)."""
+    out = {}
+    for k, b in enumerate(block_names):
+        if b.startswith(PLACEMENT_PREFIX):
+            out[b[len(PLACEMENT_PREFIX):]] = np.degrees(
+                std[:, k] * ANGLE_PER_6D_STD * calibration.get(b, 1.0))
+    return out
+
+
+def readable_std(model, std: np.ndarray) -> dict:
+    """The ``shape_std``, ``limb_angle_std`` and ``std_calibrated`` entries of a fitted
+    MotionTransfer's transfer output, from its posterior ``std`` (n_frames, n_blocks);
+    a model fitted before the calibration has factors of 1."""
+    calibration = getattr(model, "std_calibration_", {})
+    names = model.regressor_.block_names_
+    scale = getattr(model, "target_unit_scale_", 1.0)
+    return {"shape_std": part_shape_std(model.target_parts_, std, names, calibration, scale),
+            "limb_angle_std": limb_angle_std(std, names, calibration),
+            "std_calibrated": bool(calibration)}
+
+
+def uncertainty_summary(transferred, unit: str = "") -> str:
+    """One line on how sure a :meth:`~sklmotion.MotionTransfer.transfer` output is: the
+    mean and largest, over its frames, of ``metadata["shape_std"]`` per part (in the
+    output's units, ``unit`` naming them) and ``metadata["limb_angle_std"]`` per limb."""
+    meta = transferred.metadata
+
+    def spread(values: dict, fmt: str) -> str:
+        return ", ".join(f"{k} {fmt.format(v.mean())} / {fmt.format(v.max())}"
+                         for k, v in values.items())
+
+    units = f", {unit}" if unit else ""
+    how = ("calibrated on training motions held out" if meta.get("std_calibrated", True)
+           else "not calibrated: the model was fitted by an earlier version, refit it")
+    text = (f"expected deviation (posterior std, {how}; mean / max over frames): part "
+            f"shapes (RMS over their vertices{units}) " + spread(meta["shape_std"], "{:.3g}"))
+    if meta.get("limb_angle_std"):
+        text += "; limb rotations relative to the torso (degrees) " + spread(
+            meta["limb_angle_std"], "{:.2g}")
+    return text
