@@ -332,7 +332,7 @@ class PartCorrector(BaseEstimator):
         # tip, a valence-3 vertex) is the mesh's shape, not a failed prediction
         rest_cross = np.cross(ref[F[:, 1]] - ref[F[:, 0]], ref[F[:, 2]] - ref[F[:, 0]])
         self._folded_at_rest = self._folded(rest_cross.T[None])[0]
-        # the same test on every training mesh (in blocks: its normals are 3 x larger)
+        # the same test on every training mesh (64 at a time: their normals are floats)
         self._folded_train = np.concatenate([
             self._folded(np.cross(b[:, F[:, 1]] - b[:, F[:, 0]],
                                   b[:, F[:, 2]] - b[:, F[:, 0]]).transpose(0, 2, 1))
@@ -563,7 +563,7 @@ class PartCorrector(BaseEstimator):
     def _folded(self, cross: np.ndarray) -> np.ndarray:
         """Triangles whose normal opposes the area-weighted normals of their neighbours.
 
-        ``cross``: (b, 3, f) un-normalised normals. Returns (b, f) booleans.
+        ``cross``: (..., 3, f) un-normalised normals. Returns (..., f) booleans.
         """
         n_f = cross.shape[-1]
         around = (cross.reshape(-1, n_f) @ self._face_adjacency).reshape(cross.shape)
