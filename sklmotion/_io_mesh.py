@@ -30,36 +30,48 @@ def _read_obj(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return mesh if mesh is not None else _parse_obj_checked(path, text)
 
 
+def _unusual_line(line: str) -> bool:
+    """A line the fast reader would misread: it starts with a blank, or is a ``v``/``f``
+    line whose keyword is not followed by a plain space (a tab, another blank, nothing)."""
+    head = line[:1]
+    if not head:
+        return False
+    if head.isspace():
+        return True
+    after = line[1:2]
+    return head in ("v", "f") and after != " " and (after == "" or after.isspace())
+
+
 def _parse_obj_fast(text: str) -> tuple[np.ndarray, np.ndarray] | None:
-    """The common case, vectorised: faces all with the same number of corners and
-    positive or negative indices in range. ``None`` for anything else (then
-    :func:`_parse_obj_checked` reads the file, naming the line of a problem)."""
-    lines = [line.split() for line in text.splitlines()]
-    heads = [parts[0] if parts else "" for parts in lines]
-    coords = [parts[1:4] for parts, head in zip(lines, heads, strict=True) if head == "v"]
-    rows = [parts[1:] for parts, head in zip(lines, heads, strict=True) if head == "f"]
-    if any(len(c) < 3 for c in coords):
+    """The common case, parsed by numpy's C reader: ``v``/``f`` lines starting the line
+    with a space after the keyword, faces all with the same number of corners, indices
+    in range. ``None`` for anything else (then :func:`_parse_obj_checked` reads the file,
+    naming the line of a problem)."""
+    lines = text.splitlines()
+    if any(map(_unusual_line, lines)):
         return None
-    try:
-        vertices = np.array(coords, dtype=np.float64).reshape(-1, 3)
+    v_lines = [line for line in lines if line.startswith("v ")]
+    f_lines = [line for line in lines if line.startswith("f ")]
+    try:  # the keyword cut off; rows of different lengths raise, as do non-numbers
+        vertices = np.loadtxt([line[2:] for line in v_lines], ndmin=2, comments=None) \
+            if v_lines else np.empty((0, 3))
+        if vertices.shape[1] < 3:
+            return None
+        vertices = vertices[:, :3]
+        if not f_lines:
+            return vertices, np.empty((0, 3), dtype=np.int64)
+        rows = [line[2:] for line in f_lines]
+        if any("/" in row for row in rows):  # v/vt/vn: the vertex index only
+            rows = re.sub(r"/\S*", "", "\n".join(rows)).split("\n")
+        idx = np.loadtxt(rows, dtype=np.int64, ndmin=2, comments=None)
     except ValueError:
         return None
-    if not rows:
-        return vertices, np.empty((0, 3), dtype=np.int64)
-    corners = len(rows[0])
-    if corners < 3 or any(len(r) != corners for r in rows):
+    corners = idx.shape[1]
+    if corners < 3:
         return None
-    tokens = " ".join(" ".join(r) for r in rows)
-    if "/" in tokens:  # v/vt/vn: the vertex index only
-        tokens = re.sub(r"/\S*", "", tokens)
-    try:
-        idx = np.fromiter(map(int, tokens.split()), np.int64, len(rows) * corners)
-    except ValueError:
-        return None
-    idx = idx.reshape(len(rows), corners)
     if np.any(idx < 0):  # counted back from the last vertex read before the face
-        read = np.cumsum([head == "v" for head in heads])
-        seen = read[[i for i, head in enumerate(heads) if head == "f"]]
+        read = np.cumsum([line.startswith("v ") for line in lines])
+        seen = read[[i for i, line in enumerate(lines) if line.startswith("f ")]]
         local = np.where(idx > 0, idx - 1, seen[:, None] + idx)
     else:
         local = idx - 1

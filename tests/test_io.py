@@ -139,7 +139,11 @@ _QUAD = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\n"
     (_QUAD + "f 1 2 3 4\n", True),  # a quad: a fan of two triangles
     ("vt 0 0\n" + _QUAD + "vn 0 0 1\nf 1/1/1 2/1/1 3/1/1\nf 1//1 3//1 4//1\n", True),
     ("v 0 0 0\nv 1 0 0\nv 1 1 0\nf -3 -2 -1\nv 0 1 0\nf -4 -2 -1\n", True),
-    ("# comment\r\n\tv 0 0 0 1\r\nv  1 0 0\r\nv 1 1 0\r\no part\r\nf\t1 2 3\r\n", True),
+    ("# comment\r\nv 0 0 0 1\r\nv  1 0 0 1\r\nv 1 1 0 1\r\no part\r\nf 1  2 3 \r\n", True),
+    ("# comment\r\n\tv 0 0 0 1\r\nv  1 0 0\r\nv 1 1 0\r\no part\r\nf\t1 2 3\r\n", False),
+    ("v 0 0 0\nv 1 0 0 # a comment\nv 1 1 0\nf 1 2 3\n", False),
+    ("v 0 0 0\nv\xa01 0 0\nv 1 1 0\n\nf 1 2 3\n", False),  # a no-break space after v
+
     (_QUAD, True),  # a point cloud
     (_QUAD + "f 1 2 3\nf 1 2 3 4\n", False),  # triangles and a quad mixed
 ])
