@@ -10,16 +10,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sklmotion._joint_features import PLACEMENT_PREFIX, ROTATION_COLUMNS, rotation_from_6d
 from sklmotion._transfer_limbs import with_band_offsets
 from sklmotion._transfer_placement import grounded_placed
 from sklmotion.metrics import floor_error, foot_skating, shape_rmse, vertex_rmse
 from sklmotion.procrustes import apply_rigid, rigid_align
 from sklmotion.sequence import MeshSequence
 
-__all__ = ["ErrorBudget", "error_budget", "placement_metrics"]
-
-_PLACEMENT_BLOCK = "placement:"
-
+__all__ = ["ErrorBudget", "error_budget", "placement_metrics", "deviation_check"]
 
 @dataclass(eq=False)
 class ErrorBudget:
@@ -41,6 +39,12 @@ class ErrorBudget:
         units per second), ``floor_error`` (:func:`~sklmotion.metrics.floor_error`
         against the ground under the true target, its lowest vertex, in those frames)
         and ``contact_share`` (fraction of frames with a foot in contact).
+    deviations : dict
+        Was the model's own uncertainty right? ``"shape"``: part name -> ``(actual,
+        reported)``, the RMS over frames of the predicted shape coefficients' RMS vertex
+        error against the true ones and of the transfer's ``metadata["shape_std"]``;
+        ``"angle"``: limb name -> the same for its rotation relative to the torso, in
+        degrees (``metadata["limb_angle_std"]``).
 
     Notes
     -----
@@ -55,6 +59,7 @@ class ErrorBudget:
     parts: list = field(default_factory=list)
     children: list = field(default_factory=list)
     placement: dict = field(default_factory=dict)
+    deviations: dict = field(default_factory=dict)
 
     def __getitem__(self, name: str) -> dict:
         for row in self.rows:
@@ -90,6 +95,14 @@ class ErrorBudget:
             lines.append(f"placement: feet skating {scale * p['foot_skating']:.4g}{unit}/s, "
                          f"floor error {scale * p['floor_error']:.4g}{unit} "
                          f"({100 * p['contact_share']:.0f}% contact frames)")
+        if self.deviations.get("shape"):
+            lines.append("actual error against the model's expected deviation (RMS over "
+                         "frames): part shapes" + u + " " + ", ".join(
+                             f"{k} {scale * a:.3g} vs {scale * r:.3g}"
+                             for k, (a, r) in self.deviations["shape"].items()))
+        if self.deviations.get("angle"):
+            lines.append("limb rotations relative to the torso (degrees) " + ", ".join(
+                f"{k} {a:.2g} vs {r:.2g}" for k, (a, r) in self.deviations["angle"].items()))
         return "\n".join(lines)
 
     def __str__(self) -> str:
@@ -278,7 +291,34 @@ def error_budget(model, source_sequence: MeshSequence, target_truth: MeshSequenc
     elif children:
         rows.append({**rows[-1], "name": "placements"})
     return ErrorBudget(rows, list(seg.names), children,
-                       placement_metrics(model, out_sequence, truth / scale))
+                       placement_metrics(model, out_sequence, truth / scale),
+                       deviation_check(model, out_sequence, Y_pred, Y_true))
+
+
+def deviation_check(model, transferred: MeshSequence, Y_pred, Y_true) -> dict:
+    """:attr:`ErrorBudget.deviations`: the actual errors of the predicted features
+    ``Y_pred`` against the true ``Y_true`` beside the deviations ``transferred`` reports,
+    each the RMS over frames, shapes in the captures' units."""
+    enc = model.target_parts_
+    seg, blocks = enc.segmentation_, enc.blocks_
+    scale = getattr(model, "target_unit_scale_", 1.0)
+
+    def rms(x):
+        return float(np.sqrt(np.mean(np.square(x))))
+
+    shape = {}
+    for part, reported in transferred.metadata.get("shape_std", {}).items():
+        d = Y_pred[:, blocks[part]] - Y_true[:, blocks[part]]
+        shape[part] = (rms(np.sqrt(np.sum(d ** 2, axis=1) / len(seg.parts[part]))) / scale,
+                       rms(reported))
+    angle = {}
+    for limb, reported in transferred.metadata.get("limb_angle_std", {}).items():
+        cols = blocks[PLACEMENT_PREFIX + limb]
+        R = np.einsum("fba,fbc->fac", rotation_from_6d(Y_pred[:, cols][:, ROTATION_COLUMNS]),
+                      rotation_from_6d(Y_true[:, cols][:, ROTATION_COLUMNS]))
+        cos = np.clip((np.trace(R, axis1=1, axis2=2) - 1) / 2, -1.0, 1.0)
+        angle[limb] = (rms(np.degrees(np.arccos(cos))), rms(reported))
+    return {"shape": shape, "angle": angle}
 
 
 def placement_metrics(model, transferred: MeshSequence, truth, frames=None) -> dict:

@@ -133,3 +133,36 @@ def test_a_model_saved_before_the_calibration_reports_uncalibrated(data, model):
     assert new.metadata["std_calibrated"] and not out.metadata["std_calibrated"]
     assert "not calibrated" in uncertainty_summary(out)
     assert "not calibrated" not in uncertainty_summary(new)
+
+
+def test_error_budget_sets_the_actual_errors_beside_the_reported_deviations(data, model):
+    from sklmotion.evaluation import error_budget
+    from sklmotion.sequence import MeshSequence
+
+    pair = data.test[0]
+    source = MeshSequence(pair.source.vertices[:12], pair.source.faces, fps=pair.source.fps)
+    frames = pair.correspondence[:12]
+    budget = error_budget(model, source, pair.target, frames)
+    out = model.transfer(source)
+    enc, seg = model.target_parts_, model.target_parts_.segmentation_
+    X, lengths = stack_sequences([MeshSequence(pair.target.vertices[frames],
+                                               pair.target.faces, fps=pair.target.fps)])
+    truth = enc.transform(model.target_rigid_.transform(X * model.target_unit_scale_,
+                                                        sequence_lengths=lengths))
+    Y = model.predict_features(source)
+    for part, (actual, reported) in budget.deviations["shape"].items():
+        d = Y[:, enc.blocks_[part]] - truth[:, enc.blocks_[part]]
+        per_frame = np.sqrt(np.sum(d ** 2, axis=1) / len(seg.parts[part]))
+        assert actual == pytest.approx(np.sqrt(np.mean(per_frame ** 2))
+                                       / model.target_unit_scale_)
+        assert reported == pytest.approx(np.sqrt(np.mean(out.metadata["shape_std"][part] ** 2)))
+    for limb, (actual, reported) in budget.deviations["angle"].items():
+        cols = enc.blocks_["placement:" + limb]
+        Rp = Rotation.from_matrix(rotation_from_6d(Y[:, cols][:, :6]))
+        Rt = Rotation.from_matrix(rotation_from_6d(truth[:, cols][:, :6]))
+        assert actual == pytest.approx(np.degrees(np.sqrt(np.mean((Rp.inv() * Rt).magnitude()
+                                                                  ** 2))), rel=1e-6)
+        assert reported == pytest.approx(
+            np.sqrt(np.mean(out.metadata["limb_angle_std"][limb] ** 2)))
+    table = budget.to_table(1000, "mm")
+    assert "expected deviation" in table and "limb rotations" in table
