@@ -28,7 +28,7 @@ from sklmotion._limb_priors import block_columns
 from sklmotion.limbs import held_out_predictions
 
 __all__ = ["fit_std_calibration", "part_shape_std", "limb_angle_std", "readable_std",
-           "uncertainty_summary", "ANGLE_PER_6D_STD"]
+           "uncertainty_summary", "vertex_deviation", "ANGLE_PER_6D_STD"]
 
 #: RMS rotation angle (radians) per unit standard deviation of each 6-D entry.
 ANGLE_PER_6D_STD = float(np.sqrt(3.0))
@@ -102,6 +102,50 @@ def limb_angle_std(std: np.ndarray, block_names, calibration: dict) -> dict:
             out[b[len(PLACEMENT_PREFIX):]] = np.degrees(
                 std[:, k] * ANGLE_PER_6D_STD * calibration.get(b, 1.0))
     return out
+
+
+def vertex_deviation(model, transferred) -> np.ndarray:
+    """Expected deviation of every vertex of a transfer, relative to the torso.
+
+    Parameters
+    ----------
+    model : MotionTransfer
+        The fitted model that made ``transferred``.
+    transferred : MeshSequence
+        Its :meth:`~sklmotion.MotionTransfer.transfer` output (the deviations in its
+        ``metadata``).
+
+    Returns
+    -------
+    ndarray of shape (n_frames, n_vertices)
+        In the output's units. A part's shape deviation (``metadata["shape_std"]``, RMS
+        over its vertices) is spread over them as its PCA components move each (vertex
+        ``v`` by ``sqrt(sum_k |c_kv|^2)``, relative to their RMS); a limb's rotation
+        deviation (``metadata["limb_angle_std"]``, about its joint centre, any axis)
+        adds ``sqrt(2/3) * angle * r_v`` at ``r_v`` from the joint (the RMS of
+        ``omega x r`` over rotation axes), in quadrature. A vertex two parts share (a
+        band) takes the mean of their variances. Not included: the part correction, the
+        stitching and where the body stands in the world.
+    """
+    enc = model.target_parts_
+    seg = enc.segmentation_
+    scale = getattr(model, "target_unit_scale_", 1.0)
+    shape_std = transferred.metadata["shape_std"]
+    angle_std = transferred.metadata.get("limb_angle_std", {})
+    centres = getattr(enc, "joint_centres_", {})
+    total = np.zeros((transferred.n_frames, enc.n_vertices_))
+    count = np.zeros(enc.n_vertices_)
+    for part, s in shape_std.items():
+        components = enc.pcas_[part].components_
+        energy = np.sum(components.reshape(len(components), -1, 3) ** 2, axis=(0, 2))
+        spread = np.sqrt(energy / energy.mean())  # RMS over the part's vertices: 1
+        var = (np.asarray(s)[:, None] * spread) ** 2
+        if part in angle_std and part in centres:
+            r = np.linalg.norm(enc.references_[part] - centres[part][0], axis=1) / scale
+            var = var + (2.0 / 3.0) * (np.radians(angle_std[part])[:, None] * r) ** 2
+        total[:, seg.parts[part]] += var
+        count[seg.parts[part]] += 1
+    return np.sqrt(total / np.maximum(count, 1))
 
 
 def readable_std(model, std: np.ndarray) -> dict:

@@ -277,13 +277,21 @@ def run_transfer(args: argparse.Namespace) -> int:
     print("posterior std of every block, feature units (max over frames): " + ", ".join(
         f"{b} {w:.3g}" for b, w in zip(blocks, std.max(axis=0), strict=True)))
     if args.preview:
+        from sklmotion.evaluation import vertex_deviation
         from sklmotion.plotting import render_frames
 
         placement = model.placement_  # the up axes the model found or was given
-        ups = None if placement is None else [placement.source_up_, placement.target_up_]
-        render_frames([source, out], frames=6, path=args.preview, overwrite=args.overwrite,
-                      titles=["input (source)", "transferred (target)"], up_axis=ups)
-        print(f"wrote {args.preview}")
+        ups = None if placement is None else [placement.source_up_, placement.target_up_,
+                                              placement.target_up_]
+        deviation = vertex_deviation(model, out)
+        top = float(np.percentile(deviation, 99))
+        render_frames([source, out, out], frames=6, path=args.preview,
+                      overwrite=args.overwrite, up_axis=ups, values=[None, None, deviation],
+                      value_range=(0.0, top),
+                      titles=["input (source)", "transferred (target)",
+                              f"expected deviation 0-{top:.2g}"])
+        print(f"wrote {args.preview}: input, output and the model's expected deviation of "
+              f"each vertex relative to the torso (yellow: {top:.3g} or more)")
     return 0
 
 

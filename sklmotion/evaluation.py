@@ -14,6 +14,8 @@ objects (or anything with ``source``, ``target``, ``keyposes``, ``correspondence
   from the keyposes alone (what a user without annotations trains on);
 - :func:`error_budget` (for one transferred motion and its truth) how much of the
   error each stage causes: every block of the prediction swapped for its true value;
+- :func:`vertex_deviation` (for one transferred motion, no truth needed) the model's
+  expected deviation of every vertex, from its calibrated posterior std;
 - :func:`train_cv_split` the fixed 70/30 split, its training rows ordered so that
   ``sklearn.model_selection.learning_curve(..., cv=[(train, cv)], shuffle=False)`` trains on
   nested prefixes, optionally seeded with the keypose rows first (the paper's fig. 8).
@@ -30,6 +32,7 @@ from sklearn.frozen import FrozenEstimator
 from sklearn.utils import check_random_state
 
 from sklmotion._error_budget import ErrorBudget, error_budget, placement_metrics
+from sklmotion._uncertainty import vertex_deviation
 from sklmotion.datasets.transfer import phase_correspondence
 from sklmotion.densify import DTWDensifier
 from sklmotion.parts import BodyPartPCA
@@ -43,6 +46,7 @@ __all__ = [
     "ErrorBudget",
     "error_budget",
     "placement_metrics",
+    "vertex_deviation",
     "FramePairs",
     "encode_subject",
     "true_frames",

@@ -141,3 +141,26 @@ def test_a_y_up_capture_is_drawn_upright():
         render_frames(y_up, up_axis=["y", "z"])
     with pytest.raises(ValueError, match="up_axis"):
         render_frames(y_up, up_axis="w")
+
+
+def test_values_colour_the_surface_through_the_colormap(boxes):
+    from matplotlib import colormaps
+
+    seq = boxes[0]
+    high = np.full((seq.n_frames, seq.n_vertices), 2.0)
+    img = _pixels(render_frames(seq, frames=[0], values=[high], value_range=(0.0, 1.0)))
+    rgb = img[..., :3].reshape(-1, 3) / 255.0
+    top = np.asarray(colormaps["viridis"](1.0)[:3])
+    # every lit pixel of the body has the hue of the colormap's top (shaded: scaled)
+    body = rgb[(np.abs(rgb - rgb[:, :1]).max(axis=1) > 0.2)]  # not grey floor or white
+    assert len(body) > 100
+    hue = body / body.max(axis=1, keepdims=True)
+    np.testing.assert_allclose(np.median(hue, axis=0), top / top.max(), atol=0.08)
+    plain = _pixels(render_frames(seq, frames=[0]))
+    assert not np.array_equal(plain, img)
+    with pytest.raises(ValueError, match=r"values\[0\] must be finite numbers of shape"):
+        render_frames(seq, values=[high[:, :3]])
+    with pytest.raises(ValueError, match="1 sequences"):
+        render_frames(seq, values=[None, high])
+    with pytest.raises(ValueError, match="value_range"):
+        render_frames(seq, values=[high], value_range=(1.0, 1.0))

@@ -166,3 +166,36 @@ def test_error_budget_sets_the_actual_errors_beside_the_reported_deviations(data
             np.sqrt(np.mean(out.metadata["limb_angle_std"][limb] ** 2)))
     table = budget.to_table(1000, "mm")
     assert "expected deviation" in table and "limb rotations" in table
+
+
+def test_vertex_deviation_is_the_spread_of_sampled_shapes_and_turns(data, model):
+    # A limb's shape coefficients and its rotation about the joint, drawn with the
+    # deviations the metadata give: each of its vertices (those no other part shares)
+    # spreads by the vertex deviation.
+    from sklmotion.evaluation import vertex_deviation
+    from sklmotion.sequence import MeshSequence
+
+    enc, seg = model.target_parts_, model.target_parts_.segmentation_
+    limb = "left_arm"
+    scale = model.target_unit_scale_
+    out = MeshSequence(np.zeros((1, enc.n_vertices_, 3)), data.target.faces, metadata={
+        "shape_std": {p: np.array([0.02 if p == limb else 0.0]) for p in seg.names},
+        "limb_angle_std": {c: np.array([4.0 if c == limb else 0.0])
+                           for c in seg.names if c != seg.root}})
+    dev = vertex_deviation(model, out)[0]
+    rng = np.random.default_rng(0)
+    pca = enc.pcas_[limb]
+    k, n = pca.n_components_, len(seg.parts[limb])
+    coef_std = 0.02 * scale / np.sqrt(k / n)  # gives an RMS vertex deviation of 0.02
+    shapes = (coef_std * rng.normal(size=(4000, k)) @ pca.components_).reshape(4000, n, 3)
+    axes = rng.normal(size=(4000, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    turns = Rotation.from_rotvec(axes * np.radians(4.0) * rng.normal(size=(4000, 1)))
+    centre = enc.joint_centres_[limb][0]
+    ref = enc.references_[limb] - centre
+    moved = np.einsum("sab,vb->sva", turns.as_matrix(), ref) - ref
+    spread = np.sqrt(np.mean(np.sum((shapes + moved) ** 2, axis=2), axis=0)) / scale
+    own = ~np.isin(seg.parts[limb], np.concatenate(
+        [seg.parts[p] for p in seg.names if p != limb]))
+    np.testing.assert_allclose(dev[seg.parts[limb]][own], spread[own], rtol=0.08)
+    assert np.all(dev[seg.parts["right_leg"]] == 0)  # nothing uncertain there

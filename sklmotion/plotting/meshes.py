@@ -78,7 +78,9 @@ def _shaded_triangles(vertices, faces, color, camera, light):
     tri, normals, depth = tri[order], normals[order], depth[order]
     screen = np.stack([tri @ right, tri @ up], axis=-1)
     shade = _AMBIENT + (1.0 - _AMBIENT) * np.clip(normals @ light, 0.0, None)
-    colors = np.clip(np.asarray(color)[None, :] * shade[:, None] * 1.1, 0.0, 1.0)
+    color = np.asarray(color, dtype=float)
+    color = color[visible][order] if color.ndim == 2 else color[None, :]  # per face
+    colors = np.clip(color * shade[:, None] * 1.1, 0.0, 1.0)
     return screen, colors, depth
 
 
@@ -198,6 +200,44 @@ def _upright(sequence: MeshSequence, up) -> tuple[np.ndarray, np.ndarray]:
     return view, floor
 
 
+def _face_colors(seqs, values, value_range, colormap: str) -> list:
+    """Per sequence None or a function of the frame index giving its faces' RGB colours."""
+    if values is None:
+        return [None] * len(seqs)
+    values = list(values)
+    if len(values) != len(seqs):
+        raise ValueError(f"values: {len(values)} given for {len(seqs)} sequences (None "
+                         "for a sequence drawn in its body colour)")
+    arrays = []
+    for k, (seq, v) in enumerate(zip(seqs, values, strict=True)):
+        if v is not None:
+            v = np.asarray(v, dtype=float)
+            if v.shape != (seq.n_frames, seq.n_vertices) or not np.all(np.isfinite(v)):
+                raise ValueError(f"values[{k}] must be finite numbers of shape (n_frames, "
+                                 f"n_vertices) = ({seq.n_frames}, {seq.n_vertices}); got "
+                                 f"{v.shape}")
+        arrays.append(v)
+    given = [v for v in arrays if v is not None]
+    if value_range is None:
+        top = float(np.percentile(np.concatenate([v.ravel() for v in given]), 99)) \
+            if given else 1.0
+        value_range = (0.0, top if top > 0 else 1.0)
+    lo, hi = (float(x) for x in value_range)
+    if not hi > lo:
+        raise ValueError(f"value_range must be (low, high) with high > low; got {value_range}")
+    from matplotlib import colormaps
+
+    cmap = colormaps[colormap]
+    out = []
+    for seq, v in zip(seqs, arrays, strict=True):
+        if v is None:
+            out.append(None)
+            continue
+        per_face = np.clip((v[:, seq.faces].mean(axis=2) - lo) / (hi - lo), 0.0, 1.0)
+        out.append(lambda i, f=per_face: cmap(f[i])[:, :3])
+    return out
+
+
 # -------------------------------------------------------------------------- drawing
 
 
@@ -211,6 +251,9 @@ def render_frames(
     azimuth: float = 35.0,
     elevation: float = 12.0,
     up_axis=None,
+    values=None,
+    value_range=None,
+    colormap: str = "viridis",
     colors=None,
     titles=None,
     panel_size: float = 2.0,
@@ -243,6 +286,16 @@ def render_frames(
         own, the axis its body is tallest along (as
         :class:`~sklmotion.placement.GroundedPlacement` finds it); give it for motions
         that lie or crawl.
+    values : list of array-like or None, optional
+        One entry per sequence: None (its body colour) or ``(n_frames, n_vertices)``
+        numbers to colour its surface by (e.g.
+        :func:`sklmotion.evaluation.vertex_deviation`), each triangle by the mean of its
+        vertices through ``colormap``.
+    value_range : (float, float), optional
+        The values at the colormap's two ends; default 0 and the 99th percentile of all
+        values given.
+    colormap : str, default="viridis"
+        A matplotlib colormap name.
     colors : list of RGB tuples, optional
         One body colour per sequence; default :data:`DEFAULT_COLORS`.
     titles : list of str, optional
@@ -291,11 +344,14 @@ def render_frames(
     # panels: (row, col, [(vertices, faces, colour, floor)...], centre)
     panels = []
     ups = _up_axes(up_axis, len(seqs))
+    painted = _face_colors(seqs, values, value_range, colormap)
     for r, (seq, idx, seq_up) in enumerate(zip(seqs, chosen, ups, strict=True)):
         sign = _orientation_sign(seq.vertices[0], seq.faces)
         faces = seq.faces if sign > 0 else seq.faces[:, ::-1]
         view, floor = _upright(seq, seq_up)
-        items = [(seq.vertices[i] @ view.T, faces, colors[r], float(floor[i])) for i in idx]
+        items = [(seq.vertices[i] @ view.T, faces,
+                  colors[r] if painted[r] is None else painted[r](i), float(floor[i]))
+                 for i in idx]
         if layout == "grid":
             for c, item in enumerate(items):
                 panels.append((r, c, [item]))
