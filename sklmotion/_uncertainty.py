@@ -16,7 +16,12 @@ readable, and one calibration makes it honest:
   block; the factor by which the errors were larger (1 when there is one training
   motion only) multiplies the deviations reported at transfer.
 
-Private module, used by :mod:`sklmotion.transfer`.
+A limb's reported rotation blends the regression with its band estimate
+(:mod:`sklmotion.limbs`); the deviation reported is the regression's, calibrated on the
+regression alone. :func:`vertex_deviation` spreads the two over the mesh.
+
+Private module: :class:`~sklmotion.MotionTransfer` and the command line use it,
+:mod:`sklmotion.evaluation` re-exports :func:`vertex_deviation`.
 """
 
 from __future__ import annotations
