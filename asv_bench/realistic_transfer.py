@@ -27,7 +27,10 @@ unseen motion. Scores per unseen motion, in millimetres:
 - ``skate``: mean horizontal speed of the target's feet over the source's contact frames
   (:func:`~sklmotion.metrics.foot_skating`, m/s); ``floor``: the lowest transferred
   vertex's height against the lowest true vertex's, in the compared contact frames
-  (:func:`~sklmotion.metrics.floor_error`).
+  (:func:`~sklmotion.metrics.floor_error`);
+- ``exp/act``: how honest the model's uncertainty is: its expected deviation of the
+  vertices relative to the torso (:func:`~sklmotion.evaluation.vertex_deviation`) over
+  their actual error once the output's torso is aligned onto the truth's (1: right).
 
 Direction AB: for target frame ``j`` the source frame is ``round(a_frame_of_b[j])``, and
 the transferred frame of that source frame is compared with ``B[j]``. Direction BA: the
@@ -205,8 +208,25 @@ def score_sklmotion(data, model, direction: str, motions) -> dict:
         G = data.truth(m, forward)
         scores[m] = {"shape_mm": 1000 * shape_rmse(P, G), "placed_mm": 1000 * rmse(P, G),
                      "frames_per_s": out.n_frames / seconds,
-                     **placement_scores(model, out, rows, G)}
+                     **placement_scores(model, out, rows, G),
+                     "expected_over_actual": expected_over_actual(model, out, rows, G)}
     return scores
+
+
+def expected_over_actual(model, out, rows, G) -> float:
+    """The model's expected deviation of the vertices relative to the torso
+    (:func:`sklmotion.evaluation.vertex_deviation`) over their actual error once the
+    output's torso is aligned onto the truth's, RMS over vertices and frames."""
+    from sklmotion.evaluation import vertex_deviation
+    from sklmotion.procrustes import apply_rigid, rigid_align
+
+    seg = model.target_parts_.segmentation_
+    torso = seg.parts[seg.root]
+    P = out.vertices[rows]
+    R, t = rigid_align(P[:, torso], G[:, torso])
+    actual = np.sqrt(np.mean(np.sum((apply_rigid(P, R, t) - G) ** 2, axis=2)))
+    expected = np.sqrt(np.mean(vertex_deviation(model, out)[rows] ** 2))
+    return float(expected / actual)
 
 
 def placement_scores(model, out, rows, G) -> dict:
@@ -253,11 +273,12 @@ def score_peers(data: RealisticPair, direction: str, motions) -> dict:
 
 
 def print_table(direction: str, motions, ours: dict, peers: dict | None, out=sys.stdout):
-    cols = ["shape", "placed", "pl/sh", "skate", "floor"] + \
+    cols = ["shape", "placed", "pl/sh", "skate", "floor", "exp/act"] + \
         (["ridge", "floor", "goal", "ok"] if peers else [])
     print(f"\n{direction}  (mm; skate: feet skating in m/s, 'none' without two consecutive "
           f"contact frames; floor: lowest vertex against the true one in contact frames; "
-          f"then the peers: ridge, PCA floor)", file=out)
+          f"exp/act: the model's expected deviation over the actual error, relative to "
+          f"the torso; then the peers: ridge, PCA floor)", file=out)
     print(f"{'motion':<14}" + "".join(f"{c:>9}" for c in cols), file=out)
     n_ok = n_placed = 0
     for m in motions:
@@ -268,7 +289,8 @@ def print_table(direction: str, motions, ours: dict, peers: dict | None, out=sys
         # NaN: no foot of the source in contact in two consecutive frames, nothing planted
         cells = [f"{s['shape_mm']:9.1f}", f"{s['placed_mm']:9.1f}", f"{ratio:9.2f}",
                  f"{skate:9.3f}" if np.isfinite(skate) else f"{'none':>9}",
-                 f"{s.get('floor_mm', np.nan):9.1f}"]
+                 f"{s.get('floor_mm', np.nan):9.1f}",
+                 f"{s.get('expected_over_actual', np.nan):9.2f}"]
         if peers:
             p = peers[m]
             goal = min(0.7 * p["ridge_mm"], 1.3 * p["floor_mm"])
