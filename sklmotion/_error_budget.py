@@ -68,10 +68,12 @@ class ErrorBudget:
         raise KeyError(f"no row {name!r}; rows: {[r['name'] for r in self.rows]}")
 
     def share(self, name: str) -> float:
-        """Fraction of the corrected output's squared shape error removed by row ``name``."""
+        """Fraction of the corrected output's squared shape error removed by row ``name``;
+        NaN when there is none to remove (the corrected output is the truth, to
+        rounding: below 1e-9 of the raw output's error)."""
         total = self["corrected"]["shape"]
-        if total == 0:
-            return 0.0
+        if not total > 1e-9 * self["raw"]["shape"]:
+            return float("nan")
         return float(1.0 - (self[name]["shape"] / total) ** 2)
 
     @property
@@ -86,8 +88,7 @@ class ErrorBudget:
         for row in self.rows:
             placed = "-" if np.isnan(row["placed"]) else f"{scale * row['placed']:.4g}"
             share = "" if row["name"] in ("raw", "corrected", "floor", "world placement",
-                                          "rigid") else \
-                f"{100 * self.share(row['name']):.0f}%"
+                                          "rigid") else _percent(self.share(row["name"]))
             lines.append(f"{row['name']:<24}{scale * row['shape']:>14.4g}{placed:>14}"
                          f"{share:>8}  {row['what']}")
         if self.placement:
@@ -139,6 +140,10 @@ def _limbs_placed_as_truth(placed: dict, truth_aligned: np.ndarray, seg, limbs) 
         R, t = rigid_align(placed[limb], truth_on_torso[:, seg.parts[limb]])
         out[limb] = apply_rigid(placed[limb], R, t)
     return out
+
+
+def _percent(fraction: float) -> str:
+    return "-" if np.isnan(fraction) else f"{100 * fraction:.0f}%"
 
 
 def error_budget(model, source_sequence: MeshSequence, target_truth: MeshSequence,

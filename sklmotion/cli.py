@@ -393,7 +393,9 @@ def run_inspect(args: argparse.Namespace) -> int:
     print(f"error budget of {args.input} -> {args.truth} ({source.n_frames} frames); "
           "share: part of the corrected output's squared shape error that goes away")
     print(budget.to_table(args.scale, args.unit))
-    print(f"limb placement share: {100 * budget.placement_share:.0f}%")
+    share = budget.placement_share
+    print("limb placement share: " + ("- (the output is the truth)" if np.isnan(share)
+                                      else f"{100 * share:.0f}%"))
     if args.frame_map is None:
         print(f"frame map: by the frame rates ({source.fps:g} -> {truth.fps:g} fps; the "
               f"input lasts {source.duration:.2f} s, the truth {truth.duration:.2f} s), so "

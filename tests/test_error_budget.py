@@ -62,6 +62,10 @@ def test_budget_of_the_output_itself_is_zero(source, model, output):
     assert budget.placement["floor_error"] < 1e-9 * scale
     assert 0 <= budget.placement["foot_skating"] < 0.05
     assert "feet skating" in budget.to_table(1000, "mm")
+    # nothing left to remove: no share (it was a ratio of rounding errors)
+    assert np.isnan(budget.share("parts")) and np.isnan(budget.placement_share)
+    parts_row = next(r for r in budget.to_table().splitlines() if r.startswith("parts "))
+    assert " - " in parts_row and "%" not in parts_row
     # the output's own world placement is the true one: placed as the truth, the
     # output's aligned shapes are the output again
     assert budget["rigid"]["placed"] < 1e-3 * scale
