@@ -13,8 +13,9 @@ readable, and one calibration makes it honest:
   along the third axis about the first): :func:`limb_angle_std`;
 - the calibration (:func:`fit_std_calibration`): each training motion held out in turn,
   the regression's errors on its frames against its posterior deviations there, per
-  block; the factor by which the errors were larger (1 when there is one training
-  motion only) multiplies the deviations reported at transfer.
+  block; the factor by which the errors were larger multiplies the deviations reported
+  at transfer (with one training motion there is none to hold out: no factor, and the
+  output says the deviations are not calibrated).
 
 A limb's reported rotation blends the regression with its band estimate
 (:mod:`sklmotion.limbs`); the deviation reported is the regression's, calibrated on the
@@ -60,11 +61,12 @@ def fit_std_calibration(regressor, X: np.ndarray, Y: np.ndarray, groups: np.ndar
     ``s`` is the latent deviation, which follows how far each pose is from the training
     poses; the factor folds the first into the second (adding the learned noise, a
     constant per block, followed the realistic pairs' per-frame errors less well). With
-    fewer than two groups nothing can be held out and every factor is 1.
+    fewer than two groups nothing can be held out: an empty dict (factors of 1, and
+    transfer outputs say the deviations are not calibrated).
     """
     groups = np.asarray(groups)
     if len(np.unique(groups)) < 2:
-        return {b: 1.0 for b in blocks}
+        return {}
     mean, std = held_out_predictions(regressor, X, Y, groups, list(blocks))
     out = {}
     for k, b in enumerate(blocks):
@@ -154,15 +156,20 @@ def vertex_deviation(model, transferred) -> np.ndarray:
 
 
 def readable_std(model, std: np.ndarray) -> dict:
-    """The ``shape_std``, ``limb_angle_std`` and ``std_calibrated`` entries of a fitted
-    MotionTransfer's transfer output, from its posterior ``std`` (n_frames, n_blocks);
-    a model fitted before the calibration has factors of 1."""
-    calibration = getattr(model, "std_calibration_", {})
+    """The ``shape_std``, ``limb_angle_std`` and ``std_calibration`` entries of a fitted
+    MotionTransfer's transfer output, from its posterior ``std`` (n_frames, n_blocks).
+    ``std_calibration`` says how the deviations were calibrated: ``"held out"``, or not
+    (factors of 1) with ``"one training motion"`` or ``"earlier version"`` (a model
+    fitted before the calibration existed)."""
+    calibration = getattr(model, "std_calibration_", None)
+    how = "earlier version" if calibration is None else \
+        "held out" if calibration else "one training motion"
+    calibration = calibration or {}
     names = model.regressor_.block_names_
     scale = getattr(model, "target_unit_scale_", 1.0)
     return {"shape_std": part_shape_std(model.target_parts_, std, names, calibration, scale),
             "limb_angle_std": limb_angle_std(std, names, calibration),
-            "std_calibrated": bool(calibration)}
+            "std_calibration": how}
 
 
 def uncertainty_summary(transferred, unit: str = "") -> str:
@@ -176,8 +183,10 @@ def uncertainty_summary(transferred, unit: str = "") -> str:
                          for k, v in values.items())
 
     units = f", {unit}" if unit else ""
-    how = ("calibrated on training motions held out" if meta.get("std_calibrated", True)
-           else "not calibrated: the model was fitted by an earlier version, refit it")
+    how = {"held out": "calibrated on training motions held out",
+           "one training motion": "not calibrated: one training motion, none to hold out",
+           "earlier version": "not calibrated: the model was fitted by an earlier version, "
+                              "refit it"}[meta.get("std_calibration", "held out")]
     text = (f"expected deviation (posterior std, {how}; mean / max over frames): part "
             f"shapes (RMS over their vertices{units}) " + spread(meta["shape_std"], "{:.3g}"))
     if meta.get("limb_angle_std"):

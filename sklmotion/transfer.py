@@ -236,7 +236,8 @@ class MotionTransfer(BaseEstimator):
         which it is cut.
     std_calibration_ : dict
         Block name -> how much larger the regression's errors were than its posterior
-        std on training motions held out one at a time (1 with one training motion); it
+        std on training motions held out one at a time (empty with one training motion,
+        nothing to hold out); it
         scales the deviations :meth:`transfer` reports (``shape_std``,
         ``limb_angle_std``).
     reconstructor_ : MeshReconstructor
@@ -570,8 +571,8 @@ class MotionTransfer(BaseEstimator):
             part's vertices in its own frame (in the target captures' units), and
             ``metadata["limb_angle_std"]``, limb name -> ``(n_frames,)`` deviation of
             its rotation relative to the torso, in degrees (joint placement only);
-            ``metadata["std_calibrated"]`` is False for a model fitted before the
-            calibration existed (factors of 1).
+            ``metadata["std_calibration"]`` is ``"held out"``, or ``"one training
+            motion"`` / ``"earlier version"`` where the deviations are not calibrated.
         """
         name = sequence.name
         sequence = self._checked_source(sequence)

@@ -88,7 +88,7 @@ def test_calibration_is_the_held_out_error_over_the_held_out_std():
     assert factor == pytest.approx(expected, rel=1e-6)
     noisier = Y + 0.5 * rng.normal(size=Y.shape)
     assert fit_std_calibration(reg, X, noisier, groups, ["all"])["all"] > 2 * factor
-    assert fit_std_calibration(reg, X, Y, np.zeros(len(X)), ["all"]) == {"all": 1.0}
+    assert fit_std_calibration(reg, X, Y, np.zeros(len(X)), ["all"]) == {}
 
 
 def test_transfer_reports_its_expected_deviations_honestly(data, model):
@@ -130,9 +130,23 @@ def test_a_model_saved_before_the_calibration_reports_uncalibrated(data, model):
     for part, s in new.metadata["shape_std"].items():
         np.testing.assert_allclose(out.metadata["shape_std"][part] * model.std_calibration_[part],
                                    s)
-    assert new.metadata["std_calibrated"] and not out.metadata["std_calibrated"]
-    assert "not calibrated" in uncertainty_summary(out)
+    assert new.metadata["std_calibration"] == "held out"
+    assert out.metadata["std_calibration"] == "earlier version"
+    assert "fitted by an earlier version" in uncertainty_summary(out)
     assert "not calibrated" not in uncertainty_summary(new)
+
+
+def test_one_training_motion_reports_uncalibrated_deviations(data):
+    pair = data.train[0]
+    one = MotionTransfer(n_components=6, random_state=0).fit(
+        [pair.source], [pair.target], [pair.keyposes],
+        source_segmentation=data.source.segmentation,
+        target_segmentation=data.target.segmentation)
+    assert one.std_calibration_ == {}
+    out = one.transfer(data.test[0].source)
+    assert out.metadata["std_calibration"] == "one training motion"
+    assert "none to hold out" in uncertainty_summary(out)
+    assert np.all(out.metadata["shape_std"]["torso"] > 0)
 
 
 def test_error_budget_sets_the_actual_errors_beside_the_reported_deviations(data, model):
