@@ -372,7 +372,8 @@ def test_triangle_rotations_are_polar_factors_of_deformation_gradients(leg_data)
     R, idx = pc.triangle_rotations(pred)
     assert R.shape == (1, 2, len(faces), 3, 3)
     for k in range(2):
-        D = deformation_gradients(train[idx[0, k]], pred, faces)
+        neighbour = pc.training_vertices_[idx[0, k]].astype(float)  # as stored
+        D = deformation_gradients(neighbour, pred, faces)
         np.testing.assert_allclose(R[0, k], polar_rotation(D), atol=1e-9)
         for f in range(0, len(faces), 37):
             np.testing.assert_allclose(R[0, k, f], polar(D[f])[0], atol=1e-9)

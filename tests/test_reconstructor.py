@@ -174,13 +174,13 @@ def test_pickle_joblib_clone_and_parallel(subject, fitted, tmp_path):
 
 
 def test_model_file_holds_each_part_training_frame_once(subject, tmp_path):
-    # The correctors keep every training mesh of every part in float64 (any of them can be
+    # The correctors keep every training mesh of every part in float32 (any of them can be
     # a neighbour), and nothing else per training frame: the arrays their neighbour
     # search derives from them, as large again, are rebuilt on load, not stored.
     from sklmotion.persistence import save_model
 
     X, F, seg = subject
-    one_copy = 3 * 8 * sum(len(seg.parts[n]) for n in seg.names)  # bytes per frame
+    one_copy = 3 * 4 * sum(len(seg.parts[n]) for n in seg.names)  # bytes per frame
     more = np.concatenate([X, X[::-1] * 1.01])  # as many frames again, all distinct
 
     def sizes(frames):

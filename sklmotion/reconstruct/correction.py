@@ -193,6 +193,8 @@ class PartCorrector(BaseEstimator):
     Attributes
     ----------
     training_vertices_ : ndarray of shape (n_train, n_vertices, 3)
+        In single precision (half the memory of the model's largest array; a model
+        saved with double precision keeps it).
     faces_ : ndarray of shape (n_faces, 3)
     reference_vertices_ : ndarray of shape (n_vertices, 3)
         The template geometry of the Poisson system.
@@ -292,7 +294,9 @@ class PartCorrector(BaseEstimator):
             solver = PoissonSolver(ref, F, fixed=fixed_idx).factorize()
         except ValueError as exc:
             raise ValueError(f"{self._label}: cannot build the Poisson system: {exc}") from exc
-        self.training_vertices_ = np.ascontiguousarray(train)
+        # single precision: half the memory and model file of the largest array a
+        # transfer model holds (7 significant digits, a micrometre on a body)
+        self.training_vertices_ = np.ascontiguousarray(train, dtype=np.float32)
         self.faces_ = F.astype(np.int64)
         self.reference_vertices_ = np.ascontiguousarray(ref)
         self.solver_ = solver
@@ -314,17 +318,18 @@ class PartCorrector(BaseEstimator):
         ref_frames = triangle_frames(ref, F)
         self._scale = float(np.linalg.norm(np.ptp(ref, axis=0)))
         self._ref_double_area = np.einsum("fi,fi->f", ref_frames[..., 2], ref_frames[..., 2])
-        self._train_centroids = train.mean(axis=1)
+        self._train_centroids = train.mean(axis=1, dtype=np.float64)
         centred = train - self._train_centroids[:, None]
         self._train_sqnorm = np.einsum("tvi,tvi->t", centred, centred)
         # (n_train * 3, n_vertices): one GEMM gives every cross-covariance for a batch
-        self._train_centred_t = np.ascontiguousarray(centred.transpose(0, 2, 1)).reshape(
-            -1, n_v)
+        # (stored as the training meshes are: the cast is exact for them)
+        self._train_centred_t = np.ascontiguousarray(
+            centred.transpose(0, 2, 1), dtype=train.dtype).reshape(-1, n_v)
         sub = np.unique(np.linspace(0, n_v - 1, min(n_v, _SCREEN_VERTICES)).astype(int))
-        sub_c = train[:, sub] - train[:, sub].mean(axis=1, keepdims=True)
+        sub_c = train[:, sub] - train[:, sub].mean(axis=1, keepdims=True, dtype=np.float64)
         self._screen_vertices = sub
-        self._screen_centred_t = np.ascontiguousarray(sub_c.transpose(0, 2, 1)).reshape(
-            -1, len(sub))
+        self._screen_centred_t = np.ascontiguousarray(
+            sub_c.transpose(0, 2, 1), dtype=train.dtype).reshape(-1, len(sub))
         self._screen_sqnorm = np.einsum("tvi,tvi->t", sub_c, sub_c)
         # faces sharing a vertex (weighted by the count), self excluded: fold detection
         self._face_adjacency = face_adjacency(F, shared="vertex", n_vertices=n_v)
@@ -442,13 +447,15 @@ class PartCorrector(BaseEstimator):
         ``rigid_align`` finds by SVD), and the distance follows without moving vertices.
         """
         n_b = len(Pc)
+        P = Pc.astype(train_t.dtype, copy=False)  # a GEMM in the training meshes' precision
         if train_t.ndim == 2:
             n = len(train_t) // 3
-            H = train_t @ Pc.transpose(1, 0, 2).reshape(Pc.shape[1], n_b * 3)
+            H = train_t @ P.transpose(1, 0, 2).reshape(P.shape[1], n_b * 3)
             H = H.reshape(n, 3, n_b, 3).transpose(2, 0, 3, 1)  # (b, n, 3_p, 3_n)
         else:
             n = train_t.shape[1] // 3
-            H = (train_t @ Pc).reshape(n_b, n, 3, 3).swapaxes(-1, -2)
+            H = (train_t @ P).reshape(n_b, n, 3, 3).swapaxes(-1, -2)
+        H = H.astype(np.float64, copy=False)
         R = polar_rotation(H)
         fit = np.einsum("bnij,bnij->bn", R, H)
         sq = train_sq + np.einsum("bvi,bvi->b", Pc, Pc)[:, None] - 2 * fit
@@ -558,7 +565,8 @@ class PartCorrector(BaseEstimator):
 
     def _neighbours_soa(self, idx: np.ndarray) -> np.ndarray:
         """Training meshes ``idx`` (b, k) as (b, k, 3, n_vertices), coordinates contiguous."""
-        return np.ascontiguousarray(self.training_vertices_[idx].transpose(0, 1, 3, 2))
+        return np.ascontiguousarray(self.training_vertices_[idx].transpose(0, 1, 3, 2),
+                                    dtype=np.float64)
 
     def _folded(self, cross: np.ndarray) -> np.ndarray:
         """Triangles whose normal opposes the area-weighted normals of their neighbours.
