@@ -427,3 +427,25 @@ def test_prediction_weight_blends_prediction_and_correction_linearly(leg_data):
         PartCorrector(name="leg").fit(train, faces, fixed=[0, len(truth)])
     with pytest.raises(ValueError, match="duplicates"):
         PartCorrector().fit(train, faces, fixed=[0, 0])
+
+
+def test_capped_training_meshes_keep_one_of_each_duplicate(leg_data):
+    # Long captures repeat themselves: ten distinct training meshes, each three times
+    # (slightly jittered). Capped at ten, the correction keeps one of each; a kept mesh
+    # still comes back unchanged, and the cap must leave room for the neighbours.
+    train, truth, faces = leg_data
+    distinct = train[:10]
+    rng = np.random.default_rng(0)
+    repeated = np.concatenate([distinct + 1e-5 * rng.normal(size=distinct.shape)
+                               for _ in range(3)])
+    pc = PartCorrector(max_training_meshes=10).fit(repeated, faces)
+    kept = pc.training_indices_ % 10
+    assert sorted(kept.tolist()) == list(range(10))
+    np.testing.assert_array_equal(pc.training_vertices_,
+                                  repeated[pc.training_indices_].astype(np.float32))
+    out = pc.correct(repeated[pc.training_indices_[3]])
+    assert np.abs(out[0] - repeated[pc.training_indices_[3]]).max() < 1e-4 * _bbox_diag(truth)
+    everything = PartCorrector(max_training_meshes=None).fit(repeated, faces)
+    assert len(everything.training_vertices_) == 30
+    with pytest.raises(ValueError, match="fewer meshes than n_neighbors"):
+        PartCorrector(n_neighbors=4, max_training_meshes=3).fit(repeated, faces)

@@ -89,6 +89,10 @@ class MeshReconstructor(BaseEstimator):
         (:class:`~sklmotion.reconstruct.correction.PartCorrector`); 0 is the paper's
         correction. For poses far from the training meshes, whose local shape the
         regression predicts better than the nearest training meshes.
+    max_training_meshes : int or None, default=1000
+        Training meshes each part's correction keeps as neighbours, at most: a spread
+        subset of longer captures (see
+        :class:`~sklmotion.reconstruct.correction.PartCorrector`); None: all.
     epsilon : float, default=1e-3
         Seam-search cost offset, in band mean edge lengths (see :class:`PartStitcher`).
     chunk_size : int, default=32
@@ -151,6 +155,7 @@ class MeshReconstructor(BaseEstimator):
         n_neighbors: int = 3,
         keep_bands: bool = False,
         prediction_weight: float = 0.0,
+        max_training_meshes: int | None = 1000,
         epsilon: float = 1e-3,
         chunk_size: int = 32,
         n_jobs: int | None = None,
@@ -163,6 +168,7 @@ class MeshReconstructor(BaseEstimator):
         self.n_neighbors = n_neighbors
         self.keep_bands = keep_bands
         self.prediction_weight = prediction_weight
+        self.max_training_meshes = max_training_meshes
         self.epsilon = epsilon
         self.chunk_size = chunk_size
         self.n_jobs = n_jobs
@@ -223,6 +229,7 @@ class MeshReconstructor(BaseEstimator):
                 fixed = _band_vertices(segmentation, name) if self.keep_bands else None
                 self.correctors_[name] = PartCorrector(
                     n_neighbors=self.n_neighbors, prediction_weight=self.prediction_weight,
+                    max_training_meshes=self.max_training_meshes,
                     name=name).fit(frames[:, idx], local_faces, fixed=fixed)
         return self
 
@@ -231,6 +238,7 @@ class MeshReconstructor(BaseEstimator):
                                  "keep_bands")},
         "n_neighbors": [Interval(numbers.Integral, 1)],
         "prediction_weight": [Interval(numbers.Real, 0, 1, closed="left")],
+        "max_training_meshes": [None, Interval(numbers.Integral, 1)],
         "epsilon": [Interval(numbers.Real, 0, None, closed="neither")],
         "chunk_size": [Interval(numbers.Integral, 1)],
         "n_jobs": [None, Interval(numbers.Integral)],
