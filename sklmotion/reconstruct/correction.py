@@ -90,6 +90,12 @@ class DegenerateTriangleWarning(UserWarning):
     """Degenerate or flipped triangles were regularised during a correction."""
 
 
+def _screen_subsample(n_vertices: int) -> np.ndarray:
+    """At most ``_SCREEN_VERTICES`` evenly taken vertex indices."""
+    return np.unique(np.linspace(0, n_vertices - 1,
+                                 min(n_vertices, _SCREEN_VERTICES)).astype(int))
+
+
 def spread_subset(meshes: np.ndarray, n: int) -> np.ndarray:
     """Indices of ``n`` of ``meshes`` ``(m, n_vertices, 3)`` spread over their shapes.
 
@@ -106,7 +112,7 @@ def spread_subset(meshes: np.ndarray, n: int) -> np.ndarray:
     [0, 2, 4]
     """
     m, n_v = meshes.shape[:2]
-    sub = np.unique(np.linspace(0, n_v - 1, min(n_v, _SCREEN_VERTICES)).astype(int))
+    sub = _screen_subsample(n_v)
     X = meshes[:, sub] - meshes[:, sub].mean(axis=1, keepdims=True)
     X = X.reshape(m, -1)
     first = int(np.argmin(np.sum((X - X.mean(axis=0)) ** 2, axis=1)))
@@ -376,7 +382,7 @@ class PartCorrector(BaseEstimator):
         # (stored as the training meshes are: the cast is exact for them)
         self._train_centred_t = np.ascontiguousarray(
             centred.transpose(0, 2, 1), dtype=train.dtype).reshape(-1, n_v)
-        sub = np.unique(np.linspace(0, n_v - 1, min(n_v, _SCREEN_VERTICES)).astype(int))
+        sub = _screen_subsample(n_v)
         sub_c = train[:, sub] - train[:, sub].mean(axis=1, keepdims=True, dtype=np.float64)
         self._screen_vertices = sub
         self._screen_centred_t = np.ascontiguousarray(
