@@ -22,11 +22,12 @@ from sklmotion.limbs import (
     apply_limb_priors,
     band_offsets,
     fit_limb_band_weights,
+    held_out_predictions,
     shrink_corrections,
 )
 from sklmotion.subsampling import subsample_by_time
 
-__all__ = ["fit_transfer_band_weights", "held_out_rows", "limb_placements",
+__all__ = ["fit_transfer_band_weights", "held_out_fit", "held_out_rows", "limb_placements",
            "with_band_offsets"]
 
 # Training rows the held-out fits (the limb band weights, the calibration of the posterior
@@ -45,22 +46,37 @@ def held_out_rows(model, dense) -> np.ndarray:
     return rows
 
 
-def fit_transfer_band_weights(model, dense, Y) -> dict:
+def held_out_fit(model, dense, Y, rows: np.ndarray):
+    """``(mean, std, blocks)``: :func:`~sklmotion.limbs.held_out_predictions` of every
+    block but the rigid one of a MotionTransfer being fitted, on its training ``rows``
+    (:func:`held_out_rows`; ``Y`` the regressor's targets), each training motion
+    predicted from the others; None with one training motion. The limb band weights and
+    the calibration of the posterior deviations both read it."""
+    if len(np.unique(dense.pair[rows])) < 2:
+        return None
+    blocks = [b for b in model.regressor_.block_names_ if b != "rigid"]
+    mean, std = held_out_predictions(model.regressor_, dense.X[rows], Y[rows],
+                                     dense.pair[rows], blocks)
+    return mean, std, blocks
+
+
+def fit_transfer_band_weights(model, dense, Y, rows: np.ndarray, held_out) -> dict:
     """``model.limb_band_weights_``: limb name -> ``{"weight": w, "scale": s}``.
 
     ``model`` is a MotionTransfer being fitted (its regressor, target encoder, limb
     priors and training rows set), ``dense`` its dense training pairs and ``Y`` their
-    target features with the limb placements as corrections of the priors.
+    target features with the limb placements as corrections of the priors; ``rows`` and
+    ``held_out`` as :func:`held_out_rows` and :func:`held_out_fit` give them.
     """
     seg = model.target_parts_.segmentation_
     if model.limb_band_weight != "auto":
         return {c: {"weight": float(model.limb_band_weight), "scale": np.inf}
                 for c in seg.names if seg.parents[c] is not None}
-    rows = held_out_rows(model, dense)
     return fit_limb_band_weights(
         model.regressor_, model.target_parts_, dense.X[rows],
         apply_limb_priors(dense.X[rows], Y[rows], model.limb_priors_, 1.0),
-        dense.pair[rows], model.limb_priors_, limb_offset=model.limb_offset)
+        dense.pair[rows], model.limb_priors_, limb_offset=model.limb_offset,
+        held_out=held_out)
 
 
 def limb_placements(model, X: np.ndarray, Y: np.ndarray, std: np.ndarray) -> np.ndarray:

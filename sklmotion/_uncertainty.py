@@ -31,7 +31,6 @@ import numpy as np
 
 from sklmotion._joint_features import PLACEMENT_PREFIX, ROTATION_COLUMNS
 from sklmotion._limb_priors import block_columns
-from sklmotion.limbs import held_out_predictions
 
 __all__ = ["fit_std_calibration", "part_shape_std", "limb_angle_std", "readable_std",
            "uncertainty_summary", "vertex_deviation", "ANGLE_PER_6D_STD"]
@@ -48,26 +47,25 @@ def _columns(regressor, block: str) -> np.ndarray:
     return cols[ROTATION_COLUMNS] if block.startswith(PLACEMENT_PREFIX) else cols
 
 
-def fit_std_calibration(regressor, X: np.ndarray, Y: np.ndarray, groups: np.ndarray,
-                        blocks) -> dict:
+def fit_std_calibration(regressor, Y: np.ndarray, held_out) -> dict:
     """Per block, how much larger the errors on held-out training motions were than the
     posterior standard deviation there.
 
-    Each group (training motion) is predicted by Gaussian processes conditioned on the
-    others (:func:`~sklmotion.limbs.held_out_predictions`, the fitted kernels); the factor
-    is ``sqrt(mean ||error||^2 / (c * mean s^2))`` over the held-out rows, with ``c``
+    ``held_out`` is ``(mean, std, blocks)``: for the rows whose regressor targets are
+    ``Y``, each group (training motion) predicted by Gaussian processes conditioned on
+    the others (:func:`~sklmotion.limbs.held_out_predictions`, the fitted kernels). The
+    factor is ``sqrt(mean ||error||^2 / (c * mean s^2))`` over those rows, with ``c``
     columns (:func:`_columns`), so 1 means the deviations were right on average. The
     errors include what no source frame can tell (the noise the fit learned) while
     ``s`` is the latent deviation, which follows how far each pose is from the training
     poses; the factor folds the first into the second (adding the learned noise, a
-    constant per block, followed the realistic pairs' per-frame errors less well). With
-    fewer than two groups nothing can be held out: an empty dict (factors of 1, and
-    transfer outputs say the deviations are not calibrated).
+    constant per block, followed the realistic pairs' per-frame errors less well).
+    ``held_out`` None (one training motion, nothing to hold out): an empty dict
+    (factors of 1, and transfer outputs say the deviations are not calibrated).
     """
-    groups = np.asarray(groups)
-    if len(np.unique(groups)) < 2:
+    if held_out is None:
         return {}
-    mean, std = held_out_predictions(regressor, X, Y, groups, list(blocks))
+    mean, std, blocks = held_out
     out = {}
     for k, b in enumerate(blocks):
         cols = _columns(regressor, b)

@@ -379,7 +379,7 @@ def held_out_predictions(regressor, X: np.ndarray, Y: np.ndarray, groups: np.nda
 
 def fit_limb_band_weights(regressor, encoder, X: np.ndarray, Y: np.ndarray,
                           groups: np.ndarray, priors: dict,
-                          limb_offset: str = "regressed") -> dict:
+                          limb_offset: str = "regressed", held_out=None) -> dict:
     """Each limb's gated band weight, chosen on training motions held out one at a time.
 
     The regressor's root, limb and limb placement blocks are re-conditioned without
@@ -404,6 +404,10 @@ def fit_limb_band_weights(regressor, encoder, X: np.ndarray, Y: np.ndarray,
     limb_offset : {"regressed", "band"}, default="regressed"
         ``"band"``: both estimates are compared with each limb's offset set where its
         band lies (:func:`band_offsets`), as a transfer with that setting uses them.
+    held_out : (mean, std, blocks), optional
+        The held-out predictions of these rows when the caller has them:
+        :func:`held_out_predictions` of the residuals for ``blocks`` (which include the
+        root, the limbs and their placement blocks). Default: computed here.
 
     Returns
     -------
@@ -419,8 +423,13 @@ def fit_limb_band_weights(regressor, encoder, X: np.ndarray, Y: np.ndarray,
         return {c: {"weight": 0.0, "scale": np.inf} for c in children}
     X, Y = np.asarray(X, float), np.asarray(Y, float)
     placement = [PLACEMENT_PREFIX + c for c in children]
-    pred, std = held_out_predictions(regressor, X, apply_limb_priors(X, Y, priors, -1.0),
-                                     groups, [seg.root, *children, *placement])
+    if held_out is None:
+        names = [seg.root, *children, *placement]
+        pred, std = held_out_predictions(regressor, X, apply_limb_priors(X, Y, priors, -1.0),
+                                         groups, names)
+    else:
+        pred, std, names = held_out
+        names = list(names)
     pred = apply_limb_priors(X, pred, priors, 1.0)
     F_band, residuals = band_placements(encoder, pred, return_residuals=True)
     blocks = encoder.blocks_
@@ -435,8 +444,8 @@ def fit_limb_band_weights(regressor, encoder, X: np.ndarray, Y: np.ndarray,
     points = {c: _limb_points(encoder, c) for c in children}
     models = fit_band_weights(F_joint, F_band, F_true, residuals, points,
                               encoder.joint_centres_)
-    for k, c in enumerate(children):
-        models[c]["std_ref"] = float(np.median(std[:, 1 + len(children) + k]))
+    for c in children:
+        models[c]["std_ref"] = float(np.median(std[:, names.index(PLACEMENT_PREFIX + c)]))
     return models
 
 

@@ -33,7 +33,12 @@ from sklmotion._transfer_checks import (
     check_training_input,
     unpack_pairs,
 )
-from sklmotion._transfer_limbs import fit_transfer_band_weights, held_out_rows, limb_placements
+from sklmotion._transfer_limbs import (
+    fit_transfer_band_weights,
+    held_out_fit,
+    held_out_rows,
+    limb_placements,
+)
 from sklmotion._transfer_placement import fit_world_placement, placed_target, target_leg_weights
 from sklmotion._uncertainty import fit_std_calibration, readable_std
 from sklmotion._units import (
@@ -487,12 +492,12 @@ class MotionTransfer(BaseEstimator):
             method=self.method, n_inducing=self.n_inducing,
             n_jobs=self.n_jobs, random_state=self.random_state,
         ).fit(dense.X[self.training_rows_], Y[self.training_rows_])
-        if self._child_placement() == "joint":
-            self.limb_band_weights_ = fit_transfer_band_weights(self, dense, Y)
         rows = held_out_rows(self, dense)
-        self.std_calibration_ = fit_std_calibration(
-            self.regressor_, dense.X[rows], Y[rows], dense.pair[rows],
-            [b for b in self.regressor_.block_names_ if b != "rigid"])
+        held_out = held_out_fit(self, dense, Y, rows)  # each training motion held out
+        if self._child_placement() == "joint":
+            self.limb_band_weights_ = fit_transfer_band_weights(self, dense, Y, rows,
+                                                                held_out)
+        self.std_calibration_ = fit_std_calibration(self.regressor_, Y[rows], held_out)
         self.reconstructor_ = MeshReconstructor(
             correction=self.correction, stitching=self.stitching and len(seg_t.names) > 1,
             align_children=self.part_alignment == "rigid" and not self._child_placement(),

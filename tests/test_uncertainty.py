@@ -12,6 +12,7 @@ from sklmotion._uncertainty import (
     part_shape_std,
     uncertainty_summary,
 )
+from sklmotion.limbs import held_out_predictions
 from sklmotion.regression import MotionTransferRegressor
 from sklmotion.sequence import stack_sequences
 from sklmotion.transfer import MotionTransfer
@@ -84,11 +85,15 @@ def test_calibration_is_the_held_out_error_over_the_held_out_std():
         err2.append(np.sum((mean * reg.y_scale_[0] + reg.y_mean_[0] - Y[held]) ** 2, axis=1))
         var.append((std[:, 0] if std.ndim == 2 else std) ** 2 * reg.y_scale_[0] ** 2)
     expected = np.sqrt(np.concatenate(err2).mean() / (3 * np.concatenate(var).mean()))
-    factor = fit_std_calibration(reg, X, Y, groups, ["all"])["all"]
+    def calibration(targets):
+        held_out = (*held_out_predictions(reg, X, targets, groups, ["all"]), ["all"])
+        return fit_std_calibration(reg, targets, held_out)["all"]
+
+    factor = calibration(Y)
     assert factor == pytest.approx(expected, rel=1e-6)
     noisier = Y + 0.5 * rng.normal(size=Y.shape)
-    assert fit_std_calibration(reg, X, noisier, groups, ["all"])["all"] > 2 * factor
-    assert fit_std_calibration(reg, X, Y, np.zeros(len(X)), ["all"]) == {}
+    assert calibration(noisier) > 2 * factor
+    assert fit_std_calibration(reg, Y, None) == {}
 
 
 def test_transfer_reports_its_expected_deviations_honestly(data, model):
