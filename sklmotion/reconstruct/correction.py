@@ -96,6 +96,13 @@ def _screen_subsample(n_vertices: int) -> np.ndarray:
                                  min(n_vertices, _SCREEN_VERTICES)).astype(int))
 
 
+def _face_cross(V: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Un-normalised triangle normals ``e1 x e2`` of meshes ``(b, n_vertices, 3)``, as
+    ``(b, 3, n_faces)`` (the layout of :meth:`PartCorrector._folded`)."""
+    return np.cross(V[:, faces[:, 1]] - V[:, faces[:, 0]],
+                    V[:, faces[:, 2]] - V[:, faces[:, 0]]).transpose(0, 2, 1)
+
+
 def spread_subset(meshes: np.ndarray, n: int) -> np.ndarray:
     """Indices of ``n`` of ``meshes`` ``(m, n_vertices, 3)`` spread over their shapes.
 
@@ -392,12 +399,10 @@ class PartCorrector(BaseEstimator):
         self._face_adjacency = face_adjacency(F, shared="vertex", n_vertices=n_v)
         # a triangle folded by that test on the template itself (the sides of a sharp
         # tip, a valence-3 vertex) is the mesh's shape, not a failed prediction
-        rest_cross = np.cross(ref[F[:, 1]] - ref[F[:, 0]], ref[F[:, 2]] - ref[F[:, 0]])
-        self._folded_at_rest = self._folded(rest_cross.T[None])[0]
+        self._folded_at_rest = self._folded(_face_cross(ref[None], F))[0]
         # the same test on every training mesh (64 at a time: their normals are floats)
         self._folded_train = np.concatenate([
-            self._folded(np.cross(b[:, F[:, 1]] - b[:, F[:, 0]],
-                                  b[:, F[:, 2]] - b[:, F[:, 0]]).transpose(0, 2, 1))
+            self._folded(_face_cross(b, F))
             for b in np.array_split(train, max(1, len(train) // 64))])
 
     def __getstate__(self) -> dict:
