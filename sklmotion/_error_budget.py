@@ -19,6 +19,7 @@ from sklmotion.sequence import MeshSequence
 
 __all__ = ["ErrorBudget", "error_budget", "placement_metrics", "deviation_check"]
 
+
 @dataclass(eq=False)
 class ErrorBudget:
     """Errors of one transferred motion with blocks of the prediction replaced by truth.

@@ -50,17 +50,17 @@ def _parse_obj_fast(text: str) -> tuple[np.ndarray, np.ndarray] | None:
     lines = text.splitlines()
     if any(map(_unusual_line, lines)):
         return None
-    v_lines = [line for line in lines if line.startswith("v ")]
-    f_lines = [line for line in lines if line.startswith("f ")]
-    try:  # the keyword cut off; rows of different lengths raise, as do non-numbers
-        vertices = np.loadtxt([line[2:] for line in v_lines], ndmin=2, comments=None) \
-            if v_lines else np.empty((0, 3))
+    # the keyword cut off; rows of different lengths raise, as do non-numbers
+    v_rows = [line[2:] for line in lines if line.startswith("v ")]
+    rows = [line[2:] for line in lines if line.startswith("f ")]
+    try:
+        vertices = np.loadtxt(v_rows, ndmin=2, comments=None) if v_rows else \
+            np.empty((0, 3))
         if vertices.shape[1] < 3:
             return None
         vertices = vertices[:, :3]
-        if not f_lines:
+        if not rows:
             return vertices, np.empty((0, 3), dtype=np.int64)
-        rows = [line[2:] for line in f_lines]
         if any("/" in row for row in rows):  # v/vt/vn: the vertex index only
             rows = re.sub(r"/\S*", "", "\n".join(rows)).split("\n")
         idx = np.loadtxt(rows, dtype=np.int64, ndmin=2, comments=None)
