@@ -380,10 +380,10 @@ class GroundedPlacement(BaseEstimator):
         a, b, rate = half_second_steps(g, group_rates(fps, g))
         ds = local(yaw_s, self.source_up_, rs[a], Ts[rs[b]] - Ts[rs[a]])
         dt = local(yaw_t, self.target_up_, rt[a], Tt[rt[b]] - Tt[rt[a]])
-        speed = np.linalg.norm(ds, axis=1) * rate / (b - a) / self.source_height_
+        ls = np.linalg.norm(ds, axis=1)  # source step lengths
+        speed = ls * rate / (b - a) / self.source_height_
         self.travel_scale_, self.travel_speed_slope_ = travel_scales(
-            np.linalg.norm(ds, axis=1), np.linalg.norm(dt, axis=1), speed, prior,
-            self.prior_weight)
+            ls, np.linalg.norm(dt, axis=1), speed, prior, self.prior_weight)
         self.heading_scale_ = heading_scale(yaw_s[rs[a]], yaw_s[rs[b]], yaw_t[rt[a]],
                                             yaw_t[rt[b]], self.prior_weight)
         self.height_scale_ = prior
