@@ -40,6 +40,7 @@ from sklmotion._transfer_limbs import (
     limb_placements,
 )
 from sklmotion._transfer_placement import fit_world_placement, placed_target, target_leg_weights
+from sklmotion._transfer_training import encode_subject, fit_densifier, training_targets
 from sklmotion._uncertainty import fit_std_calibration, readable_std
 from sklmotion._units import (
     PERSON_HEIGHT,
@@ -48,24 +49,22 @@ from sklmotion._units import (
     unit_scale_for,
 )
 from sklmotion._validation import Bool, InstanceOf, Interval, Options, check_params
-from sklmotion.densify import DTWDensifier
 from sklmotion.fingerprint import mesh_fingerprint
-from sklmotion.limbs import apply_limb_priors, fit_limb_priors, placement_inputs
-from sklmotion.parts import BodyPartPCA
+from sklmotion.limbs import placement_inputs
 from sklmotion.placement import GroundedPlacement
 from sklmotion.reconstruct.reconstructor import MeshReconstructor
 from sklmotion.regression import MotionTransferRegressor
-from sklmotion.rigid import RigidDisplacementEncoder, rigid_displacements
 from sklmotion.segmentation import Segmentation
-from sklmotion.sequence import MeshSequence, stack_sequences
+from sklmotion.sequence import MeshSequence
 from sklmotion.subsampling import subsample_by_time
 
 __all__ = ["MotionTransfer", "unit_scale_for", "PERSON_HEIGHT"]
 
 N_RIGID = 6
 # Private modules hold the input checks (_transfer_checks), the captures' units (_units),
-# the world placement and foot lock (_transfer_placement) and the limb placements' band
-# weights and prediction (_transfer_limbs); this module holds the estimator.
+# the subjects' encoding and the regressor's targets (_transfer_training), the world
+# placement and foot lock (_transfer_placement) and the limb placements' band weights and
+# prediction (_transfer_limbs); this module holds the estimator.
 
 
 class MotionTransfer(BaseEstimator):
@@ -77,7 +76,7 @@ class MotionTransfer(BaseEstimator):
     Parameters
     ----------
     n_components : int or dict, default=20
-        PCA coefficients per body part (both subjects); see :class:`BodyPartPCA`.
+        PCA coefficients per body part (both subjects); see :class:`~sklmotion.parts.BodyPartPCA`.
     part_alignment : {"rigid", "none"}, default="rigid"
         ``"rigid"``: each part aligned to its reference before PCA, the limbs placed back
         relative to the torso as ``child_placement`` says (the paper); ``"none"``: parts kept
@@ -222,8 +221,8 @@ class MotionTransfer(BaseEstimator):
     source_size_ : float
         Median largest extent of the source's first training frames, in model units: a
         motion to transfer 5 or more times larger or smaller is refused (other units).
-    source_rigid_, target_rigid_ : RigidDisplacementEncoder
-    source_parts_, target_parts_ : BodyPartPCA
+    source_rigid_, target_rigid_ : ~sklmotion.rigid.RigidDisplacementEncoder
+    source_parts_, target_parts_ : ~sklmotion.parts.BodyPartPCA
     densifier_ : DTWDensifier
     dense_ : DenseCorrespondence
         The dense training pairs the regressor was fitted on (rigid block of ``Y``
@@ -391,17 +390,6 @@ class MotionTransfer(BaseEstimator):
         """``child_placement`` as the part encoders get it (no limb blocks in the body frame)."""
         return self.child_placement if self.part_alignment == "rigid" else False
 
-    def _encode_subject(self, seqs, seg):
-        X, lengths = stack_sequences(seqs)
-        rigid = RigidDisplacementEncoder().fit(X, sequence_lengths=lengths)
-        Z = rigid.transform(X, sequence_lengths=lengths)
-        parts = BodyPartPCA(segmentation=seg, n_components=self.n_components,
-                            part_alignment=self.part_alignment,
-                            child_placement=self._child_placement(),
-                            child_alignment_radius=self.child_alignment_radius,
-                            random_state=self.random_state).fit(Z)
-        return X, lengths, rigid, Z, parts
-
     def fit(
         self,
         source_sequences: Sequence,
@@ -442,43 +430,24 @@ class MotionTransfer(BaseEstimator):
         tgt = [scaled_sequence(q, self.target_unit_scale_) for q in tgt]
         self.source_size_ = float(np.median([sequence_height(q) for q in src]))
 
-        Xs, ls, self.source_rigid_, Zs, self.source_parts_ = self._encode_subject(src, seg_s)
-        Xt, lt, self.target_rigid_, Zt, self.target_parts_ = self._encode_subject(tgt, seg_t)
-        Fs = np.split(self.source_parts_.transform(Zs), np.cumsum(ls)[:-1])
-        Ft = np.split(self.target_parts_.transform(Zt), np.cumsum(lt)[:-1])
-        self.densifier_ = DTWDensifier(
-            max_run=self.max_run, source_blocks=self.source_parts_.blocks_,
-            target_blocks=self.target_parts_.blocks_, keypose_tolerance=self.keypose_tolerance,
-        ).fit(list(zip(Fs, Ft, keys, strict=True)))
+        Xs, ls, self.source_rigid_, Zs, self.source_parts_ = encode_subject(
+            self, src, seg_s, self._child_placement())
+        Xt, lt, self.target_rigid_, Zt, self.target_parts_ = encode_subject(
+            self, tgt, seg_t, self._child_placement())
+        self.densifier_ = fit_densifier(self, Zs, Zt, ls, lt, keys)
         dense = self.densifier_.dense_
 
-        # Target rigid displacement between the frames mapped to consecutive source frames.
-        R_t, T_t = self.target_rigid_.placements(Xt)
-        R_s, T_s = self.source_rigid_.placements(Xs)
-        first_s, first_t = np.cumsum(ls) - ls, np.cumsum(lt) - lt
-        # Where the target stands relative to the source at the start of the training
-        # motions, in the source's body frame: the default start of a transfer.
-        self.start_offset_ = np.einsum(
-            "kba,kb->ka", R_s[first_s], T_t[first_t] - T_s[first_s]).mean(axis=0)
-        rows = first_t[dense.pair] + dense.target_frame
-        rows_per_pair = np.bincount(dense.pair, minlength=len(src))
-        Y = dense.Y.copy()
-        Y[:, self.target_parts_.blocks_["rigid"]] = rigid_displacements(
-            R_t[rows], T_t[rows], rows_per_pair[rows_per_pair > 0])
-        if self._child_placement() == "joint":  # limbs as corrections of the source's
-            # the copy itself: rotations copied, joint offsets from their mean (a linear
-            # map or copied, size-scaled offsets measured worse on the synthetic set)
-            self.limb_priors_ = fit_limb_priors(
-                dense.X, Y, self.source_parts_.blocks_, self.target_parts_.blocks_,
-                offset_scale=0.0, regularization=None)
-            Y = apply_limb_priors(dense.X, Y, self.limb_priors_, -1.0)
+        learnt = training_targets(self, dense, Xs, Xt, ls, lt)
+        Y, self.start_offset_ = learnt["Y"], learnt["start_offset"]
+        if learnt["limb_priors"] is not None:
+            self.limb_priors_ = learnt["limb_priors"]
         dense.Y = Y
         self.dense_ = dense
         self.training_rows_ = np.arange(len(dense)) if self.max_pairs is None else \
             subsample_by_time(dense.pair, dense.is_keypose, self.max_pairs)
         self.placement_ = fit_world_placement(
             self, Xs, Xt, src, tgt, seg_s, seg_t,
-            source_rows=first_s[dense.pair] + dense.source_frame, target_rows=rows,
+            source_rows=learnt["source_rows"], target_rows=learnt["target_rows"],
             groups=dense.pair)
         self.target_leg_weights_ = None if self.placement_ is None else \
             target_leg_weights(self)
