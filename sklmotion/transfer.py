@@ -192,6 +192,12 @@ class MotionTransfer(BaseEstimator):
         Correction variants of :class:`MeshReconstructor`: keep the predicted overlap
         bands fixed while correcting, and blend the prediction's own shape into the
         correction with this weight (``examples/correction_study.py`` measures them).
+    max_training_meshes : int or None, default=1000
+        Training meshes each part's correction keeps as neighbours, at most: a subset
+        spread over the training poses (:class:`MeshReconstructor`); None: every training
+        frame. Why 1000: the correction's neighbour search and the model's size grow
+        with it, and a cap of 200 on realistic pairs moved the shape error by 0.02%.
+        [PartCorrector ``max_training_meshes``]
     max_pairs : int or None, default=None
         Cap on the dense training pairs the regressor is fitted on (long captures are
         redundant in time): every keypose row kept, the rest spread uniformly in time over
@@ -317,6 +323,7 @@ class MotionTransfer(BaseEstimator):
         "keypose_tolerance": [Interval(numbers.Integral, 0)],
         **{p: [Bool()] for p in ("correction", "stitching", "keep_bands")},
         "n_neighbors": [Interval(numbers.Integral, 1)],
+        "max_training_meshes": [None, Interval(numbers.Integral, 1)],
         "prediction_weight": [Interval(numbers.Real, 0, 1, closed="left")],
         "n_jobs": [None, Interval(numbers.Integral)],
         "placement": [Options("grounded", "integrated"),
@@ -355,6 +362,7 @@ class MotionTransfer(BaseEstimator):
         limb_offset: str = "band",
         unit_scale="auto",
         foot_lock: bool = True,
+        max_training_meshes: int | None = 1000,
     ):
         self.n_components = n_components
         self.part_alignment = part_alignment
@@ -384,6 +392,7 @@ class MotionTransfer(BaseEstimator):
         self.limb_offset = limb_offset
         self.unit_scale = unit_scale
         self.foot_lock = foot_lock
+        self.max_training_meshes = max_training_meshes
 
     # ------------------------------------------------------------------ fit
     def _child_placement(self):
@@ -471,7 +480,9 @@ class MotionTransfer(BaseEstimator):
             correction=self.correction, stitching=self.stitching and len(seg_t.names) > 1,
             align_children=self.part_alignment == "rigid" and not self._child_placement(),
             n_neighbors=self.n_neighbors, keep_bands=self.keep_bands,
-            prediction_weight=self.prediction_weight, n_jobs=self.n_jobs, progress=False,
+            prediction_weight=self.prediction_weight,
+            max_training_meshes=self.max_training_meshes, n_jobs=self.n_jobs,
+            progress=False,
         ).fit(Zt[:, N_RIGID:], tgt[0].faces, seg_t)
         self.target_faces_ = tgt[0].faces
         self.target_fps_ = tgt[0].fps

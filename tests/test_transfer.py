@@ -173,9 +173,13 @@ def test_sparse_gp_method_reaches_the_regressor(data, model):
 
 
 def test_correction_variants_reach_the_reconstructor(data, model):
-    variant = _fit(data, keep_bands=True, prediction_weight=0.5)
+    variant = _fit(data, keep_bands=True, prediction_weight=0.5, max_training_meshes=20)
     assert variant.reconstructor_.keep_bands
     assert variant.reconstructor_.prediction_weight == 0.5
+    n_frames = sum(p.target.n_frames for p in data.train)
+    for name, corrector in variant.reconstructor_.correctors_.items():
+        assert len(corrector.training_indices_) == 20 < n_frames, name
+        assert len(model.reconstructor_.correctors_[name].training_indices_) == n_frames
     seq = data.test[0].source
     out = variant.transfer(seq).vertices
     assert np.all(np.isfinite(out))
