@@ -278,16 +278,17 @@ def run_transfer(args: argparse.Namespace) -> int:
         f"{b} {w:.3g}" for b, w in zip(blocks, std.max(axis=0), strict=True)))
     if args.preview:
         from sklmotion.evaluation import vertex_deviation
-        from sklmotion.plotting import render_frames
+        from sklmotion.plotting import default_value_range, render_frames
 
         placement = model.placement_  # the up axes the model found or was given
         ups = None if placement is None else [placement.source_up_, placement.target_up_,
                                               placement.target_up_]
         deviation = vertex_deviation(model, out)
-        top = float(np.percentile(deviation, 99))
+        scale = default_value_range(deviation)
+        top = scale[1]
         render_frames([source, out, out], frames=6, path=args.preview,
                       overwrite=args.overwrite, up_axis=ups, values=[None, None, deviation],
-                      value_range=(0.0, top),
+                      value_range=scale,
                       titles=["input (source)", "transferred (target)",
                               f"expected deviation 0-{top:.2g}"])
         print(f"wrote {args.preview}: input, output and the model's expected deviation of "

@@ -1,7 +1,13 @@
 """Pictures of mesh sequences (matplotlib, the optional ``plot`` extra, imported lazily)."""
 
 from sklmotion.plotting.correspondence import plot_correspondence
-from sklmotion.plotting.meshes import DEFAULT_COLORS, render_frames, save_figure, select_frames
+from sklmotion.plotting.meshes import (
+    DEFAULT_COLORS,
+    default_value_range,
+    render_frames,
+    save_figure,
+    select_frames,
+)
 
-__all__ = ["render_frames", "save_figure", "select_frames", "DEFAULT_COLORS",
-           "plot_correspondence"]
+__all__ = ["render_frames", "save_figure", "select_frames", "default_value_range",
+           "DEFAULT_COLORS", "plot_correspondence"]

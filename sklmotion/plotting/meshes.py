@@ -21,7 +21,8 @@ from sklmotion._ground import check_up_axis, up_axis_and_floor
 from sklmotion.io import atomic_write
 from sklmotion.sequence import MeshSequence
 
-__all__ = ["render_frames", "save_figure", "select_frames", "DEFAULT_COLORS"]
+__all__ = ["render_frames", "save_figure", "select_frames", "default_value_range",
+           "DEFAULT_COLORS"]
 
 #: Body colours used for successive sequences (RGB in [0, 1]).
 DEFAULT_COLORS: tuple[tuple[float, float, float], ...] = (
@@ -200,6 +201,28 @@ def _upright(sequence: MeshSequence, up) -> tuple[np.ndarray, np.ndarray]:
     return view, floor
 
 
+def default_value_range(values) -> tuple[float, float]:
+    """The colour scale :func:`render_frames` gives ``values`` by default: from 0 to their
+    99th percentile (so a few extreme vertices do not wash the rest out), or to 1 when
+    that is not positive.
+
+    ``values`` is one array or a list of arrays (None entries are skipped).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> default_value_range([np.arange(101.0), None])
+    (0.0, 99.0)
+    >>> default_value_range(np.zeros(3))
+    (0.0, 1.0)
+    """
+    if isinstance(values, np.ndarray):
+        values = [values]
+    given = [np.asarray(v, dtype=float).ravel() for v in values if v is not None]
+    top = float(np.percentile(np.concatenate(given), 99)) if given else 1.0
+    return 0.0, (top if top > 0 else 1.0)
+
+
 def _face_colors(seqs, values, value_range, colormap: str) -> list:
     """Per sequence None or a function of the frame index giving its faces' RGB colours."""
     if values is None:
@@ -217,11 +240,8 @@ def _face_colors(seqs, values, value_range, colormap: str) -> list:
                                  f"n_vertices) = ({seq.n_frames}, {seq.n_vertices}); got "
                                  f"{v.shape}")
         arrays.append(v)
-    given = [v for v in arrays if v is not None]
     if value_range is None:
-        top = float(np.percentile(np.concatenate([v.ravel() for v in given]), 99)) \
-            if given else 1.0
-        value_range = (0.0, top if top > 0 else 1.0)
+        value_range = default_value_range(arrays)
     lo, hi = (float(x) for x in value_range)
     if not hi > lo:
         raise ValueError(f"value_range must be (low, high) with high > low; got {value_range}")
@@ -292,8 +312,8 @@ def render_frames(
         :func:`sklmotion.evaluation.vertex_deviation`), each triangle by the mean of its
         vertices through ``colormap``.
     value_range : (float, float), optional
-        The values at the colormap's two ends; default 0 and the 99th percentile of all
-        values given.
+        The values at the colormap's two ends; default :func:`default_value_range` of
+        all values given (0 and their 99th percentile).
     colormap : str, default="viridis"
         A matplotlib colormap name.
     colors : list of RGB tuples, optional
