@@ -2,6 +2,7 @@
 
 import dataclasses
 import pickle
+import re
 
 import joblib
 import numpy as np
@@ -236,26 +237,35 @@ def test_degenerate_prediction_stays_finite(subject, fitted):
     assert np.all(np.isfinite(out))
 
 
-def test_degenerate_triangles_warned_once_per_part_for_the_whole_motion(subject):
+def test_degenerate_triangles_warned_once_for_the_whole_motion(subject):
     """A realistic 91-frame transfer printed 14 warnings (5 parts x 3 chunks of 32
-    frames, with each chunk's count); now one per part with the motion's count."""
+    frames, with each chunk's count), then 5 (one per part); now one for the motion,
+    with each part's count."""
     import warnings
 
     X, F, seg = subject
     parts = parts_of(np.repeat(X[:1], 6, axis=0), seg)
     parts["high"][:, :30] = parts["high"][:, :1]  # collapsed in every frame
 
-    def messages(chunk_size):
+    def messages(chunk_size, parts):
         model = MeshReconstructor(chunk_size=chunk_size).fit(X, F, seg)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             model.reconstruct(parts)
         return [str(w.message) for w in caught if "degenerate" in str(w.message)]
 
-    one_chunk, chunked = messages(6), messages(2)
-    assert len(one_chunk) == 1 and "part 'high'" in one_chunk[0]
+    one_chunk, chunked = messages(6, parts), messages(2, parts)
+    assert len(one_chunk) == 1 and one_chunk[0].startswith("part 'high': ")
     assert "over 6 frame(s)" in one_chunk[0]
     assert chunked == one_chunk
+    low = [n for n in parts if n != "high"][0]
+    parts[low][:, :30] = parts[low][:, :1]
+    both = messages(2, parts)
+    assert len(both) == 1
+    counts = {name: int(re.search(rf"part '{name}' (\d+) \(", both[0]).group(1))
+              for name in ("high", low)}
+    assert f"{sum(counts.values())} predicted triangle(s) over 6 frame(s)" in both[0]
+    assert counts["high"] == int(re.search(r": (\d+) predicted", one_chunk[0]).group(1))
 
 
 # --------------------------------------------------------------------------- end to end

@@ -78,7 +78,8 @@ from sklmotion.reconstruct._triangle_rotations import edges_soa, in_plane_rotati
 from sklmotion.reconstruct.poisson import PoissonSolver, triangle_frames
 from sklmotion.reconstruct.polar import polar_rotation
 
-__all__ = ["PartCorrector", "neighbor_weights", "spread_subset", "DegenerateTriangleWarning"]
+__all__ = ["PartCorrector", "neighbor_weights", "spread_subset", "DegenerateTriangleWarning",
+           "degenerate_triangles_message"]
 
 _WEIGHTINGS = ("inverse", "gaussian", "uniform")
 # neighbour screening uses at most this many vertices (then exact on a shortlist)
@@ -88,6 +89,26 @@ _PLACEMENTS = ("rigid", "centroid")
 
 class DegenerateTriangleWarning(UserWarning):
     """Degenerate or flipped triangles were regularised during a correction."""
+
+
+def degenerate_triangles_message(counts: dict, n_frames: int) -> str:
+    """The text of a :class:`DegenerateTriangleWarning`: ``counts`` maps each part's label
+    to ``(regularised (frame, triangle) pairs, its triangles)`` over ``n_frames`` frames;
+    one message for all the parts of a motion."""
+    def share(n_bad, n_faces):
+        return f"{100 * n_bad / max(n_frames * n_faces, 1):.2g}% of its {n_faces} triangles"
+
+    what = "were degenerate (near-zero area) or flipped relative to their training neighbours"
+    then = "their rotation was replaced by the neighbour's rigid rotation"
+    if len(counts) == 1:
+        (label, (n_bad, n_faces)), = counts.items()
+        return (f"{label}: {n_bad} predicted triangle(s) over {n_frames} frame(s) "
+                f"({share(n_bad, n_faces)} in those frames) {what}; {then}")
+    per_part = ", ".join(f"{label} {n_bad} ({share(n_bad, n_faces)})"
+                         for label, (n_bad, n_faces) in counts.items())
+    total = sum(n_bad for n_bad, _ in counts.values())
+    return (f"{total} predicted triangle(s) over {n_frames} frame(s) {what}, per part in "
+            f"those frames: {per_part}; {then}")
 
 
 def _screen_subsample(n_vertices: int) -> np.ndarray:
@@ -562,15 +583,9 @@ class PartCorrector(BaseEstimator):
     def warn_degenerate_triangles(self, n_bad: int, n_frames: int, stacklevel: int = 2):
         """Issue the :class:`DegenerateTriangleWarning` of ``n_bad`` regularised
         (frame, triangle) pairs over ``n_frames`` frames of this part."""
-        share = n_bad / max(n_frames * len(self.faces_), 1)
-        warnings.warn(
-            f"{self._label}: {n_bad} predicted triangle(s) over {n_frames} frame(s) "
-            f"({100 * share:.2g}% of its {len(self.faces_)} triangles in those frames) were "
-            "degenerate (near-zero area) or flipped relative to their training "
-            "neighbours; their rotation was replaced by the neighbour's rigid rotation",
-            DegenerateTriangleWarning,
-            stacklevel=stacklevel,
-        )
+        warnings.warn(degenerate_triangles_message({self._label: (n_bad, len(self.faces_))},
+                                                   n_frames),
+                      DegenerateTriangleWarning, stacklevel=stacklevel)
 
     def _correct_batch(self, P: np.ndarray) -> tuple[np.ndarray, int]:
         n_b = len(P)

@@ -27,6 +27,7 @@ frames, in parallel with ``n_jobs`` (joblib).
 from __future__ import annotations
 
 import numbers
+import warnings
 
 import numpy as np
 from joblib import Parallel, delayed
@@ -35,7 +36,11 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 
 from sklmotion._validation import Bool, Interval, check_params
 from sklmotion.procrustes import apply_rigid
-from sklmotion.reconstruct.correction import PartCorrector
+from sklmotion.reconstruct.correction import (
+    DegenerateTriangleWarning,
+    PartCorrector,
+    degenerate_triangles_message,
+)
 from sklmotion.reconstruct.stitching import PartStitcher, raw_merge
 from sklmotion.segmentation import Segmentation
 from sklmotion.sequence import MeshSequence
@@ -309,10 +314,14 @@ class MeshReconstructor(BaseEstimator):
             pieces = Parallel(n_jobs=self.n_jobs, prefer="threads")(
                 delayed(self._reconstruct_chunk)(c, align) for c in chunks)
         out = np.concatenate([mesh for mesh, _ in pieces], axis=0)
+        counts = {}  # one warning per motion, not per chunk or part
         for name, corrector in getattr(self, "correctors_", {}).items():
             n_bad = sum(bad.get(name, 0) for _, bad in pieces)
-            if n_bad and corrector.warn_degenerate:  # once per motion, not per chunk
-                corrector.warn_degenerate_triangles(n_bad, n_frames, stacklevel=3)
+            if n_bad and corrector.warn_degenerate:
+                counts[f"part {name!r}"] = (n_bad, len(corrector.faces_))
+        if counts:
+            warnings.warn(degenerate_triangles_message(counts, n_frames),
+                          DegenerateTriangleWarning, stacklevel=2)
         if self.placement and rigid is not None:
             out = self._place(out, rigid, initial_rotation, initial_translation,
                               sequence_lengths)
