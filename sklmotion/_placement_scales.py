@@ -36,6 +36,40 @@ def half_second_steps(groups, rates: dict) -> tuple[np.ndarray, np.ndarray, np.n
     return np.concatenate(a).astype(int), np.concatenate(b).astype(int), np.concatenate(rate)
 
 
+def uncut_rows(points_s, points_t, groups, rates: dict, heights, max_speed: float):
+    """Which matched rows the placement is fitted on, and the cuts found.
+
+    A *cut* is a step between consecutive matched rows of one training pair over which
+    either subject's body (``points_s``, ``points_t``: one point per row, e.g. its
+    centroid) moves faster than ``max_speed`` body heights (``heights``: the two
+    subjects') per second at the pair's source frame rate (``rates``): a cut in the
+    capture, or a calibration frame recorded elsewhere. Each pair keeps its longest
+    uncut stretch of rows.
+
+    Returns ``(keep, cuts)``: a boolean mask over the rows, and per cut ``(pair, row
+    within the pair, source distance, target distance)``.
+    """
+    groups = np.asarray(groups)
+    keep = np.ones(len(groups), dtype=bool)
+    cuts = []
+    for k, fps in rates.items():
+        rows = np.flatnonzero(groups == k)
+        if len(rows) < 2:
+            continue
+        moved = [np.linalg.norm(np.diff(np.asarray(p)[rows], axis=0), axis=1)
+                 for p in (points_s, points_t)]
+        fast = np.flatnonzero((moved[0] * fps > max_speed * heights[0])
+                              | (moved[1] * fps > max_speed * heights[1]))
+        if not len(fast):
+            continue
+        cuts += [(int(k), int(j), float(moved[0][j]), float(moved[1][j])) for j in fast]
+        bounds = np.r_[0, fast + 1, len(rows)]
+        longest = int(np.argmax(np.diff(bounds)))
+        keep[rows] = False
+        keep[rows[bounds[longest]:bounds[longest + 1]]] = True
+    return keep, cuts
+
+
 def shrunk_scale(a, b, prior: float, weight: float) -> float:
     """Least-squares ``s`` in ``a ~ s b`` shrunk towards ``prior``."""
     a, b = np.ravel(a), np.ravel(b)

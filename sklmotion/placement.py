@@ -42,7 +42,11 @@ by least squares, shrunk a little towards the ratio of the two subjects' heights
 towards 1 (``prior_weight``), so that the "walks with shorter steps" style of a target
 carries over while training motions that hardly travel cannot set it. Heights scale by
 the height ratio (bodies and the terrain they were captured on: a stair's rise), unless
-``ground="shared"``.
+``ground="shared"``. A training pair in which either body moves faster than 10 body
+heights per second between two matched frames (a cut in the capture, or a calibration
+pose recorded elsewhere at its start) is fitted on its longest stretch without such a
+jump, with a warning: one jumping step would otherwise weigh as dozens in the travel
+fit, and a first frame elsewhere would set where transfers start.
 
 The up axis and floor of each subject come from its training frames
 (:func:`up_axis_and_floor`) unless given.
@@ -51,6 +55,7 @@ The up axis and floor of each subject come from its training frames
 from __future__ import annotations
 
 import numbers
+import warnings
 
 import numpy as np
 from scipy.ndimage import uniform_filter1d
@@ -77,6 +82,7 @@ from sklmotion._placement_scales import (
     heading_scale,
     orientation_offset,
     travel_scales,
+    uncut_rows,
 )
 from sklmotion._planting import planted_path
 from sklmotion._root_point import hip_joints, hips_path, path_mismatch, root_path, root_points
@@ -99,6 +105,22 @@ __all__ = [
 # how much closer the hips' training paths must be (relative mismatch) for "auto" to
 # follow them rather than the torso's or pelvis' (see GroundedPlacement's root_point)
 _HIPS_MARGIN = 0.1
+# faster than this (body heights per second; a sprinter is 6) a training pair's body did
+# not move but was cut or recorded elsewhere (e.g. a calibration pose at the start)
+_CUT_SPEED = 10.0
+
+
+def warn_cuts(cuts: list, n_left_out: int) -> None:
+    """Warn about the cuts :func:`~sklmotion._placement_scales.uncut_rows` found in the
+    training pairs (``(pair, row, source distance, target distance)`` each)."""
+    where = "; ".join(f"training pair {k}, between its matched frames {j} and {j + 1}: "
+                      f"source {d_s:.3g}, target {d_t:.3g}" for k, j, d_s, d_t in cuts[:3])
+    more = f" (and {len(cuts) - 3} more)" if len(cuts) > 3 else ""
+    warnings.warn(
+        f"the body jumps in one frame ({where}{more}; faster than {_CUT_SPEED:g} body "
+        "heights per second): a cut in the capture or a pose recorded elsewhere, such as "
+        "a calibration frame; the placement is fitted on each pair's longest stretch "
+        f"without one ({n_left_out} matched frames left out)", UserWarning, stacklevel=3)
 
 
 class GroundedPlacement(BaseEstimator):
@@ -199,12 +221,14 @@ class GroundedPlacement(BaseEstimator):
         on half-second steps of the training pairs (:meth:`travel_ratio`).
     heading_scale_, height_scale_ : float
     start_offset_ : ndarray of shape (3,)
-        Mean horizontal offset of the target's start point from the source's at the
-        start of the training motions, in the source's heading frame.
+        Horizontal offset of the target's start point from the source's at the start of
+        the training motions, in the source's heading frame: their median (per
+        coordinate), so that one take started elsewhere does not move every start.
     start_point_ : str
         The point the start is placed by (``"hips"`` when the joints are given,
         ``"pelvis"`` or ``"torso"``; not necessarily ``root_point_``): the one whose
-        start offset varies least over the training pairs. A new motion starts in a
+        start offset varies least over the training pairs (median distance from
+        ``start_offset_``). A new motion starts in a
         pose of its own, and the torso's centroid moves with the pose (on a captured
         pair the torso start put a sitting start 17 cm off, on another a bent-over start
         14 cm), a pelvis whose skin follows the thighs with the legs; the hip joints,
@@ -327,6 +351,12 @@ class GroundedPlacement(BaseEstimator):
         self.target_joints_ = hip_joints(target_joints, feet_t)
         rs, rt = np.asarray(source_rows), np.asarray(target_rows)
         g = np.asarray(groups)
+        keep, cuts = uncut_rows(Vs.mean(axis=1)[rs], Vt.mean(axis=1)[rt], g,
+                                group_rates(fps, g),
+                                (self.source_height_, self.target_height_), _CUT_SPEED)
+        if cuts:
+            warn_cuts(cuts, len(keep) - int(keep.sum()))
+            rs, rt, g = rs[keep], rt[keep], g[keep]
         candidates = self._choose_root_point(Vs, Vt, rs, rt, g, source_attachments,
                                              target_attachments)
         (Q_s, Ts), (Q_t, Tt) = self._root_pose(Vs, "source"), self._root_pose(Vt, "target")
@@ -369,8 +399,11 @@ class GroundedPlacement(BaseEstimator):
             start_s = self._root_path(Vs[rs[first]], "source", point, anchor_s)[1]
             start_t = self._root_path(Vt[rt[first]], "target", point, anchor_t)[1]
             each = local(yaw_s, self.source_up_, rs[first], start_t - start_s)
-            offsets[point] = each.mean(axis=0)
-            spread[point] = float(np.sqrt(np.mean(np.sum((each - offsets[point]) ** 2, 1))))
+            # median and median distance: one take started elsewhere (after a cut, or
+            # where the builder of a retargeted pair scales positions about its origin)
+            # does not move every transfer's start
+            offsets[point] = np.median(each, axis=0)
+            spread[point] = float(np.median(np.linalg.norm(each - offsets[point], axis=1)))
         self.start_point_ = min(spread, key=spread.get)
         self.source_start_anchor_, self.target_start_anchor_ = candidates[self.start_point_]
         self.start_offset_ = offsets[self.start_point_]

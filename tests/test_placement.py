@@ -1,10 +1,13 @@
 """GroundedPlacement and its helpers on sklmotion.datasets data with exact shapes."""
 
+import warnings
+
 import numpy as np
 import pytest
 from _datasets import small_transfer_dataset
 from scipy.spatial.transform import Rotation
 
+import sklmotion.placement as placement_module
 from sklmotion.datasets import make_transfer_dataset
 from sklmotion.metrics import floor_error, foot_skating
 from sklmotion.placement import (
@@ -373,6 +376,53 @@ def test_travel_fitted_at_each_training_pair_s_own_frame_rate(data):
         fit([0.0] * len(fps))
 
 
+def test_a_calibration_frame_recorded_elsewhere_is_left_out_of_the_fit(data, placement,
+                                                                        monkeypatch):
+    # the realistic pairs' brisk walk starts with the skeleton's rest pose two metres
+    # from where the walk begins; its half-second step over the jump weighed as dozens
+    # of steps in the travel fit and its start decided where transfers start
+    pairs = data.train
+    Xs, ls = stack_sequences([p.source for p in pairs])
+    Xt, lt = stack_sequences([p.target for p in pairs])
+    offs_s, offs_t = np.cumsum(ls) - ls, np.cumsum(lt) - lt
+    rs = np.concatenate([o + np.arange(p.source.n_frames)
+                         for o, p in zip(offs_s, pairs, strict=True)])
+    rt = np.concatenate([o + p.correspondence for o, p in zip(offs_t, pairs, strict=True)])
+    g = np.concatenate([np.full(p.source.n_frames, k) for k, p in enumerate(pairs)])
+    Vs, Vt = Xs.reshape(len(Xs), -1, 3), Xt.reshape(len(Xt), -1, 3)
+    away = np.array([2.0, 0.0, 0.0])  # the same pose, elsewhere, in both captures
+    Vs, Vt = np.concatenate([Vs, Vs[:1] + away]), np.concatenate([Vt, Vt[:1] + away])
+    k = 2  # prepended to the third pair
+    at = np.flatnonzero(g == k)[0]
+    rs_cal, rt_cal = np.insert(rs, at, len(Vs) - 1), np.insert(rt, at, len(Vt) - 1)
+    g_cal = np.insert(g, at, k)
+    seg_s, seg_t = data.source.segmentation, data.target.segmentation
+
+    def fit(rows_s, rows_t, groups):
+        return GroundedPlacement().fit(
+            Vs, Vt, source_faces=data.source.faces, target_faces=data.target.faces,
+            source_reference=placement.source_reference_,
+            target_reference=placement.target_reference_,
+            source_rows=rows_s, target_rows=rows_t, groups=groups, fps=pairs[0].source.fps,
+            source_root=seg_s.parts[seg_s.root], target_root=seg_t.parts[seg_t.root],
+            source_attachments=[seg_s.bands[c] for c in seg_s.children(seg_s.root)],
+            target_attachments=[seg_t.bands[c] for c in seg_t.children(seg_t.root)])
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no cut in the data itself
+        clean = fit(rs, rt, g)
+    with pytest.warns(UserWarning, match=rf"training pair {k}, between its matched frames 0 "
+                      r"and 1: source 2, target 2;.*\(1 matched frames left out\)"):
+        cut = fit(rs_cal, rt_cal, g_cal)
+    for name in ("travel_scale_", "travel_speed_slope_", "heading_scale_",
+                 "orientation_offset_", "start_offset_", "root_point_", "start_point_"):
+        np.testing.assert_array_equal(getattr(cut, name), getattr(clean, name), err_msg=name)
+    # what the fit read before: the jump as a step of the travel, a start elsewhere
+    monkeypatch.setattr(placement_module, "_CUT_SPEED", np.inf)
+    blind = fit(rs_cal, rt_cal, g_cal)
+    assert abs(blind.travel_scale_ - clean.travel_scale_) > 1e-3
+
+
 def test_the_start_is_placed_by_the_point_the_training_starts_agree_on(data, placement):
     import copy
 
@@ -397,6 +447,19 @@ def test_the_start_is_placed_by_the_point_the_training_starts_agree_on(data, pla
     np.testing.assert_allclose(old.place(pair.source.vertices, shapes, pair.source.fps)[1],
                                same.place(pair.source.vertices, shapes, pair.source.fps)[1],
                                atol=1e-9)
+
+
+def test_one_take_started_elsewhere_does_not_move_every_start(data, placement):
+    # the target of one training pair captured 1 m further along x: a mean of the three
+    # start offsets would move a third of that, their median stays between the others
+    Xt, lt = stack_sequences([p.target for p in data.train])
+    Vt = Xt.reshape(len(Xt), -1, 3).copy()
+    k = 1
+    Vt[np.sum(lt[:k]):np.sum(lt[:k + 1])] += [1.0, 0.0, 0.0]
+    moved = _fit(data, target_frames=Vt)
+    assert moved.start_point_ == placement.start_point_
+    assert np.linalg.norm(moved.start_offset_ - placement.start_offset_) < 0.05
+    assert moved.travel_scale_ == pytest.approx(placement.travel_scale_, rel=1e-9)
 
 
 def test_support_height_holds_the_ground_the_body_last_and_next_stands_on():
