@@ -46,7 +46,10 @@ the height ratio (bodies and the terrain they were captured on: a stair's rise),
 heights per second between two matched frames (a cut in the capture, or a calibration
 pose recorded elsewhere at its start) is fitted on its longest stretch without such a
 jump, with a warning: one jumping step would otherwise weigh as dozens in the travel
-fit, and a first frame elsewhere would set where transfers start.
+fit, and a first frame elsewhere would set where transfers start. A source motion to
+place with such a jump is placed stretch by stretch, each starting where the source's
+does (followed through the jump, the smoothed travel and the speed-dependent ratio sent
+the target metres off), with a warning too.
 
 The up axis and floor of each subject come from its training frames
 (:func:`up_axis_and_floor`) unless given.
@@ -538,6 +541,26 @@ class GroundedPlacement(BaseEstimator):
         if len(Vs) != n:
             raise ValueError(f"source_frames ({len(Vs)}) and aligned ({n}) must have one "
                              "entry per frame")
+        moved = np.linalg.norm(np.diff(Vs.mean(axis=1), axis=0), axis=1)
+        cuts = np.flatnonzero(moved * fps > _CUT_SPEED * self.source_height_)
+        if not len(cuts):
+            return self._place_stretch(Vs, A, fps, initial_rotation, initial_translation)
+        shown = ", ".join(f"{j} and {j + 1} ({moved[j]:.3g})" for j in cuts[:3])
+        warnings.warn(
+            f"the source body jumps in one frame, between frames {shown}"
+            f"{' and more' if len(cuts) > 3 else ''} (faster than {_CUT_SPEED:g} body "
+            "heights per second): a cut or a pose recorded elsewhere; each stretch between "
+            "jumps is placed as a motion of its own, starting where the source's does",
+            UserWarning, stacklevel=2)
+        bounds = np.r_[0, cuts + 1, n]
+        pieces = [self._place_stretch(Vs[a:b], A[a:b], fps,
+                                      initial_rotation if a == 0 else None,
+                                      initial_translation if a == 0 else None)
+                  for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+        return tuple(np.concatenate(parts) for parts in zip(*pieces, strict=True))
+
+    def _place_stretch(self, Vs, A, fps, initial_rotation, initial_translation):
+        """:meth:`place` of a source motion without jumps."""
         Q_s, Ts = self._root_pose(Vs, "source")
         up_s, up_t = self.source_up_, self.target_up_
         Q_p = np.matmul(Q_s, self.orientation_offset_)  # the target's root, as held
@@ -571,8 +594,8 @@ class GroundedPlacement(BaseEstimator):
             lift = lift + through * (stand - lift)
             low_feet = np.min([h_t[:, f].min(axis=1) for f in self.target_feet_], axis=0)
             low_t = low_t + through * (low_feet - low_t)
-        ground = np.zeros(n) if getattr(self, "ground", "scaled") == "scaled" else support_height(
-            lift, contacts.any(axis=1))
+        ground = np.zeros(len(A)) if getattr(self, "ground", "scaled") == "scaled" else \
+            support_height(lift, contacts.any(axis=1))
         height = self.target_floor_ + ground + self.height_scale_ * (lift - ground) - low_t
 
         # horizontal: scaled source travel, contact feet planted

@@ -449,6 +449,24 @@ def test_the_start_is_placed_by_the_point_the_training_starts_agree_on(data, pla
                                atol=1e-9)
 
 
+def test_a_source_that_jumps_between_two_frames_is_placed_as_two_motions(data, placement):
+    # a calibration pose 2 m away before the walk: followed through the jump, the
+    # smoothed travel and the speed-dependent ratio sent the target metres off
+    pair = data.test[0]
+    shapes = pair.target.vertices[pair.correspondence]
+    walk, fps = pair.source.vertices, pair.source.fps
+    R, T, contacts = placement.place(walk, shapes, fps)
+    cut = np.concatenate([walk[:1] + [0.0, 2.0, 0.0], walk])
+    with pytest.warns(UserWarning, match=r"between frames 0 and 1 \(2\)"):
+        R2, T2, contacts2 = placement.place(cut, np.concatenate([shapes[:1], shapes]), fps)
+    assert len(R2) == len(T2) == len(contacts2) == len(walk) + 1
+    np.testing.assert_array_equal(R2[1:], R)
+    np.testing.assert_array_equal(T2[1:], T)
+    np.testing.assert_array_equal(contacts2[1:], contacts)
+    first = apply_rigid(shapes[:1], R2[:1], T2[:1])[0]  # the pose elsewhere stays there
+    assert np.linalg.norm(first.mean(0) - (walk[0].mean(0) + [0, 2, 0])) < 0.5
+
+
 def test_one_take_started_elsewhere_does_not_move_every_start(data, placement):
     # the target of one training pair captured 1 m further along x: a mean of the three
     # start offsets would move a third of that, their median stays between the others
