@@ -47,7 +47,8 @@ def uncut_rows(points_s, points_t, groups, rates: dict, heights, max_speed: floa
     uncut stretch of rows.
 
     Returns ``(keep, cuts)``: a boolean mask over the rows, and per cut ``(pair, row
-    within the pair, source distance, target distance)``.
+    within the pair, source distance, target distance)``, the distances in each
+    subject's body heights.
     """
     groups = np.asarray(groups)
     keep = np.ones(len(groups), dtype=bool)
@@ -62,7 +63,8 @@ def uncut_rows(points_s, points_t, groups, rates: dict, heights, max_speed: floa
                               | (moved[1] * fps > max_speed * heights[1]))
         if not len(fast):
             continue
-        cuts += [(int(k), int(j), float(moved[0][j]), float(moved[1][j])) for j in fast]
+        cuts += [(int(k), int(j), float(moved[0][j] / heights[0]),
+                  float(moved[1][j] / heights[1])) for j in fast]
         bounds = np.r_[0, fast + 1, len(rows)]
         longest = int(np.argmax(np.diff(bounds)))
         keep[rows] = False

@@ -115,9 +115,11 @@ _CUT_SPEED = 10.0
 
 def warn_cuts(cuts: list, n_left_out: int) -> None:
     """Warn about the cuts :func:`~sklmotion._placement_scales.uncut_rows` found in the
-    training pairs (``(pair, row, source distance, target distance)`` each)."""
+    training pairs (``(pair, row, source distance, target distance)`` each, in body
+    heights)."""
     where = "; ".join(f"training pair {k}, between its matched frames {j} and {j + 1}: "
-                      f"source {d_s:.3g}, target {d_t:.3g}" for k, j, d_s, d_t in cuts[:3])
+                      f"source {d_s:.2g}, target {d_t:.2g} body heights"
+                      for k, j, d_s, d_t in cuts[:3])
     more = f" (and {len(cuts) - 3} more)" if len(cuts) > 3 else ""
     warnings.warn(
         f"the body jumps in one frame ({where}{more}; faster than {_CUT_SPEED:g} body "
@@ -545,7 +547,8 @@ class GroundedPlacement(BaseEstimator):
         cuts = np.flatnonzero(moved * fps > _CUT_SPEED * self.source_height_)
         if not len(cuts):
             return self._place_stretch(Vs, A, fps, initial_rotation, initial_translation)
-        shown = ", ".join(f"{j} and {j + 1} ({moved[j]:.3g})" for j in cuts[:3])
+        shown = ", ".join(f"{j} and {j + 1} ({moved[j] / self.source_height_:.2g} body "
+                          "heights)" for j in cuts[:3])
         warnings.warn(
             f"the source body jumps in one frame, between frames {shown}"
             f"{' and more' if len(cuts) > 3 else ''} (faster than {_CUT_SPEED:g} body "

@@ -411,8 +411,10 @@ def test_a_calibration_frame_recorded_elsewhere_is_left_out_of_the_fit(data, pla
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no cut in the data itself
         clean = fit(rs, rt, g)
+    jumps = (f"source {2.0 / placement.source_height_:.2g}, target "
+             f"{2.0 / placement.target_height_:.2g} body heights")
     with pytest.warns(UserWarning, match=rf"training pair {k}, between its matched frames 0 "
-                      r"and 1: source 2, target 2;.*\(1 matched frames left out\)"):
+                      rf"and 1: {jumps};.*\(1 matched frames left out\)"):
         cut = fit(rs_cal, rt_cal, g_cal)
     for name in ("travel_scale_", "travel_speed_slope_", "heading_scale_",
                  "orientation_offset_", "start_offset_", "root_point_", "start_point_"):
@@ -457,7 +459,8 @@ def test_a_source_that_jumps_between_two_frames_is_placed_as_two_motions(data, p
     walk, fps = pair.source.vertices, pair.source.fps
     R, T, contacts = placement.place(walk, shapes, fps)
     cut = np.concatenate([walk[:1] + [0.0, 2.0, 0.0], walk])
-    with pytest.warns(UserWarning, match=r"between frames 0 and 1 \(2\)"):
+    heights = f"{2.0 / placement.source_height_:.2g} body heights"
+    with pytest.warns(UserWarning, match=rf"between frames 0 and 1 \({heights}\)"):
         R2, T2, contacts2 = placement.place(cut, np.concatenate([shapes[:1], shapes]), fps)
     assert len(R2) == len(T2) == len(contacts2) == len(walk) + 1
     np.testing.assert_array_equal(R2[1:], R)
