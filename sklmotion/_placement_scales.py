@@ -36,6 +36,14 @@ def half_second_steps(groups, rates: dict) -> tuple[np.ndarray, np.ndarray, np.n
     return np.concatenate(a).astype(int), np.concatenate(b).astype(int), np.concatenate(rate)
 
 
+def jumps(points, fps: float, height: float, max_speed: float) -> tuple[np.ndarray, np.ndarray]:
+    """Where a body jumps: the steps ``j`` (from ``points[j]`` to ``points[j + 1]``, one
+    point per frame such as its centroid) over which it moves faster than ``max_speed``
+    body heights per second, and every step's length in body heights (``height``)."""
+    moved = np.linalg.norm(np.diff(np.asarray(points, dtype=float), axis=0), axis=1) / height
+    return np.flatnonzero(moved * fps > max_speed), moved
+
+
 def uncut_rows(points_s, points_t, groups, rates: dict, heights, max_speed: float):
     """Which matched rows the placement is fitted on, and the cuts found.
 
@@ -57,14 +65,13 @@ def uncut_rows(points_s, points_t, groups, rates: dict, heights, max_speed: floa
         rows = np.flatnonzero(groups == k)
         if len(rows) < 2:
             continue
-        moved = [np.linalg.norm(np.diff(np.asarray(p)[rows], axis=0), axis=1)
-                 for p in (points_s, points_t)]
-        fast = np.flatnonzero((moved[0] * fps > max_speed * heights[0])
-                              | (moved[1] * fps > max_speed * heights[1]))
+        (fast_s, moved_s), (fast_t, moved_t) = (
+            jumps(np.asarray(p)[rows], fps, h, max_speed)
+            for p, h in ((points_s, heights[0]), (points_t, heights[1])))
+        fast = np.union1d(fast_s, fast_t)
         if not len(fast):
             continue
-        cuts += [(int(k), int(j), float(moved[0][j] / heights[0]),
-                  float(moved[1][j] / heights[1])) for j in fast]
+        cuts += [(int(k), int(j), float(moved_s[j]), float(moved_t[j])) for j in fast]
         bounds = np.r_[0, fast + 1, len(rows)]
         longest = int(np.argmax(np.diff(bounds)))
         keep[rows] = False

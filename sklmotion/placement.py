@@ -83,6 +83,7 @@ from sklmotion._placement_scales import (
     group_rates,
     half_second_steps,
     heading_scale,
+    jumps,
     orientation_offset,
     travel_scales,
     uncut_rows,
@@ -113,7 +114,7 @@ _HIPS_MARGIN = 0.1
 _CUT_SPEED = 10.0
 
 
-def warn_cuts(cuts: list, n_left_out: int) -> None:
+def _warn_training_cuts(cuts: list, n_left_out: int) -> None:
     """Warn about the cuts :func:`~sklmotion._placement_scales.uncut_rows` found in the
     training pairs (``(pair, row, source distance, target distance)`` each, in body
     heights)."""
@@ -360,7 +361,7 @@ class GroundedPlacement(BaseEstimator):
                                 group_rates(fps, g),
                                 (self.source_height_, self.target_height_), _CUT_SPEED)
         if cuts:
-            warn_cuts(cuts, len(keep) - int(keep.sum()))
+            _warn_training_cuts(cuts, len(keep) - int(keep.sum()))
             rs, rt, g = rs[keep], rt[keep], g[keep]
         candidates = self._choose_root_point(Vs, Vt, rs, rt, g, source_attachments,
                                              target_attachments)
@@ -543,12 +544,10 @@ class GroundedPlacement(BaseEstimator):
         if len(Vs) != n:
             raise ValueError(f"source_frames ({len(Vs)}) and aligned ({n}) must have one "
                              "entry per frame")
-        moved = np.linalg.norm(np.diff(Vs.mean(axis=1), axis=0), axis=1)
-        cuts = np.flatnonzero(moved * fps > _CUT_SPEED * self.source_height_)
+        cuts, moved = jumps(Vs.mean(axis=1), fps, self.source_height_, _CUT_SPEED)
         if not len(cuts):
             return self._place_stretch(Vs, A, fps, initial_rotation, initial_translation)
-        shown = ", ".join(f"{j} and {j + 1} ({moved[j] / self.source_height_:.2g} body "
-                          "heights)" for j in cuts[:3])
+        shown = ", ".join(f"{j} and {j + 1} ({moved[j]:.2g} body heights)" for j in cuts[:3])
         warnings.warn(
             f"the source body jumps in one frame, between frames {shown}"
             f"{' and more' if len(cuts) > 3 else ''} (faster than {_CUT_SPEED:g} body "
