@@ -361,8 +361,12 @@ def _read_frame_map(path: str | None, source, truth) -> np.ndarray:
     outside = np.flatnonzero(~((m >= 0) & (m <= last)))  # NaN is outside too
     if outside.size:
         i = int(outside[0])
+        near = np.all((m[outside] > -1) & (m[outside] < last + 1))  # NaN is not near
+        hint = (f"; {outside.size} entries lie less than a frame outside, as when the "
+                f"capture stops just before the map ends: clip the map to [0, {last}]"
+                if near else "")
         raise UsageError(f"--frame-map {path}: entry {i} is {m[i]:g}, not a frame of the "
-                         f"truth ({truth.n_frames} frames: 0 to {last})")
+                         f"truth ({truth.n_frames} frames: 0 to {last}){hint}")
     return m
 
 

@@ -246,10 +246,13 @@ def test_bad_pairs_files_name_the_file_and_the_entry(captures, capsys, tmp_path,
 
 @pytest.mark.parametrize("entries, message", [
     ("0 1 2", "3 entries; it needs one target frame per source frame ({duck} has 24)"),
-    ("0 " * 23 + "48", "entry 23 is 48, not a frame of the truth (48 frames: 0 to 47)"),
-    ("nan " + "0 " * 23, "entry 0 is nan, not a frame of the truth"),
+    ("0 " * 23 + "47.5", "entry 23 is 47.5, not a frame of the truth (48 frames: 0 to "
+     "47); 1 entries lie less than a frame outside, as when the capture stops just before "
+     "the map ends: clip the map to [0, 47]"),
+    ("0 " * 23 + "48", "entry 23 is 48, not a frame of the truth (48 frames: 0 to 47)\n"),
+    ("nan " + "0 " * 23, "entry 0 is nan, not a frame of the truth (48 frames: 0 to 47)\n"),
     ("0 x", "cannot read it"),
-], ids=["short", "beyond_the_truth", "nan", "not_numbers"])
+], ids=["short", "just_beyond_the_truth", "beyond_the_truth", "nan", "not_numbers"])
 def test_inspect_names_a_bad_frame_map(captures, capsys, tmp_path, entries, message):
     root = captures
     (tmp_path / "map.txt").write_text(entries.replace(" ", "\n"))
