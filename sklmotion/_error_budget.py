@@ -94,8 +94,10 @@ class ErrorBudget:
                          f"{share:>8}  {row['what']}")
         if self.placement:
             p = self.placement
-            lines.append(f"placement: feet skating {scale * p['foot_skating']:.4g}{unit}/s, "
-                         f"floor error {scale * p['floor_error']:.4g}{unit} "
+            sep = " " if unit else ""  # "0.0065 m/s", or bare numbers without a unit
+            lines.append(f"placement: feet skating {scale * p['foot_skating']:.3g}{sep}"
+                         f"{unit}{'/s' if unit else ' per second'}, floor error "
+                         f"{scale * p['floor_error']:.3g}{sep}{unit} "
                          f"({100 * p['contact_share']:.0f}% contact frames)")
         if self.deviations.get("shape"):
             lines.append("actual error against the model's expected deviation (RMS over "

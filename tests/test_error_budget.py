@@ -61,7 +61,10 @@ def test_budget_of_the_output_itself_is_zero(source, model, output):
     # placement metrics of the output: on the ground it stands on, planted feet
     assert budget.placement["floor_error"] < 1e-9 * scale
     assert 0 <= budget.placement["foot_skating"] < 0.05
-    assert "feet skating" in budget.to_table(1000, "mm")
+    skating = 1000 * budget.placement["foot_skating"]
+    assert f"feet skating {skating:.3g} mm/s, floor error " in budget.to_table(1000, "mm")
+    assert f"feet skating {budget.placement['foot_skating']:.3g} per second" in \
+        budget.to_table()
     # nothing left to remove: no share (it was a ratio of rounding errors)
     assert np.isnan(budget.share("parts")) and np.isnan(budget.placement_share)
     parts_row = next(r for r in budget.to_table().splitlines() if r.startswith("parts "))
