@@ -1,8 +1,8 @@
 """The training data of a :class:`~sklmotion.transfer.MotionTransfer`: each subject's
 features and the dense pairs' targets.
 
-:func:`encode_subject` fits one subject's rigid encoder and part PCA on its training
-frames, :func:`fit_densifier` the DTW densification of the training pairs.
+:func:`fit_subject_encoders` fits one subject's rigid encoder and part PCA on its
+training frames, :func:`fit_densifier` the DTW densification of the training pairs.
 :func:`training_targets` turns the dense pairs of ``DTWDensifier`` into what the
 regressor learns: the target's rigid displacement re-expressed per source frame (the
 class's Notes say why), and with ``child_placement="joint"`` each limb placement as a
@@ -19,23 +19,20 @@ from sklmotion.parts import BodyPartPCA
 from sklmotion.rigid import RigidDisplacementEncoder, rigid_displacements
 from sklmotion.sequence import stack_sequences
 
-__all__ = ["encode_subject", "fit_densifier", "training_targets"]
+__all__ = ["fit_subject_encoders", "fit_densifier", "training_targets"]
 
 
-def encode_subject(model, sequences, segmentation, child_placement):
+def fit_subject_encoders(sequences, segmentation, **parts_params) -> tuple:
     """``(X, lengths, rigid, Z, parts)`` of one subject's training ``sequences``: their
     stacked vertices, frames per motion, the fitted
-    :class:`~sklmotion.rigid.RigidDisplacementEncoder`, its output and the fitted
-    :class:`~sklmotion.parts.BodyPartPCA` (parameters from the MotionTransfer ``model``,
-    ``child_placement`` as the part encoders get it)."""
+    :class:`~sklmotion.rigid.RigidDisplacementEncoder`, its output and the
+    :class:`~sklmotion.parts.BodyPartPCA` (``parts_params``) fitted on it. What
+    :class:`~sklmotion.transfer.MotionTransfer` and
+    :func:`sklmotion.evaluation.encode_subject` fit for each subject."""
     X, lengths = stack_sequences(sequences)
     rigid = RigidDisplacementEncoder().fit(X, sequence_lengths=lengths)
     Z = rigid.transform(X, sequence_lengths=lengths)
-    parts = BodyPartPCA(segmentation=segmentation, n_components=model.n_components,
-                        part_alignment=model.part_alignment,
-                        child_placement=child_placement,
-                        child_alignment_radius=model.child_alignment_radius,
-                        random_state=model.random_state).fit(Z)
+    parts = BodyPartPCA(segmentation=segmentation, **parts_params).fit(Z)
     return X, lengths, rigid, Z, parts
 
 

@@ -32,13 +32,14 @@ from sklearn.frozen import FrozenEstimator
 from sklearn.utils import check_random_state
 
 from sklmotion._error_budget import ErrorBudget, error_budget, placement_metrics
+from sklmotion._transfer_training import fit_subject_encoders
 from sklmotion._uncertainty import vertex_deviation
 from sklmotion.datasets.transfer import phase_correspondence
 from sklmotion.densify import DTWDensifier
 from sklmotion.parts import BodyPartPCA
 from sklmotion.rigid import RigidDisplacementEncoder
 from sklmotion.segmentation import Segmentation
-from sklmotion.sequence import MeshSequence, stack_sequences
+from sklmotion.sequence import MeshSequence
 
 __all__ = [
     "DIRECTIONS",
@@ -127,11 +128,9 @@ def encode_subject(
     seqs = list(sequences)
     if not seqs or not all(isinstance(s, MeshSequence) for s in seqs):
         raise TypeError("sequences must be a non-empty list of MeshSequence objects")
-    X, lengths = stack_sequences(seqs)
-    rigid = RigidDisplacementEncoder().fit(X, sequence_lengths=lengths)
-    Z = rigid.transform(X, sequence_lengths=lengths)
-    parts = BodyPartPCA(segmentation=segmentation, n_components=n_components,
-                        part_alignment=part_alignment, random_state=random_state).fit(Z)
+    _, lengths, rigid, Z, parts = fit_subject_encoders(
+        seqs, segmentation, n_components=n_components, part_alignment=part_alignment,
+        random_state=random_state)
     F = parts.transform(Z)
     return EncodedSubject(rigid, parts, np.split(F, np.cumsum(lengths)[:-1]))
 

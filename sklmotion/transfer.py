@@ -40,7 +40,7 @@ from sklmotion._transfer_limbs import (
     limb_placements,
 )
 from sklmotion._transfer_placement import fit_world_placement, placed_target, target_leg_weights
-from sklmotion._transfer_training import encode_subject, fit_densifier, training_targets
+from sklmotion._transfer_training import fit_densifier, fit_subject_encoders, training_targets
 from sklmotion._uncertainty import fit_std_calibration, readable_std
 from sklmotion._units import (
     PERSON_HEIGHT,
@@ -439,10 +439,14 @@ class MotionTransfer(BaseEstimator):
         tgt = [scaled_sequence(q, self.target_unit_scale_) for q in tgt]
         self.source_size_ = float(np.median([sequence_height(q) for q in src]))
 
-        Xs, ls, self.source_rigid_, Zs, self.source_parts_ = encode_subject(
-            self, src, seg_s, self._child_placement())
-        Xt, lt, self.target_rigid_, Zt, self.target_parts_ = encode_subject(
-            self, tgt, seg_t, self._child_placement())
+        parts_params = dict(n_components=self.n_components, part_alignment=self.part_alignment,
+                            child_placement=self._child_placement(),
+                            child_alignment_radius=self.child_alignment_radius,
+                            random_state=self.random_state)
+        Xs, ls, self.source_rigid_, Zs, self.source_parts_ = fit_subject_encoders(
+            src, seg_s, **parts_params)
+        Xt, lt, self.target_rigid_, Zt, self.target_parts_ = fit_subject_encoders(
+            tgt, seg_t, **parts_params)
         self.densifier_ = fit_densifier(self, Zs, Zt, ls, lt, keys)
         dense = self.densifier_.dense_
 
