@@ -43,7 +43,6 @@ def _columns(regressor, block: str) -> np.ndarray:
     """The block's target columns that its reported deviation is about (a limb: its
     rotation's six, not its offset, which the bands decide)."""
     cols = block_columns(regressor.target_slices_[list(regressor.block_names_).index(block)])
-    cols = np.arange(cols.start, cols.stop) if isinstance(cols, slice) else np.asarray(cols)
     return cols[ROTATION_COLUMNS] if block.startswith(PLACEMENT_PREFIX) else cols
 
 
