@@ -357,8 +357,8 @@ class GroundedPlacement(BaseEstimator):
         self.target_joints_ = hip_joints(target_joints, feet_t)
         rs, rt = np.asarray(source_rows), np.asarray(target_rows)
         g = np.asarray(groups)
-        keep, cuts = uncut_rows(Vs.mean(axis=1)[rs], Vt.mean(axis=1)[rt], g,
-                                group_rates(fps, g),
+        rates = group_rates(fps, g)  # every pair keeps rows: the same after the cuts
+        keep, cuts = uncut_rows(Vs.mean(axis=1)[rs], Vt.mean(axis=1)[rt], g, rates,
                                 (self.source_height_, self.target_height_), _CUT_SPEED)
         if cuts:
             _warn_training_cuts(cuts, len(keep) - int(keep.sum()))
@@ -416,7 +416,7 @@ class GroundedPlacement(BaseEstimator):
         # scales from the lengths of the paths over half-second steps: per frame, the
         # correspondence's stalls (a target frame repeated) and the subjects' different
         # sway would dominate
-        a, b, rate = half_second_steps(g, group_rates(fps, g))
+        a, b, rate = half_second_steps(g, rates)
         ds = local(yaw_s, self.source_up_, rs[a], Ts[rs[b]] - Ts[rs[a]])
         dt = local(yaw_t, self.target_up_, rt[a], Tt[rt[b]] - Tt[rt[a]])
         ls = np.linalg.norm(ds, axis=1)  # source step lengths
