@@ -191,13 +191,19 @@ def find_feet(frames, faces, up, contact_fraction: float = 0.01, min_share: floa
 
 
 def ground_contacts(frames, feet, up, floor, fps, speed_tol: float = 0.05,
-                    height_tol: float = 0.02, body_height: float | None = None) -> np.ndarray:
+                    height_tol: float = 0.02, body_height: float | None = None,
+                    window: float = 0.0) -> np.ndarray:
     """Which feet touch the ground in which frames.
 
     A foot is in contact when its touching vertices (within ``height_tol`` of its lowest
     one) move slowly, under ``speed_tol`` body heights per second, and its lowest vertex is within
     ``height_tol`` body heights of the lowest vertex of the whole body (it carries the
     body: on a flat floor, on a stair or on a raised box alike).
+
+    "Slowly" holds from one frame to the next or, with ``window`` > 0, on average over a
+    stretch of up to ``window`` seconds that holds the frame: a capture whose every frame
+    is shifted a little (registration jitter) makes a standing foot look fast from frame
+    to frame (2 mm at 25 fps is 0.1 m/s), while over a stretch its steps cancel.
 
     Parameters
     ----------
@@ -212,6 +218,8 @@ def ground_contacts(frames, feet, up, floor, fps, speed_tol: float = 0.05,
         In body heights (per second for the speed).
     body_height : float, optional
         Default: the median extent of the frames along ``up``.
+    window : float, default=0.0
+        Longest stretch, in seconds (0: from frame to frame only).
 
     Returns
     -------
@@ -223,17 +231,30 @@ def ground_contacts(frames, feet, up, floor, fps, speed_tol: float = 0.05,
     if body_height is None:
         body_height = float(np.median(h.max(axis=1) - h.min(axis=1)))
     lowest = h.min(axis=1)
+    span = int(round(window * fps))  # steps per stretch
     out = np.zeros((len(V), len(feet)), dtype=bool)
     for k, idx in enumerate(feet):
-        # speed of the touching vertices (the same ones in both frames): a rolling foot,
+        # steps of the touching vertices (the same ones in both frames): a rolling foot,
         # heel off and toes down, is still planted
         cur, prev = sole_steps(V[:, idx], up, height_tol * body_height)
-        speed = np.linalg.norm(cur - prev, axis=1) * fps
+        step = cur - prev  # the first one is zero
+        speed = np.linalg.norm(step, axis=1) * fps
         if len(V) > 1:
             speed[0] = speed[1]
-        out[:, k] = ((speed < speed_tol * body_height)
-                     & (h[:, idx].min(axis=1) - lowest < height_tol * body_height))
+        slow = speed < speed_tol * body_height
+        for length in range(2, min(span, len(V) - 1) + 1):
+            slow |= _still_stretches(step, length, speed_tol * body_height * length / fps)
+        out[:, k] = slow & (h[:, idx].min(axis=1) - lowest < height_tol * body_height)
     return out
+
+
+def _still_stretches(step, span: int, reach: float) -> np.ndarray:
+    """Frames within a stretch of ``span`` steps over which the path the steps add up to
+    stays in a box of diagonal ``reach`` (per frame ``(n,)`` bool)."""
+    path = np.cumsum(step, axis=0)  # the sole's slip, its rolling left out
+    boxes = np.lib.stride_tricks.sliding_window_view(path, span + 1, axis=0)
+    still = np.linalg.norm(np.ptp(boxes, axis=-1), axis=-1) < reach
+    return np.convolve(still.astype(float), np.ones(span + 1))[:len(step)] > 0
 
 
 def through_floor(lift, foot_lift, tol: float) -> np.ndarray:

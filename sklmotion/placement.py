@@ -30,7 +30,8 @@ placement as its own problem and splits it into what is absolute and what is int
     re-expressed in the target's heading frame;
 
 - **ground contact**: the source's foot contacts are detected (:func:`ground_contacts`: a
-  foot that does not move and is the lowest part of the body); while a source foot is in
+  foot that does not move, from one frame to the next or, with ``contact_window``, on
+  average over a short stretch, and is the lowest part of the body); while a source foot is in
   contact, the matching target foot is kept planted: the horizontal root path and a small
   turn per frame are the least-squares solution of "follow the scaled travel" plus, with
   weight ``plant_weight``, "the touching vertices of each contact foot do not move from
@@ -154,6 +155,17 @@ class GroundedPlacement(BaseEstimator):
         111 -> 87 mm on average with 0.01; captured pairs unchanged on average).
     speed_tol, height_tol : float, default=0.05, 0.02
         Contact detection thresholds, in source body heights (see :func:`ground_contacts`).
+    contact_window : float, default=0.0
+        A foot also counts as slow when its average speed over a stretch of up to this
+        many seconds around a frame is below ``speed_tol`` (:func:`ground_contacts`; 0:
+        from one frame to the next only). For captures registered frame by frame, whose
+        whole body shifts a millimetre or two in every frame: on the synthetic set 2 mm
+        of such jitter hid the contacts of 75-84% of the frames and the target's feet
+        skated 0.18-0.33 m/s; with 0.2 the feet held (0.002 m/s), with 0.3 up to 4 mm.
+        Off by default: on the realistic development set (clean, retargeted captures)
+        0.2 doubled the contact frames of some motions, where the target's true feet
+        slide while the source's stand, and raised the placed RMSE by 5% (geometric mean
+        of 82 unseen motions, -10% to +39%).
     turn_weight : float, default=1.0
         How much the planting may turn the body about the up axis (larger: less).
     travel_weight, travel_span : float, default=1.0, 1.0
@@ -264,7 +276,8 @@ class GroundedPlacement(BaseEstimator):
                  contact_fraction: float = 0.01, turn_weight: float = 1.0,
                  travel_weight: float = 1.0, travel_span: float = 1.0,
                  anchor_radius: float = 0.2, travel_smoothing: float = 0.2,
-                 root_point: str = "auto", ground: str = "scaled"):
+                 root_point: str = "auto", ground: str = "scaled",
+                 contact_window: float = 0.0):
         self.up_axis = up_axis
         self.floor = floor
         self.plant_weight = plant_weight
@@ -279,11 +292,13 @@ class GroundedPlacement(BaseEstimator):
         self.travel_smoothing = travel_smoothing
         self.root_point = root_point
         self.ground = ground
+        self.contact_window = contact_window
 
     _param_rules = {
         **{name: [Interval(numbers.Real, 0, None)]
            for name in ("plant_weight", "prior_weight", "speed_tol", "height_tol",
-                        "turn_weight", "travel_weight", "travel_span", "travel_smoothing")},
+                        "turn_weight", "travel_weight", "travel_span", "travel_smoothing",
+                        "contact_window")},
         "anchor_radius": [Interval(numbers.Real, 0, None, closed="neither")],
         "root_point": [Options("auto", "hips", "pelvis", "torso")],
         "ground": [Options("scaled", "shared")],
@@ -433,7 +448,8 @@ class GroundedPlacement(BaseEstimator):
         """:func:`ground_contacts` of source frames ``(n_frames, n_vertices, 3)``."""
         check_is_fitted(self, "source_feet_")
         return ground_contacts(frames, self.source_feet_, self.source_up_, self.source_floor_,
-                               fps, self.speed_tol, self.height_tol, self.source_height_)
+                               fps, self.speed_tol, self.height_tol, self.source_height_,
+                               window=getattr(self, "contact_window", 0.0))
 
     def travel_ratio(self, speed) -> np.ndarray:
         """Target step length per source step length at a source speed (body heights

@@ -1,5 +1,6 @@
 """GroundedPlacement and its helpers on sklmotion.datasets data with exact shapes."""
 
+import copy
 import warnings
 
 import numpy as np
@@ -14,6 +15,7 @@ from sklmotion.placement import (
     GroundedPlacement,
     check_up_axis,
     find_feet,
+    ground_contacts,
     hip_joints,
     support_height,
     swing_twist,
@@ -544,3 +546,47 @@ def test_lock_feet_holds_a_sliding_foot_by_bending_its_leg_only():
     np.testing.assert_allclose(out[17:], V[17:])
     # the least offset: centred over the run
     np.testing.assert_allclose((out - V)[5:15, foot, 0].mean(), 0, atol=1e-6)
+
+
+def test_contacts_hold_through_per_frame_jitter_but_not_on_a_moving_foot():
+    # one foot of 20 vertices on the floor, plus a head 1.8 m up; the whole body shifted
+    # by 2 mm of independent noise in every frame (registration jitter), 25 fps
+    rng = np.random.default_rng(0)
+    n, fps = 60, 25.0
+    sole = np.c_[rng.uniform(0, 0.25, 20), rng.uniform(0, 0.1, 20), np.zeros(20)]
+    still = np.broadcast_to(np.vstack([sole, [[0.1, 0.05, 1.8]]]), (n, 21, 3)).copy()
+    moving = still + np.c_[0.2 * np.arange(n) / fps, np.zeros((n, 2))][:, None]  # 0.2 m/s
+    jitter = 0.002 * rng.normal(size=(n, 1, 3))
+    feet, up = [np.arange(20)], [0, 0, 1.0]
+    kw = dict(fps=fps, speed_tol=0.05, height_tol=0.02, body_height=1.8)
+    clean = ground_contacts(still, feet, up, 0.0, window=0.0, **kw)
+    assert clean.all()
+    frame_to_frame = ground_contacts(still + jitter, feet, up, 0.0, window=0.0, **kw)
+    assert frame_to_frame.mean() < 0.5  # 2 mm per frame is 0.1 m/s at 25 fps
+    assert ground_contacts(still + jitter, feet, up, 0.0, window=0.2, **kw).all()
+    # a foot sliding at 0.2 m/s (twice the tolerance) is in contact with no window
+    for window in (0.0, 0.2, 0.5):
+        assert not ground_contacts(moving + jitter, feet, up, 0.0, window=window, **kw).any()
+    # frame-to-frame contacts are always kept
+    walk = still + np.c_[0.3 * np.sin(np.arange(n) / 3.0), np.zeros((n, 2))][:, None]
+    f2f = ground_contacts(walk, feet, up, 0.0, window=0.0, **kw)
+    assert (ground_contacts(walk, feet, up, 0.0, window=0.2, **kw) >= f2f).all() and f2f.any()
+
+
+def test_a_jittering_source_still_plants_the_target_s_feet(data, placement):
+    # the source's whole body shifted by 2 mm of noise in every frame: with a contact
+    # window the target's feet stay planted where the clean source's contacts are
+    pair = data.test[0]
+    truth = pair.target.vertices[pair.correspondence]
+    fps = pair.source.fps
+    clean = placement.place(pair.source.vertices, truth, fps)[2]
+    noisy = pair.source.vertices + 0.002 * np.random.default_rng(0).normal(
+        size=(pair.source.n_frames, 1, 3))
+    kw = dict(up_axis=placement.target_up_, floor=placement.target_floor_)
+    skating = {}
+    for window in (0.0, 0.2):
+        gp = copy.deepcopy(placement).set_params(contact_window=window)
+        R, T, _ = gp.place(noisy, truth, fps)
+        skating[window] = foot_skating(apply_rigid(truth, R, T), placement.target_feet_, fps,
+                                       contacts=clean, **kw)
+    assert skating[0.2] < 0.02 < skating[0.0], skating
