@@ -63,6 +63,17 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _non_negative_float(text: str) -> float:
+    """argparse type: a finite number, zero or more."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (np.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be a number, zero or more; got {text!r}")
+    return value
+
+
 def _int_at_least(minimum: int) -> Callable[[str], int]:
     """argparse type: an integer no smaller than ``minimum``."""
     def parse(text: str) -> int:
@@ -264,6 +275,13 @@ def run_transfer(args: argparse.Namespace) -> int:
     model = load_model(args.model, trust=args.trust_model)
     if not isinstance(model, MotionTransfer):
         raise UsageError(f"{args.model} holds a {type(model).__name__}, not a MotionTransfer")
+    if args.contact_window is not None:
+        if model.placement_ is None:
+            raise UsageError(f"--contact-window: {args.model} places the target by "
+                             "integrated displacements (placement='integrated'), which "
+                             "has no foot contacts")
+        # set as an attribute: models saved before the parameter have none to set
+        model.placement_.contact_window = args.contact_window
     source = load_sequence(args.input, fps=args.fps)
     _check_source_mesh(source, model, args.input, args.model)
     _source_fps_from_model(source, model, args.input)
@@ -273,6 +291,10 @@ def run_transfer(args: argparse.Namespace) -> int:
     written = save_sequence(out, args.out, overwrite=args.overwrite, format=args.format)
     print(f"wrote {written}: {out.n_frames} frames of the target mesh "
           f"({out.n_vertices} vertices) at {out.fps:g} fps")
+    contacts = out.metadata.get("contacts")
+    if contacts is not None and len(contacts):
+        print(f"a source foot stands in {100 * np.mean(contacts.any(axis=1)):.0f}% of the "
+              "frames; the target's feet are planted there")
     print(uncertainty_summary(out, "the output's units"))
     print("posterior std of every block, feature units (max over frames): " + ", ".join(
         f"{b} {w:.3g}" for b, w in zip(blocks, std.max(axis=0), strict=True)))
@@ -496,6 +518,13 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--preview", help="also draw input and output frames into this .png")
     tr.add_argument("--raw", action="store_true",
                     help="skip part correction and stitching (the paper's raw output)")
+    tr.add_argument("--contact-window", type=_non_negative_float, metavar="SECONDS",
+                    help="also count a source foot as standing when its average speed "
+                         "over up to this many seconds is slow (default: the model's, "
+                         "0: frame to frame). For captures whose whole body shifts a "
+                         "little in every frame: their standing feet look fast from one "
+                         "frame to the next, so the target's feet skate; 0.2 holds them "
+                         "through 2 mm of such jitter")
     tr.add_argument("--overwrite", action="store_true", help="replace existing outputs")
     tr.add_argument("--trust-model", action="store_true",
                     help="load a model holding types not known to be safe, or a joblib/"

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from sklmotion.cli import DEMO_STEPS, demo_outputs, main
-from sklmotion.io import load_sequence
+from sklmotion.io import load_sequence, save_sequence
+from sklmotion.sequence import MeshSequence
 
 
 @pytest.fixture(scope="module")
@@ -103,10 +104,17 @@ def test_demo_draws_the_truth_at_the_source_s_frame_times():
                                   pair.target.metadata["phase"][pair.correspondence])
 
 
-def test_fit_and_transfer_own_captures(tmp_path, demo_dir, capsys):
+@pytest.fixture(scope="module")
+def demo_model(demo_dir, tmp_path_factory):
     pairs = demo_dir / "dataset" / "train_pairs.json"  # written by the demo for `fit`
-    model = tmp_path / "model.skops"
+    model = tmp_path_factory.mktemp("model") / "model.skops"
     assert main(["fit", str(pairs), "--model", str(model), "--n-components", "6"]) == 0
+    return model
+
+
+def test_fit_and_transfer_own_captures(tmp_path, demo_dir, demo_model, capsys):
+    pairs = demo_dir / "dataset" / "train_pairs.json"
+    model = demo_model
     assert model.is_file()
     assert main(["fit", str(pairs), "--model", str(model)]) == 2  # refuses to overwrite
     assert "exists" in capsys.readouterr().err
@@ -143,3 +151,25 @@ def test_fit_reports_bad_pairs_files(tmp_path, demo_dir, capsys):
                  "--keypose-tolerance", "-1"]) == 2
     assert "argument --keypose-tolerance: must be at least 0" in capsys.readouterr().err
     assert not (tmp_path / "m.joblib").exists()
+
+
+def test_contact_window_holds_the_feet_of_a_jittering_capture(tmp_path, demo_dir, demo_model,
+                                                              capsys):
+    # the duck with its whole body shifted by 2 mm of noise in every frame
+    duck = load_sequence(demo_dir / "dataset" / "source" / "duck.npz")
+    noise = 0.002 * np.random.default_rng(0).normal(size=(duck.n_frames, 1, 3))
+    shaky = tmp_path / "shaky.npz"
+    save_sequence(MeshSequence(duck.vertices + noise, duck.faces, fps=duck.fps), shaky)
+
+    def standing(*options):
+        capsys.readouterr()
+        out = tmp_path / f"out{len(options)}.npz"
+        assert main(["transfer", str(demo_model), str(shaky), "--out", str(out),
+                     *options]) == 0
+        line = [ln for ln in capsys.readouterr().out.splitlines() if "foot stands" in ln][0]
+        return int(line.split("% of")[0].split()[-1])
+
+    assert standing() < 50 < 90 < standing("--contact-window", "0.2")
+    assert main(["transfer", str(demo_model), str(shaky), "--out", str(tmp_path / "x.npz"),
+                 "--contact-window", "-1"]) == 2
+    assert "--contact-window" in capsys.readouterr().err
