@@ -115,6 +115,14 @@ class RealisticPair:
     def correspondence(self, motion: str):
         return np.load(self.root / "correspondence" / f"{motion}.npz")
 
+    def rest(self, subject: str):
+        """The subject's rest mesh's vertices (the pose it was rigged in: symmetric), or
+        None when the set has none."""
+        from sklmotion.io import read_mesh
+
+        path = self.root / "subjects" / f"{subject}_rest.obj"
+        return read_mesh(path)[0] if path.is_file() else None
+
     def segmentation(self, subject: str, band_width: float):
         from sklmotion.segmentation import segment_from_labels
 
@@ -183,16 +191,19 @@ def roles(direction: str) -> tuple[str, str, bool]:
 
 
 def fit_sklmotion(data: RealisticPair, direction: str, keyposes: str, params: dict,
-                  band_width: float):
+                  band_width: float, rest: bool = True):
     from sklmotion import MotionTransfer
 
     S, T, forward = roles(direction)
     model = MotionTransfer(**{"random_state": 0, **params})
+    rests = {f"{who}_rest": data.rest(subject)
+             for who, subject in (("source", S), ("target", T))} if rest else {}
     model.fit([data.sequence(S, m) for m in data.train],
               [data.sequence(T, m) for m in data.train],
               [data.keyposes(m, forward, keyposes) for m in data.train],
               source_segmentation=data.segmentation(S, band_width),
-              target_segmentation=data.segmentation(T, band_width))
+              target_segmentation=data.segmentation(T, band_width),
+              **({} if any(r is None for r in rests.values()) else rests))
     return model
 
 
@@ -318,6 +329,9 @@ def main(argv=None) -> int:
                          f"segment_from_labels' own, {DEFAULT_BAND_WIDTH:g}); the development "
                          "set's scoring protocol (score.py) uses 1")
     ap.add_argument("--no-peers", action="store_true", help="skip the ridge and the floor")
+    ap.add_argument("--no-rest", action="store_true",
+                    help="do not give the subjects' rest meshes to fit (no mirrored "
+                         "training pairs; as score.py fits)")
     ap.add_argument("--budget", action="store_true",
                     help="also print sklmotion.evaluation.error_budget per motion")
     ap.add_argument("--json", metavar="OUT", help="also append one JSON line per direction")
@@ -339,7 +353,8 @@ def main(argv=None) -> int:
         ap.error("--params must be a JSON object of MotionTransfer parameters")
     for direction in (["AB", "BA"] if args.direction == "both" else [args.direction]):
         t0 = time.perf_counter()
-        model = fit_sklmotion(data, direction, args.keyposes, params, args.band_width)
+        model = fit_sklmotion(data, direction, args.keyposes, params, args.band_width,
+                              rest=not args.no_rest)
         fit_s = time.perf_counter() - t0
         ours = score_sklmotion(data, model, direction, motions)
         peers = None if args.no_peers else score_peers(data, direction, motions)

@@ -71,7 +71,8 @@ def _write_text_atomic(path: Path, text: str, overwrite: bool) -> None:
 
 
 def _step_write_dataset(ctx: DemoContext) -> None:
-    from sklmotion.io import save_segmentation, save_sequence
+    from sklmotion._io_mesh import obj_bytes
+    from sklmotion.io import atomic_write, save_segmentation, save_sequence
 
     ds = ctx.dataset
     root = ctx.out / "dataset"
@@ -101,10 +102,15 @@ def _step_write_dataset(ctx: DemoContext) -> None:
     for who, subject in (("source", ds.source), ("target", ds.target)):
         ctx.written.append(save_segmentation(subject.segmentation,
                                              root / f"{who}_segmentation.json", ctx.overwrite))
+        rest = root / f"{who}_rest.obj"
+        atomic_write(rest, lambda fh, s=subject: fh.write(obj_bytes(s.vertices, s.faces)),
+                     ctx.overwrite)
+        ctx.written.append(rest)
     fit_spec = {"pairs": [{"source": f"source/{p.kind}.npz", "target": f"target/{p.kind}.npz",
                            "keyposes": p.keyposes.tolist()} for p in ds.train],
                 "source_segmentation": "source_segmentation.json",
-                "target_segmentation": "target_segmentation.json"}
+                "target_segmentation": "target_segmentation.json",
+                "source_rest": "source_rest.obj", "target_rest": "target_rest.obj"}
     train_path = root / "train_pairs.json"
     _write_text_atomic(train_path, json.dumps(fit_spec, indent=1), ctx.overwrite)
     ctx.written.append(train_path)
@@ -131,13 +137,19 @@ def _step_fit(ctx: DemoContext) -> None:
     from sklmotion.transfer import MotionTransfer
 
     ds = ctx.dataset
+    # the mirror images of the training pairs, from the subjects' rest poses; not in the
+    # quick demo, whose one walk is its own mirror image but for the phase
+    rests = {} if ctx.quick else dict(source_rest=ds.source.vertices,
+                                      target_rest=ds.target.vertices)
     ctx.model = MotionTransfer(random_state=ctx.seed).fit(
         [p.source for p in ds.train], [p.target for p in ds.train],
         [p.keyposes for p in ds.train], source_segmentation=ds.source.segmentation,
-        target_segmentation=ds.target.segmentation)
+        target_segmentation=ds.target.segmentation, **rests)
     dense = ctx.model.dense_
     ctx.log(f"  {len(dense)} dense frame pairs from {int(dense.is_keypose.sum())} keyposes "
-            f"over {len(ds.train)} training pairs; one Gaussian process per block "
+            f"over {len(ds.train)} training pairs"
+            f"{' and their mirror images' if ctx.model.mirrored_ else ''}; one Gaussian "
+            "process per block "
             f"({', '.join(ctx.model.regressor_.block_names_)})")
 
 
@@ -254,7 +266,8 @@ def demo_outputs(out: Path, quick: bool = False) -> list[Path]:
     paths += [root / "blender" / f"{who}_walk{ext}" for who in ("source", "target")
               for ext in (".pc2", ".obj")]
     paths += [root / name for name in ("pairs.json", "source_segmentation.json",
-                                       "target_segmentation.json", "train_pairs.json")]
+                                       "target_segmentation.json", "source_rest.obj",
+                                       "target_rest.obj", "train_pairs.json")]
     paths += [out / "transfer" / f"{kind}{ext}" for kind in test
               for ext in (".pc2", ".obj", ".npz")]
     return paths + [out / "preview.png", out / "transfer.png"]

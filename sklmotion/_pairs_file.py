@@ -83,7 +83,7 @@ def _keyposes(value, where: str) -> np.ndarray:
 
 
 _PAIRS_FILE_KEYS = ("pairs", "source_fps", "target_fps", "source_segmentation",
-                    "target_segmentation")
+                    "target_segmentation", "source_rest", "target_rest")
 
 
 _PAIR_KEYS = ("source", "target", "keyposes", "source_fps", "target_fps")
@@ -117,12 +117,16 @@ def load_pairs_file(path: str | os.PathLike) -> dict:
     ``{"parents": {"torso": null, "left_arm": "torso", ...}, "curves": {"left_arm":
     [[parent-side loop vertex ids], [child-side loop vertex ids]], ...}}``
     or ``{"parents": ..., "labels": [part name per vertex], "band_width": 2}``.
+    ``"source_rest"`` and ``"target_rest"`` (optional, both or neither) are paths to
+    each subject's mesh in a symmetric rest pose (OBJ/PLY/OFF, the captures' vertex
+    order), from which the training pairs' mirror images are made
+    (``MotionTransfer(mirror=...)``).
     Other keys are refused (a misspelt key would otherwise be ignored).
 
     Returns
     -------
-    dict with ``source``, ``target`` (lists of MeshSequence), ``keyposes`` and the two
-    segmentations (None when not given).
+    dict with ``source``, ``target`` (lists of MeshSequence), ``keyposes``, the two
+    segmentations and the two rest poses' vertices (None when not given).
     """
     from sklmotion.io import load_sequence
 
@@ -187,5 +191,30 @@ def load_pairs_file(path: str | os.PathLike) -> dict:
         out[f"{who}_segmentation"] = _load_segmentation(
             spec.get(f"{who}_segmentation"), base, first.n_vertices, first.faces,
             f"{path}: {who}_segmentation")
+    rests = [who for who in ("source", "target") if spec.get(f"{who}_rest") is not None]
+    if len(rests) == 1:
+        other = "target" if rests == ["source"] else "source"
+        raise UsageError(f"{path}: {rests[0]}_rest is given but not {other}_rest; give "
+                         "both, or neither")
+    for who in ("source", "target"):
+        out[f"{who}_rest"] = None if not rests else _load_rest(
+            spec[f"{who}_rest"], base, out[who][0], f"{path}: {who}_rest")
     return out
+
+
+def _load_rest(value, base: Path, first, where: str) -> np.ndarray:
+    """The vertices of a rest-pose mesh file named in the pairs file, checked to be the
+    mesh of ``first`` (the subject's first capture)."""
+    from sklmotion.io import read_mesh
+
+    mesh = _resolve(base, value, where)
+    try:
+        vertices, faces = read_mesh(mesh)
+    except (OSError, ValueError) as exc:
+        raise UsageError(f"{where} {value!r}: {exc}") from None
+    if len(vertices) != first.n_vertices:
+        raise UsageError(f"{where} {value!r} has {len(vertices)} vertices; the captures "
+                         f"have {first.n_vertices}: it must be the same mesh in its rest "
+                         "pose")
+    return vertices
 

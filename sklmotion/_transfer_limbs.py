@@ -46,27 +46,30 @@ def held_out_rows(model, dense) -> np.ndarray:
     return rows
 
 
-def held_out_fit(model, dense, Y, rows: np.ndarray):
+def held_out_fit(model, dense, Y, rows: np.ndarray, motion: np.ndarray):
     """``(mean, std, blocks)``: :func:`~sklmotion.limbs.held_out_predictions` of every
     block but the rigid one of a MotionTransfer being fitted, on its training ``rows``
     (:func:`held_out_rows`; ``Y`` the regressor's targets), each training motion
-    predicted from the others; None with one training motion. The limb band weights and
+    (``motion``: per dense pair, a mirror image with its motion) predicted from the
+    others; None with one training motion. The limb band weights and
     the calibration of the posterior deviations both read it."""
-    if len(np.unique(dense.pair[rows])) < 2:
+    if len(np.unique(motion[rows])) < 2:
         return None
     blocks = [b for b in model.regressor_.block_names_ if b != "rigid"]
     mean, std = held_out_predictions(model.regressor_, dense.X[rows], Y[rows],
-                                     dense.pair[rows], blocks)
+                                     motion[rows], blocks)
     return mean, std, blocks
 
 
-def fit_transfer_band_weights(model, dense, Y, rows: np.ndarray, held_out) -> dict:
+def fit_transfer_band_weights(model, dense, Y, rows: np.ndarray, held_out,
+                              motion: np.ndarray) -> dict:
     """``model.limb_band_weights_``: limb name -> ``{"weight": w, "scale": s}``.
 
     ``model`` is a MotionTransfer being fitted (its regressor, target encoder, limb
     priors and training rows set), ``dense`` its dense training pairs and ``Y`` their
     target features with the limb placements as corrections of the priors; ``rows`` and
-    ``held_out`` as :func:`held_out_rows` and :func:`held_out_fit` give them.
+    ``held_out`` as :func:`held_out_rows` and :func:`held_out_fit` give them, ``motion``
+    the training motion of each dense pair.
     """
     seg = model.target_parts_.segmentation_
     if model.limb_band_weight != "auto":
@@ -75,7 +78,7 @@ def fit_transfer_band_weights(model, dense, Y, rows: np.ndarray, held_out) -> di
     return fit_limb_band_weights(
         model.regressor_, model.target_parts_, dense.X[rows],
         apply_limb_priors(dense.X[rows], Y[rows], model.limb_priors_, 1.0),
-        dense.pair[rows], model.limb_priors_, limb_offset=model.limb_offset,
+        motion[rows], model.limb_priors_, limb_offset=model.limb_offset,
         held_out=held_out)
 
 

@@ -11,15 +11,22 @@ correction of copying the source limb. Private module, used by :mod:`sklmotion.t
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from sklmotion.densify import DTWDensifier
 from sklmotion.limbs import apply_limb_priors, fit_limb_priors
+from sklmotion.mirror import mirror_map
 from sklmotion.parts import BodyPartPCA
 from sklmotion.rigid import RigidDisplacementEncoder, rigid_displacements
 from sklmotion.sequence import stack_sequences
 
-__all__ = ["fit_subject_encoders", "fit_densifier", "training_targets"]
+__all__ = ["fit_subject_encoders", "fit_densifier", "training_mirrors", "training_targets"]
+
+# a rest pose whose mirror image is further than this from it (RMS, share of its size)
+# is not symmetric enough to mirror the training motions with
+_MIRROR_TOLERANCE = 0.01
 
 
 def fit_subject_encoders(sequences, segmentation, **parts_params) -> tuple:
@@ -50,7 +57,51 @@ def fit_densifier(model, Zs, Zt, source_lengths, target_lengths, keyposes) -> DT
     ).fit(list(zip(Fs, Ft, keyposes, strict=True)))
 
 
-def training_targets(model, dense, Xs, Xt, source_lengths, target_lengths) -> dict:
+def training_mirrors(model, src, tgt, seg_s, seg_t, source_rest, target_rest):
+    """``(source MirrorMap, target MirrorMap)`` a MotionTransfer being fitted (its unit
+    scales set; ``src``, ``tgt`` its training motions in model units, ``seg_s``,
+    ``seg_t`` their segmentations) mirrors its training pairs with, or None
+    (``mirror=False``, no rest poses with ``"auto"``, or a rest pose too far from
+    symmetric for ``"auto"``, with a warning)."""
+    if model.mirror is False:
+        return None
+    if (source_rest is None) != (target_rest is None):
+        raise ValueError("give source_rest and target_rest both, or neither")
+    if source_rest is None:
+        if model.mirror is True:
+            raise ValueError("mirror=True needs each subject's mesh in a symmetric pose "
+                             "(a rest pose): pass source_rest and target_rest to fit")
+        return None
+    maps = []
+    for who, rest, seqs, seg in (("source", source_rest, src, seg_s),
+                                 ("target", target_rest, tgt, seg_t)):
+        V = np.asarray(rest, dtype=float)
+        if V.shape != (seqs[0].n_vertices, 3) or not np.isfinite(V).all():
+            raise ValueError(f"{who}_rest must be the {who} mesh's {seqs[0].n_vertices} "
+                             f"finite vertices, shape ({seqs[0].n_vertices}, 3); got "
+                             f"shape {V.shape}")
+        V = V * getattr(model, f"{who}_unit_scale_")
+        size = float(np.ptp(V, axis=0).max())
+        try:
+            found = mirror_map(V, seqs[0].faces, seg, random_state=0)
+            problem = None if found.residual <= _MIRROR_TOLERANCE * size else (
+                f"its mirror image is {found.residual / size:.1%} of its size away from "
+                f"it (RMS; at most {_MIRROR_TOLERANCE:.0%})")
+        except ValueError as exc:
+            problem = str(exc)
+        if problem is not None:
+            message = f"{who}_rest is not a symmetric pose: {problem}"
+            if model.mirror is True:
+                raise ValueError(message)
+            warnings.warn(f"{message}; the training pairs are not mirrored", UserWarning,
+                          stacklevel=4)
+            return None
+        maps.append(found)
+    return tuple(maps)
+
+
+def training_targets(model, dense, Xs, Xt, source_lengths, target_lengths,
+                     n_motions: int | None = None) -> dict:
     """What a MotionTransfer being fitted learns from its dense training pairs.
 
     ``model`` has its rigid encoders and part PCAs fitted; ``dense`` is its densifier's
@@ -65,15 +116,17 @@ def training_targets(model, dense, Xs, Xt, source_lengths, target_lengths) -> di
       ``"limb_priors"``;
     - ``"limb_priors"``: :func:`sklmotion.limbs.fit_limb_priors`, or None;
     - ``"start_offset"``: the target's mean offset from the source at the start of the
-      training motions, in the source's body frame;
+      training motions (the first ``n_motions``: the captured ones, not their mirror
+      images), in the source's body frame;
     - ``"source_rows"``, ``"target_rows"``: the stacked frame of each dense pair.
     """
     R_t, T_t = model.target_rigid_.placements(Xt)
     R_s, T_s = model.source_rigid_.placements(Xs)
     first_s = np.cumsum(source_lengths) - source_lengths
     first_t = np.cumsum(target_lengths) - target_lengths
-    start_offset = np.einsum("kba,kb->ka", R_s[first_s],
-                             T_t[first_t] - T_s[first_s]).mean(axis=0)
+    starts_s, starts_t = first_s[:n_motions], first_t[:n_motions]
+    start_offset = np.einsum("kba,kb->ka", R_s[starts_s],
+                             T_t[starts_t] - T_s[starts_s]).mean(axis=0)
     target_rows = first_t[dense.pair] + dense.target_frame
     rows_per_pair = np.bincount(dense.pair, minlength=len(source_lengths))
     Y = dense.Y.copy()

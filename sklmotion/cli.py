@@ -236,10 +236,16 @@ def run_fit(args: argparse.Namespace) -> int:
                            up_axis=args.up_axis).fit(
         data["source"], data["target"], data["keyposes"],
         source_segmentation=data["source_segmentation"],
-        target_segmentation=data["target_segmentation"])
+        target_segmentation=data["target_segmentation"],
+        source_rest=data["source_rest"], target_rest=data["target_rest"])
     print(f"  {len(model.dense_)} dense frame pairs, fitted in "
           f"{time.perf_counter() - t0:.1f} s", flush=True)
     _note_unit_scale(model)
+    print("  training pairs mirrored: their left-right mirror images are learnt too"
+          if model.mirrored_ else
+          f"  training pairs not mirrored (\"source_rest\" and \"target_rest\" in "
+          f"{args.pairs}, each subject's mesh in a symmetric rest pose, add their mirror "
+          "images)", flush=True)
     placement = model.placement_
     if placement is not None:
         how = "given" if args.up_axis is not None else "found from the training frames; " \

@@ -40,7 +40,12 @@ from sklmotion._transfer_limbs import (
     limb_placements,
 )
 from sklmotion._transfer_placement import fit_world_placement, placed_target, target_leg_weights
-from sklmotion._transfer_training import fit_densifier, fit_subject_encoders, training_targets
+from sklmotion._transfer_training import (
+    fit_densifier,
+    fit_subject_encoders,
+    training_mirrors,
+    training_targets,
+)
 from sklmotion._uncertainty import fit_std_calibration, readable_std
 from sklmotion._units import (
     PERSON_HEIGHT,
@@ -51,6 +56,7 @@ from sklmotion._units import (
 from sklmotion._validation import Bool, InstanceOf, Interval, Options, check_params
 from sklmotion.fingerprint import mesh_fingerprint
 from sklmotion.limbs import placement_inputs
+from sklmotion.mirror import mirror_sequence
 from sklmotion.placement import GroundedPlacement
 from sklmotion.reconstruct.reconstructor import MeshReconstructor
 from sklmotion.regression import MotionTransferRegressor
@@ -198,6 +204,22 @@ class MotionTransfer(BaseEstimator):
         frame. Why 1000: the correction's neighbour search and the model's size grow
         with it, and a cap of 200 on realistic pairs moved the shape error by 0.02%.
         [PartCorrector ``max_training_meshes``]
+    mirror : {"auto", True, False}, default="auto"
+        Also learn the left-right mirror image of every training pair, both subjects
+        mirrored (:mod:`sklmotion.mirror`), so that a new motion doing with one arm or
+        leg what a training motion did with the other is near the training poses. Needs
+        each subject's mesh in a symmetric pose (``source_rest`` and ``target_rest`` of
+        :meth:`fit`). ``"auto"``: mirror when they are given and nearly symmetric (their
+        mirror images within 1% of their size, RMS), else warn and learn the captured
+        pairs only; ``True``: the same, but an error instead; ``False``: never. The
+        world placement, the start offset and the part correction's meshes read the
+        captured pairs only (a mirror image starts on the other side; its triangles
+        are resampled), and a motion is held out together with its mirror image where
+        the fit holds training motions out. On the eight pairs of a realistic
+        development set (MakeHuman bodies posed by real motion capture, 82 unseen
+        motions in both directions) it cut the shape RMSE by 8.6% (geometric mean;
+        better on 60, worse by more than 10% on 4) and the placed RMSE by 4.4%; the fit
+        took 1.6-3.2 times as long.
     max_pairs : int or None, default=None
         Cap on the dense training pairs the regressor is fitted on (long captures are
         redundant in time): every keypose row kept, the rest spread uniformly in time over
@@ -251,6 +273,9 @@ class MotionTransfer(BaseEstimator):
         scales the deviations :meth:`transfer` reports (``shape_std``,
         ``limb_angle_std``).
     reconstructor_ : MeshReconstructor
+    mirrored_ : bool
+        Whether the training pairs' mirror images were learnt (``mirror``); ``dense_``
+        then holds them after the captured pairs (pair ``k + n`` mirrors pair ``k``).
     placement_ : GroundedPlacement or None
         Fitted with ``placement="grounded"``.
     target_leg_weights_ : list of (int, ndarray, ndarray) or None
@@ -318,6 +343,7 @@ class MotionTransfer(BaseEstimator):
         "limb_offset": [Options("band", "regressed")],
         "unit_scale": [Options("auto"), Interval(numbers.Real, 0, None, closed="neither")],
         "foot_lock": [Bool()],
+        "mirror": [Bool(), Options("auto")],
         "alpha": [Interval(numbers.Real, 0, None, closed="neither"), Options("learn")],
         "max_run": [None, Interval(numbers.Integral, 1)],
         "keypose_tolerance": [Interval(numbers.Integral, 0)],
@@ -363,6 +389,7 @@ class MotionTransfer(BaseEstimator):
         unit_scale="auto",
         foot_lock: bool = True,
         max_training_meshes: int | None = 1000,
+        mirror="auto",
     ):
         self.n_components = n_components
         self.part_alignment = part_alignment
@@ -393,6 +420,7 @@ class MotionTransfer(BaseEstimator):
         self.unit_scale = unit_scale
         self.foot_lock = foot_lock
         self.max_training_meshes = max_training_meshes
+        self.mirror = mirror
 
     # ------------------------------------------------------------------ fit
     def _child_placement(self):
@@ -407,6 +435,8 @@ class MotionTransfer(BaseEstimator):
         *,
         source_segmentation: Segmentation | None = None,
         target_segmentation: Segmentation | None = None,
+        source_rest=None,
+        target_rest=None,
     ) -> MotionTransfer:
         """Learn the transfer from paired training motions.
 
@@ -423,6 +453,10 @@ class MotionTransfer(BaseEstimator):
             Per pair, ``(source frame, target frame)`` correspondences marked by the user.
         source_segmentation, target_segmentation : Segmentation or None
             Body parts of each subject (both or neither; None = whole-body mode).
+        source_rest, target_rest : array-like of shape (n_vertices, 3), optional
+            Each subject's mesh in a symmetric pose (a rest pose: standing, arms in a T
+            or an A), in the captures' units: where each vertex's mirror image lies is
+            found on it, to add the mirror image of every training pair (``mirror``).
 
         Returns
         -------
@@ -438,6 +472,13 @@ class MotionTransfer(BaseEstimator):
         src = [scaled_sequence(q, self.source_unit_scale_) for q in src]
         tgt = [scaled_sequence(q, self.target_unit_scale_) for q in tgt]
         self.source_size_ = float(np.median([sequence_height(q) for q in src]))
+        n_motions = len(src)
+        mirrors = training_mirrors(self, src, tgt, seg_s, seg_t, source_rest, target_rest)
+        self.mirrored_ = mirrors is not None
+        if self.mirrored_:  # the mirror images after the motions, the same keyposes
+            src = src + [mirror_sequence(q, mirrors[0]) for q in src]
+            tgt = tgt + [mirror_sequence(q, mirrors[1]) for q in tgt]
+            keys = keys + keys
 
         parts_params = dict(n_components=self.n_components, part_alignment=self.part_alignment,
                             child_placement=self._child_placement(),
@@ -450,7 +491,7 @@ class MotionTransfer(BaseEstimator):
         self.densifier_ = fit_densifier(self, Zs, Zt, ls, lt, keys)
         dense = self.densifier_.dense_
 
-        learnt = training_targets(self, dense, Xs, Xt, ls, lt)
+        learnt = training_targets(self, dense, Xs, Xt, ls, lt, n_motions)
         Y, self.start_offset_ = learnt["Y"], learnt["start_offset"]
         if learnt["limb_priors"] is not None:
             self.limb_priors_ = learnt["limb_priors"]
@@ -458,10 +499,12 @@ class MotionTransfer(BaseEstimator):
         self.dense_ = dense
         self.training_rows_ = np.arange(len(dense)) if self.max_pairs is None else \
             subsample_by_time(dense.pair, dense.is_keypose, self.max_pairs)
+        captured = dense.pair < n_motions  # the world placement: captured motions only
+        frames_s, frames_t = int(np.sum(ls[:n_motions])), int(np.sum(lt[:n_motions]))
         self.placement_ = fit_world_placement(
-            self, Xs, Xt, src, tgt, seg_s, seg_t,
-            source_rows=learnt["source_rows"], target_rows=learnt["target_rows"],
-            groups=dense.pair)
+            self, Xs[:frames_s], Xt[:frames_t], src[:n_motions], tgt[:n_motions], seg_s, seg_t,
+            source_rows=learnt["source_rows"][captured],
+            target_rows=learnt["target_rows"][captured], groups=dense.pair[captured])
         self.target_leg_weights_ = None if self.placement_ is None else \
             target_leg_weights(self)
 
@@ -475,11 +518,14 @@ class MotionTransfer(BaseEstimator):
             n_jobs=self.n_jobs, random_state=self.random_state,
         ).fit(dense.X[self.training_rows_], Y[self.training_rows_])
         rows = held_out_rows(self, dense)
-        held_out = held_out_fit(self, dense, Y, rows)  # each training motion held out
+        motion = dense.pair % n_motions  # a motion is held out with its mirror image
+        held_out = held_out_fit(self, dense, Y, rows, motion)
         if self._child_placement() == "joint":
             self.limb_band_weights_ = fit_transfer_band_weights(self, dense, Y, rows,
-                                                                held_out)
+                                                                held_out, motion)
         self.std_calibration_ = fit_std_calibration(self.regressor_, Y[rows], held_out)
+        # the correction's meshes: captured ones only (a mirror image's triangles are
+        # resampled, and those along the plane can collapse)
         self.reconstructor_ = MeshReconstructor(
             correction=self.correction, stitching=self.stitching and len(seg_t.names) > 1,
             align_children=self.part_alignment == "rigid" and not self._child_placement(),
@@ -487,7 +533,7 @@ class MotionTransfer(BaseEstimator):
             prediction_weight=self.prediction_weight,
             max_training_meshes=self.max_training_meshes, n_jobs=self.n_jobs,
             progress=False,
-        ).fit(Zt[:, N_RIGID:], tgt[0].faces, seg_t)
+        ).fit(Zt[:frames_t, N_RIGID:], tgt[0].faces, seg_t)
         self.target_faces_ = tgt[0].faces
         self.target_fps_ = tgt[0].fps
         self.source_fps_ = src[0].fps

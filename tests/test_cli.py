@@ -7,6 +7,7 @@ import pytest
 
 from sklmotion.cli import DEMO_STEPS, demo_outputs, main
 from sklmotion.io import load_sequence, save_sequence
+from sklmotion.persistence import load_model
 from sklmotion.sequence import MeshSequence
 
 
@@ -109,9 +110,36 @@ def demo_model(demo_dir, tmp_path_factory):
     pairs = demo_dir / "dataset" / "train_pairs.json"  # written by the demo for `fit`
     model = tmp_path_factory.mktemp("model") / "model.skops"
     assert main(["fit", str(pairs), "--model", str(model), "--n-components", "6"]) == 0
+    assert load_model(model).mirrored_  # the demo's pairs file names the rest poses
     return model
 
 
+def test_fit_mirrors_the_pairs_with_the_rest_poses_of_the_pairs_file(tmp_path, demo_dir,
+                                                                       capsys):
+    spec = json.loads((demo_dir / "dataset" / "train_pairs.json").read_text())
+    assert spec["source_rest"] == "source_rest.obj"  # written by the demo
+    root = demo_dir / "dataset"
+    for change, message in (({"target_rest": None}, "source_rest is given but not "
+                                                    "target_rest"),
+                            ({"target_rest": "source_rest.obj"}, "it must be the same mesh")):
+        bad = {**spec, **change}
+        bad = {k: v for k, v in bad.items() if v is not None}
+        path = root / "bad_pairs.json"
+        path.write_text(json.dumps(bad))
+        try:
+            assert main(["fit", str(path), "--model", str(tmp_path / "m.skops")]) == 2
+        finally:
+            path.unlink()
+        assert message in capsys.readouterr().err
+
+
+# the 6-component model of one walk and its mirror image predicts 2-3 of the duck's
+# 120 000 leg triangles folded, and says so: a warning, not a failure here
+_FOLDS_REPORTED = pytest.mark.filterwarnings(
+    "ignore::sklmotion.reconstruct.correction.DegenerateTriangleWarning")
+
+
+@_FOLDS_REPORTED
 def test_fit_and_transfer_own_captures(tmp_path, demo_dir, demo_model, capsys):
     pairs = demo_dir / "dataset" / "train_pairs.json"
     model = demo_model
@@ -153,6 +181,7 @@ def test_fit_reports_bad_pairs_files(tmp_path, demo_dir, capsys):
     assert not (tmp_path / "m.joblib").exists()
 
 
+@_FOLDS_REPORTED
 def test_contact_window_holds_the_feet_of_a_jittering_capture(tmp_path, demo_dir, demo_model,
                                                               capsys):
     # the duck with its whole body shifted by 2 mm of noise in every frame
