@@ -446,7 +446,8 @@ the pairs file (paths relative to it; other keys are refused):
               "keyposes": [[3, 11], [20, 47]]}, ...],
    "source_fps": 25, "target_fps": 50,
    "source_segmentation": "dan_parts.json",
-   "target_segmentation": "thomas_parts.json"}
+   "target_segmentation": "thomas_parts.json",
+   "source_rest": "dan/rest.obj", "target_rest": "thomas/rest.obj"}
   source, target   a folder of OBJ/PLY/OFF frames, .npz or .pc2 (+ .obj)
   keyposes         [source frame, target frame] pairs, frames counted from 0 in
                    natural file order (walk_0001.obj is frame 0)
@@ -454,6 +455,8 @@ the pairs file (paths relative to it; other keys are refused):
                    25); also allowed inside a pair, for its own sequences
   *_segmentation   body parts of each subject, both or neither: a file written by
                    'sklmotion segment' from painted labels, or an inline object
+  *_rest           optional, both or neither: each subject's mesh in a symmetric
+                   rest pose (T or A), for the training pairs' mirror images
 The up axis is found from the training frames (--up-axis to set it)."""
 
 

@@ -410,7 +410,7 @@ def test_fit_help_describes_the_pairs_file(capsys):
     assert main(["fit", "--help"]) == 0
     out = capsys.readouterr().out
     for needed in ('"keyposes": [[3, 11]', "frames counted from 0", "source_fps",
-                   "sklmotion segment", "--up-axis"):
+                   "sklmotion segment", "--up-axis", "source_rest"):
         assert needed in out
 
 
