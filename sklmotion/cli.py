@@ -41,7 +41,20 @@ from pathlib import Path
 
 import numpy as np
 
-from sklmotion._cli_errors import USER_ERRORS, UsageError, as_options, check_can_draw
+from sklmotion._cli_checks import (
+    axis_name,
+    check_outputs,
+    check_source_mesh,
+    int_at_least,
+    n_jobs_count,
+    non_negative_float,
+    note_assumed_fps,
+    note_unit_scale,
+    positive_float,
+    source_fps_from_model,
+    up_axis_name,
+)
+from sklmotion._cli_errors import USER_ERRORS, UsageError, check_can_draw
 from sklmotion._demo import DEMO_STEPS, DemoContext, demo_outputs, run_demo
 from sklmotion._pairs_file import load_pairs_file
 
@@ -52,180 +65,16 @@ __all__ = ["main", "build_parser", "DemoContext", "DEMO_STEPS", "UsageError", "U
 # ------------------------------------------------------------------- own captures
 
 
-def _positive_float(text: str) -> float:
-    """argparse type of ``--fps``: a positive finite number."""
-    try:
-        value = float(text)
-    except ValueError:
-        value = float("nan")
-    if not (np.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number; got {text!r}")
-    return value
-
-
-def _non_negative_float(text: str) -> float:
-    """argparse type: a finite number, zero or more."""
-    try:
-        value = float(text)
-    except ValueError:
-        value = float("nan")
-    if not (np.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"must be a number, zero or more; got {text!r}")
-    return value
-
-
-def _int_at_least(minimum: int) -> Callable[[str], int]:
-    """argparse type: an integer no smaller than ``minimum``."""
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"must be an integer; got {text!r}") from None
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"must be at least {minimum}; got {value}")
-        return value
-
-    return parse
-
-
-def _n_jobs(text: str) -> int:
-    """argparse type of ``--n-jobs``: a non-zero integer (negative: all cores but some)."""
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value == 0:
-        raise argparse.ArgumentTypeError(f"must be a non-zero integer (-1: all cores); got "
-                                         f"{text!r}")
-    return value
-
-
-def _up_axis(text: str) -> str:
-    """argparse type of ``--up-axis``: ``x``, ``y`` or ``z``, optionally signed."""
-    from sklmotion.placement import check_up_axis
-
-    try:
-        check_up_axis(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError("must be x, y or z, optionally signed "
-                                         f"(--up-axis=-y); got {text!r}") from None
-    return text
-
-
-def _axis_name(up: np.ndarray) -> str:
-    """``+z``, ``-y``, ... for a coordinate axis, else the vector."""
-    axis = int(np.argmax(np.abs(up)))
-    if np.isclose(abs(up[axis]), 1.0):
-        return ("+" if up[axis] > 0 else "-") + "xyz"[axis]
-    return np.array2string(np.asarray(up), precision=3)
-
-
-def _note_assumed_fps(sequence, what: str, remedy: str) -> None:
-    """Say on stderr when a sequence's frame rate is the default, not a stored one."""
-    if sequence.metadata.get("fps_from") == "default":
-        print(f"note: {what} stores no frame rate; assuming {sequence.fps:g} fps ({remedy} "
-              "if that is wrong)", file=sys.stderr, flush=True)
-
-
-def _source_fps_from_model(source, model, what: str) -> None:
-    """A source motion storing no frame rate is taken at the rate of the model's training
-    source motions (the travel is placed per frame, so the rate changes the motion), and
-    the command says so."""
-    if source.metadata.get("fps_from") != "default":
-        return
-    fps = getattr(model, "source_fps_", None)  # models fitted before it was recorded
-    if fps is None:
-        _note_assumed_fps(source, what, "give --fps")
-        return
-    source.fps = float(fps)
-    print(f"note: {what} stores no frame rate; assuming {source.fps:g} fps, the source's in "
-          "the model's training captures (give --fps if that is wrong)", file=sys.stderr,
-          flush=True)
-
-
-def _check_source_size(source, model, what: str) -> None:
-    """The model's own size check (:func:`sklmotion._units.check_source_size`), naming the
-    input file."""
-    from sklmotion._units import check_source_size
-
-    try:
-        check_source_size(model, source, what)
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
-
-
-def _check_source_mesh(source, model, what: str, model_path: str) -> None:
-    """Refuse, naming the input, a motion that is not on the model's source mesh; a
-    capture of the target subject is said to be one (a model transfers one way)."""
-    n_source = getattr(model, "n_source_vertices_", None)
-    if n_source is None or source.n_vertices == n_source:
-        _check_source_size(source, model, what)
-        return  # the model's own check compares the connectivity too
-    if source.n_vertices == model.target_parts_.n_vertices_ and np.array_equal(
-            source.faces, model.target_faces_):
-        raise UsageError(f"{what} is a motion of the target subject of {model_path} (its "
-                         f"mesh, {source.n_vertices} vertices): give a motion of the source "
-                         f"subject ({n_source} vertices); a model transfers one way, fit "
-                         "another with source and target swapped for the other")
-    raise UsageError(f"{what} has {source.n_vertices} vertices; the source subject of "
-                     f"{model_path} has {n_source} (a capture of another person?)")
-
-
-def _check_outputs(outputs: list[tuple[str, Path, str]], inputs: list[Path],
-                   overwrite: bool, sequence_format: str | None = None) -> None:
-    """Refuse, before any work, every output that could not be written.
-
-    ``outputs`` are ``(option, path, kind)`` with kind ``"sequence"`` (a folder, .npz or
-    .pc2 + .obj, as :func:`~sklmotion.io.save_sequence` writes in ``sequence_format``) or
-    ``"file"``. An output may not be one of the ``inputs`` nor another output, even with
-    ``--overwrite``.
-    """
-    from sklmotion.io import check_file_target, check_sequence_target
-
-    claimed: dict[Path, str] = {p.resolve(): "an input" for p in inputs}
-    for option, path, kind in outputs:
-        try:
-            if kind == "sequence":
-                written = check_sequence_target(path, overwrite, sequence_format)
-                files = [written] + ([written.with_suffix(".obj")]
-                                     if written.suffix.lower() == ".pc2" else [])
-            else:
-                files = [check_file_target(path, overwrite)]
-        except (OSError, ValueError) as exc:
-            raise UsageError(f"{option} {path}: {as_options(str(exc))}") from None
-        for file in files:
-            other = claimed.get(file.resolve())
-            if other is not None:
-                raise UsageError(f"{option} {path} would write {file}, which is {other}; "
-                                 "give another path")
-            claimed[file.resolve()] = f"the output of {option}"
-
-
-_UNIT_NAMES = {1e-3: "millimetres", 1e-2: "centimetres", 1e-1: "decimetres"}
-
-
-def _note_unit_scale(model) -> None:
-    """Say how the model brought each subject's captures to metres, when it did."""
-    for who in ("source", "target"):
-        scale = getattr(model, f"{who}_unit_scale_", 1.0)
-        if scale != 1.0:
-            unit = next((n for s, n in _UNIT_NAMES.items() if np.isclose(scale, s)),
-                        "another unit")
-            print(f"  {who} captures read as {unit}: the model works on them times "
-                  f"{scale:g} (a person in metres); outputs are in the target captures' "
-                  "units", flush=True)
-
-
 def run_fit(args: argparse.Namespace) -> int:
     from sklmotion.persistence import PICKLE_SUFFIXES, save_model
     from sklmotion.transfer import MotionTransfer
 
     model_path = Path(args.model)
-    _check_outputs([("--model", model_path, "file")], [Path(args.pairs)], args.overwrite)
+    check_outputs([("--model", model_path, "file")], [Path(args.pairs)], args.overwrite)
     data = load_pairs_file(args.pairs)
     for who in ("source", "target"):
         for seq in data[who]:
-            _note_assumed_fps(seq, f"{who} {seq.metadata['source']}",
+            note_assumed_fps(seq, f"{who} {seq.metadata['source']}",
                               f"give \"{who}_fps\" in {args.pairs}")
     print(f"fitting on {len(data['source'])} training pairs (source "
           f"{data['source'][0].fps:g} fps, target {data['target'][0].fps:g} fps) ...",
@@ -240,7 +89,7 @@ def run_fit(args: argparse.Namespace) -> int:
         source_rest=data["source_rest"], target_rest=data["target_rest"])
     print(f"  {len(model.dense_)} dense frame pairs, fitted in "
           f"{time.perf_counter() - t0:.1f} s", flush=True)
-    _note_unit_scale(model)
+    note_unit_scale(model)
     print("  training pairs mirrored: their left-right mirror images are learnt too"
           if model.mirrored_ else
           f"  training pairs not mirrored (\"source_rest\" and \"target_rest\" in "
@@ -250,8 +99,8 @@ def run_fit(args: argparse.Namespace) -> int:
     if placement is not None:
         how = "given" if args.up_axis is not None else "found from the training frames; " \
             "--up-axis to set it"
-        print(f"  up axis: source {_axis_name(placement.source_up_)}, target "
-              f"{_axis_name(placement.target_up_)} ({how})", flush=True)
+        print(f"  up axis: source {axis_name(placement.source_up_)}, target "
+              f"{axis_name(placement.target_up_)} ({how})", flush=True)
         print(f"  placed in the world along the path of the {placement.root_point_}, "
               f"started by the {placement.start_point_} (the points the training pairs "
               f"agree on best)", flush=True)
@@ -276,7 +125,7 @@ def run_transfer(args: argparse.Namespace) -> int:
             raise UsageError(f"--preview {args.preview}: the preview is a PNG image; give a "
                              "name ending in .png")
         outputs.append(("--preview", Path(args.preview), "file"))
-    _check_outputs(outputs, [Path(args.model), Path(args.input)], args.overwrite,
+    check_outputs(outputs, [Path(args.model), Path(args.input)], args.overwrite,
                    args.format)
     model = load_model(args.model, trust=args.trust_model)
     if not isinstance(model, MotionTransfer):
@@ -289,8 +138,8 @@ def run_transfer(args: argparse.Namespace) -> int:
         # set as an attribute: models saved before the parameter have none to set
         model.placement_.contact_window = args.contact_window
     source = load_sequence(args.input, fps=args.fps)
-    _check_source_mesh(source, model, args.input, args.model)
-    _source_fps_from_model(source, model, args.input)
+    check_source_mesh(source, model, args.input, args.model)
+    source_fps_from_model(source, model, args.input)
     out = model.transfer(source, raw=args.raw)
     std = out.metadata.pop("posterior_std")
     blocks = out.metadata.pop("blocks")
@@ -340,7 +189,7 @@ def run_segment(args: argparse.Namespace) -> int:
     from sklmotion.segmentation import parents_from_labels, segment_from_labels
 
     out = Path(args.out)
-    _check_outputs([("--out", out, "file")], [Path(args.mesh), Path(args.labels)],
+    check_outputs([("--out", out, "file")], [Path(args.mesh), Path(args.labels)],
                    args.overwrite)
     n_vertices, faces = _read_topology(args.mesh)
     names = None if args.names is None else [n.strip() for n in args.names.split(",")]
@@ -408,9 +257,9 @@ def run_inspect(args: argparse.Namespace) -> int:
     if not isinstance(model, MotionTransfer):
         raise UsageError(f"{args.model} holds a {type(model).__name__}, not a MotionTransfer")
     source = load_sequence(args.input, fps=args.fps)
-    _check_source_mesh(source, model, args.input, args.model)
+    check_source_mesh(source, model, args.input, args.model)
     truth = load_sequence(args.truth, fps=args.truth_fps)
-    _source_fps_from_model(source, model, args.input)
+    source_fps_from_model(source, model, args.input)
     if truth.metadata.get("fps_from") == "default":  # the target's training frame rate
         truth.fps = model.target_fps_
         print(f"note: {args.truth} stores no frame rate; assuming {truth.fps:g} fps, the "
@@ -476,7 +325,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", required=True, help="output folder (created if missing)")
     demo.add_argument("--overwrite", action="store_true",
                       help="write into a non-empty folder, replacing files of the same names")
-    demo.add_argument("--seed", type=_int_at_least(0), default=0,
+    demo.add_argument("--seed", type=int_at_least(0), default=0,
                       help="random_state of the dataset")
     demo.add_argument("--quick", action="store_true",
                       help="only the walk (training) and duck (test) pairs: a fast check")
@@ -492,17 +341,17 @@ def build_parser() -> argparse.ArgumentParser:
                      help="where to write the model: a .skops file (safe to share); a "
                           ".joblib/.pkl name writes a pickle instead, which loads only with "
                           "--trust-model")
-    fit.add_argument("--n-components", type=_int_at_least(1), default=20,
+    fit.add_argument("--n-components", type=int_at_least(1), default=20,
                      help="PCA coefficients per body part (default 20)")
-    fit.add_argument("--keypose-tolerance", type=_int_at_least(0), default=2,
+    fit.add_argument("--keypose-tolerance", type=int_at_least(0), default=2,
                      help="frames a clicked keypose may be off; each is moved within that "
                           "to where the motions match best (default 2; 0: exact keyposes)")
-    fit.add_argument("--up-axis", type=_up_axis,
+    fit.add_argument("--up-axis", type=up_axis_name,
                      help="up direction of both subjects' captures: x, y or z, optionally "
                           "signed (write --up-axis=-y); default: found from the training "
                           "frames (the axis the bodies are tallest along) and printed")
-    fit.add_argument("--seed", type=_int_at_least(0), default=0, help="random_state")
-    fit.add_argument("--n-jobs", type=_n_jobs, default=None,
+    fit.add_argument("--seed", type=int_at_least(0), default=0, help="random_state")
+    fit.add_argument("--n-jobs", type=n_jobs_count, default=None,
                      help="parallel jobs (-1: all cores)")
     fit.add_argument("--overwrite", action="store_true", help="replace an existing model")
     fit.set_defaults(func=run_fit)
@@ -519,7 +368,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--format", choices=("obj", "ply", "off", "npz", "pc2"),
                     help="output format (default: from the --out suffix; a folder gets "
                          ".obj frames)")
-    tr.add_argument("--fps", type=_positive_float,
+    tr.add_argument("--fps", type=positive_float,
                     help="frame rate of the input, for captures that store none (frame "
                          "folders without sequence.json; default: the frame rate of the "
                          "model's training source motions) or to override it; the output "
@@ -527,7 +376,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--preview", help="also draw input and output frames into this .png")
     tr.add_argument("--raw", action="store_true",
                     help="skip part correction and stitching (the paper's raw output)")
-    tr.add_argument("--contact-window", type=_non_negative_float, metavar="SECONDS",
+    tr.add_argument("--contact-window", type=non_negative_float, metavar="SECONDS",
                     help="also count a source foot as standing when its average speed "
                          "over up to this many seconds is slow (default: the model's, "
                          "0: frame to frame). For captures whose whole body shifts a "
@@ -559,7 +408,7 @@ def build_parser() -> argparse.ArgumentParser:
                      "...: both subjects' parts are matched by name (torso,left_arm,...)")
     seg.add_argument("--root", help="root part of the tree (default: the part painted on "
                      "the most vertices, the torso of a body)")
-    seg.add_argument("--band-width", type=_positive_float,
+    seg.add_argument("--band-width", type=positive_float,
                      help="edge rings each overlap band reaches into each side of the "
                           "painted boundary (default 3)")
     seg.add_argument("--key", help="array of an .npz label file holding the labels")
@@ -575,10 +424,10 @@ def build_parser() -> argparse.ArgumentParser:
     ins.add_argument("model", help="model written by 'sklmotion fit' (.skops)")
     ins.add_argument("input", help="source motion (folder of frames, .npz or .pc2)")
     ins.add_argument("truth", help="the same motion captured on the target subject")
-    ins.add_argument("--fps", type=_positive_float,
+    ins.add_argument("--fps", type=positive_float,
                      help="frame rate of the input, when it stores none (default: the "
                           "frame rate of the model's training source motions)")
-    ins.add_argument("--truth-fps", type=_positive_float,
+    ins.add_argument("--truth-fps", type=positive_float,
                      help="frame rate of the truth, when it stores none (default: the "
                           "target's frame rate in the model's training captures)")
     ins.add_argument("--frame-map", help=".npy or text file: the (fractional) target frame "
