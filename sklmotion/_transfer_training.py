@@ -94,7 +94,7 @@ def training_mirrors(model, src, tgt, seg_s, seg_t, source_rest, target_rest):
             if model.mirror is True:
                 raise ValueError(message)
             warnings.warn(f"{message}; the training pairs are not mirrored", UserWarning,
-                          stacklevel=4)
+                          stacklevel=3)  # the caller of MotionTransfer.fit
             return None
         maps.append(found)
     return tuple(maps)
