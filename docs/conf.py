@@ -67,7 +67,7 @@ suppress_warnings = ["config.cache"]
 myst_heading_anchors = 3
 
 # --------------------------------------------------------------------------- gallery
-QUICK_EXAMPLES = ("plot_dataset.py", "plot_correspondence.py")
+QUICK_EXAMPLES = ("plot_dataset.py", "plot_correspondence.py", "plot_mirror.py")
 _gallery = os.environ.get("SKLMOTION_DOCS_GALLERY", "quick")
 if _gallery not in ("quick", "all", "none"):
     raise ValueError(f"SKLMOTION_DOCS_GALLERY must be quick, all or none; got {_gallery!r}")
@@ -78,13 +78,14 @@ _pattern = {"quick": "/(" + "|".join(re.escape(n) for n in QUICK_EXAMPLES) + ")$
 # pictures they write to files (not matplotlib figures) that their page shows.
 EXAMPLE_ARGV = {
     "plot_dataset.py": ["{out}/plot_dataset.png", "--overwrite"],
+    "plot_mirror.py": ["{out}/plot_mirror.png", "--overwrite"],
     "plot_correspondence.py": ["--output", "{out}/plot_correspondence.png", "--overwrite"],
     "plot_learning_curves.py": ["--quick", "--output", "{out}/plot_learning_curves.png",
                                 "--overwrite"],
     "plot_error_budget.py": ["--output", "{out}/plot_error_budget.png", "--overwrite"],
     "plot_world_placement.py": ["--output", "{out}/plot_world_placement.png", "--overwrite"],
 }
-EXAMPLE_PICTURES = {"plot_dataset.py": ["plot_dataset.png"]}
+EXAMPLE_PICTURES = {"plot_dataset.py": ["plot_dataset.png"], "plot_mirror.py": ["plot_mirror.png"]}
 PNG_OUT = HERE / "_build" / "example_pictures"
 
 

@@ -261,8 +261,8 @@ def mirror_frames(frames, mirror: MirrorMap) -> np.ndarray:
 
 
 def mirror_sequence(sequence: MeshSequence, mirror: MirrorMap) -> MeshSequence:
-    """:func:`mirror_frames` of a sequence, on the same mesh (its name marked
-    ``"(mirrored)"``)."""
+    """:func:`mirror_frames` of a sequence, on the same mesh and at its frame rate (its
+    name marked ``"(mirrored)"``; no metadata: what it holds may name a side)."""
     name = f"{sequence.name} (mirrored)" if sequence.name else "mirrored"
     return MeshSequence(mirror_frames(sequence.vertices, mirror), sequence.faces,
                         fps=sequence.fps, name=name)
