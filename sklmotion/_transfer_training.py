@@ -15,6 +15,7 @@ import warnings
 
 import numpy as np
 
+from sklmotion._mesh import mesh_edges
 from sklmotion.densify import DTWDensifier
 from sklmotion.limbs import apply_limb_priors, fit_limb_priors
 from sklmotion.mirror import mirror_map
@@ -27,6 +28,9 @@ __all__ = ["fit_subject_encoders", "fit_densifier", "training_mirrors", "trainin
 # a rest pose whose mirror image is further than this from it (RMS, share of its size)
 # is not symmetric enough to mirror the training motions with
 _MIRROR_TOLERANCE = 0.01
+# a rest pose of the captures' mesh: its edge lengths over a captured frame's spread
+# 1.2-1.3-fold (10-90%) on synthetic and realistic subjects, 10-50-fold in another order
+_REST_EDGE_SPREAD = 2.0
 
 
 def fit_subject_encoders(sequences, segmentation, **parts_params) -> tuple:
@@ -80,6 +84,7 @@ def training_mirrors(model, src, tgt, seg_s, seg_t, source_rest, target_rest):
             raise ValueError(f"{who}_rest must be the {who} mesh's {seqs[0].n_vertices} "
                              f"finite vertices, shape ({seqs[0].n_vertices}, 3); got "
                              f"shape {V.shape}")
+        _check_same_mesh(V, seqs[0], who)
         V = V * getattr(model, f"{who}_unit_scale_")
         size = float(np.ptp(V, axis=0).max())
         try:
@@ -98,6 +103,22 @@ def training_mirrors(model, src, tgt, seg_s, seg_t, source_rest, target_rest):
             return None
         maps.append(found)
     return tuple(maps)
+
+
+def _check_same_mesh(rest: np.ndarray, first, who: str) -> None:
+    """Refuse a rest pose whose edges are not, up to one scale, about as long as the
+    first training frame's (another vertex order gives lengths of every size)."""
+    edges = mesh_edges(first.faces)[0]
+    a, b = edges[:, 0], edges[:, 1]
+    captured = np.linalg.norm(first.vertices[0][a] - first.vertices[0][b], axis=1)
+    ratio = np.linalg.norm(rest[a] - rest[b], axis=1) / np.maximum(captured, 1e-300)
+    low, high = np.quantile(ratio, [0.1, 0.9])
+    if not high <= _REST_EDGE_SPREAD * low:
+        raise ValueError(
+            f"{who}_rest does not look like the {who} mesh in another pose: the lengths of "
+            f"its edges over those of the first training frame {first.name!r} spread "
+            f"{high / max(low, 1e-300):.3g}-fold (10-90%; a pose of the same mesh: about "
+            f"1.3-fold); is its vertex order the captures'?")
 
 
 def training_targets(model, dense, Xs, Xt, source_lengths, target_lengths,

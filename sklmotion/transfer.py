@@ -455,8 +455,10 @@ class MotionTransfer(BaseEstimator):
             Body parts of each subject (both or neither; None = whole-body mode).
         source_rest, target_rest : array-like of shape (n_vertices, 3), optional
             Each subject's mesh in a symmetric pose (a rest pose: standing, arms in a T
-            or an A), in the captures' units: where each vertex's mirror image lies is
-            found on it, to add the mirror image of every training pair (``mirror``).
+            or an A), in the captures' vertex order (any unit): where each vertex's
+            mirror image lies is found on it, to add the mirror image of every training
+            pair (``mirror``). One whose edges are not, up to a scale, about as long as
+            the first training frame's (another vertex order) is refused.
 
         Returns
         -------

@@ -119,9 +119,19 @@ def test_fit_mirrors_the_pairs_with_the_rest_poses_of_the_pairs_file(tmp_path, d
     spec = json.loads((demo_dir / "dataset" / "train_pairs.json").read_text())
     assert spec["source_rest"] == "source_rest.obj"  # written by the demo
     root = demo_dir / "dataset"
+    # the target's rest mesh with its vertices in another order (its triangles renumbered)
+    from sklmotion.io import read_mesh
+
+    vertices, faces = read_mesh(root / "target_rest.obj")
+    order = np.random.default_rng(0).permutation(len(vertices))
+    (tmp_path / "shuffled.obj").write_text("".join(f"v {x} {y} {z}\n" for x, y, z in
+                                                   vertices[order]) + "".join(
+        f"f {a} {b} {c}\n" for a, b, c in np.argsort(order)[faces] + 1))
+    (root / "shuffled_rest.obj").write_bytes((tmp_path / "shuffled.obj").read_bytes())
     for change, message in (({"target_rest": None}, "source_rest is given but not "
                                                     "target_rest"),
-                            ({"target_rest": "source_rest.obj"}, "it must be the same mesh")):
+                            ({"target_rest": "source_rest.obj"}, "it must be the same mesh"),
+                            ({"target_rest": "shuffled_rest.obj"}, "other triangles")):
         bad = {**spec, **change}
         bad = {k: v for k, v in bad.items() if v is not None}
         path = root / "bad_pairs.json"
@@ -131,6 +141,7 @@ def test_fit_mirrors_the_pairs_with_the_rest_poses_of_the_pairs_file(tmp_path, d
         finally:
             path.unlink()
         assert message in capsys.readouterr().err
+    (root / "shuffled_rest.obj").unlink()
 
 
 # the 6-component model of one walk and its mirror image predicts 2-3 of the duck's

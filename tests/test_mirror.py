@@ -140,6 +140,14 @@ def test_mirror_options_and_rest_poses_are_checked(data):
                 target_segmentation=data.target.segmentation)
     with pytest.raises(ValueError, match="both, or neither"):
         MotionTransfer(n_components=6).fit(*args, **segs, source_rest=data.source.vertices)
+    shuffled = data.source.vertices[np.random.default_rng(0).permutation(900)]
+    with pytest.raises(ValueError, match="source_rest does not look like the source mesh"):
+        MotionTransfer(n_components=6).fit(*args, **segs, source_rest=shuffled,
+                                           target_rest=data.target.vertices)
+    # in centimetres it is still the same mesh: the map needs no unit
+    assert MotionTransfer(n_components=6, random_state=0, mirror=True).fit(
+        *args, **segs, source_rest=100 * data.source.vertices,
+        target_rest=data.target.vertices).mirrored_
     with pytest.raises(ValueError, match="source_rest must be the source mesh's 900"):
         MotionTransfer(n_components=6).fit(*args, **segs, source_rest=data.source.vertices[1:],
                                            target_rest=data.target.vertices)
