@@ -65,8 +65,8 @@ def training_mirrors(model, src, tgt, seg_s, seg_t, source_rest, target_rest):
     """``(source MirrorMap, target MirrorMap)`` a MotionTransfer being fitted (its unit
     scales set; ``src``, ``tgt`` its training motions in model units, ``seg_s``,
     ``seg_t`` their segmentations) mirrors its training pairs with, or None
-    (``mirror=False``, no rest poses with ``"auto"``, or a rest pose too far from
-    symmetric for ``"auto"``, with a warning)."""
+    (``mirror=False``; with ``"auto"``: no rest poses, the whole-body mode, or a rest
+    pose too far from symmetric, with a warning)."""
     if model.mirror is False:
         return None
     if (source_rest is None) != (target_rest is None):
@@ -76,6 +76,8 @@ def training_mirrors(model, src, tgt, seg_s, seg_t, source_rest, target_rest):
             raise ValueError("mirror=True needs each subject's mesh in a symmetric pose "
                              "(a rest pose): pass source_rest and target_rest to fit")
         return None
+    if model.mirror == "auto" and len(seg_s.names) == 1:
+        return None  # whole-body mode: one PCA of every pose and its mirror image lost more
     maps = []
     for who, rest, seqs, seg in (("source", source_rest, src, seg_s),
                                  ("target", target_rest, tgt, seg_t)):

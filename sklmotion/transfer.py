@@ -211,7 +211,10 @@ class MotionTransfer(BaseEstimator):
         each subject's mesh in a symmetric pose (``source_rest`` and ``target_rest`` of
         :meth:`fit`). ``"auto"``: mirror when they are given and nearly symmetric (their
         mirror images within 1% of their size, RMS), else warn and learn the captured
-        pairs only; ``True``: the same, but an error instead; ``False``: never. The
+        pairs only, and not in the whole-body mode (no segmentations: one PCA of the
+        whole body then has to hold every pose and its mirror image, and on the
+        synthetic set 3 of its 5 novel motions got 8-21% worse); ``True``: mirror (an
+        error instead of the warning), whole body too; ``False``: never. The
         world placement, the start offset and the part correction's meshes read the
         captured pairs only (a mirror image starts on the other side; its triangles
         are resampled), and a motion is held out together with its mirror image where

@@ -168,3 +168,12 @@ def test_mirror_options_and_rest_poses_are_checked(data):
     assert not off.mirrored_
     with pytest.raises(ValueError, match="mirror"):
         MotionTransfer(mirror="yes").fit(*args, **segs)
+
+
+def test_auto_does_not_mirror_the_whole_body_mode_but_true_does(data):
+    pairs = data.train[:2]
+    args = ([p.source for p in pairs], [p.target for p in pairs], [p.keyposes for p in pairs])
+    rests = dict(source_rest=data.source.vertices, target_rest=data.target.vertices)
+    assert not MotionTransfer(n_components=4, random_state=0).fit(*args, **rests).mirrored_
+    model = MotionTransfer(n_components=4, random_state=0, mirror=True).fit(*args, **rests)
+    assert model.mirrored_ and len(np.unique(model.dense_.pair)) == 4
