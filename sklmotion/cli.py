@@ -90,11 +90,17 @@ def run_fit(args: argparse.Namespace) -> int:
     print(f"  {len(model.dense_)} dense frame pairs, fitted in "
           f"{time.perf_counter() - t0:.1f} s", flush=True)
     note_unit_scale(model)
-    print("  training pairs mirrored: their left-right mirror images are learnt too"
-          if model.mirrored_ else
-          f"  training pairs not mirrored (\"source_rest\" and \"target_rest\" in "
-          f"{args.pairs}, each subject's mesh in a symmetric rest pose, add their mirror "
-          "images)", flush=True)
+    if model.mirrored_:
+        mirrored = "mirrored: their left-right mirror images are learnt too"
+    elif data["source_rest"] is None:
+        mirrored = (f"not mirrored (\"source_rest\" and \"target_rest\" in {args.pairs}, "
+                    "each subject's mesh in a symmetric rest pose, add their mirror images)")
+    elif data["source_segmentation"] is None:
+        mirrored = ("not mirrored: the mirror images help models of body parts only (give "
+                    "the segmentations)")
+    else:
+        mirrored = "not mirrored (see the warning above)"
+    print(f"  training pairs {mirrored}", flush=True)
     placement = model.placement_
     if placement is not None:
         how = "given" if args.up_axis is not None else "found from the training frames; " \

@@ -142,6 +142,16 @@ def test_fit_mirrors_the_pairs_with_the_rest_poses_of_the_pairs_file(tmp_path, d
             path.unlink()
         assert message in capsys.readouterr().err
     (root / "shuffled_rest.obj").unlink()
+    # whole-body mode (no segmentations): the rest poses are read, the pairs not mirrored
+    whole = {k: v for k, v in spec.items() if not k.endswith("_segmentation")}
+    path = root / "whole_pairs.json"
+    path.write_text(json.dumps(whole))
+    try:
+        assert main(["fit", str(path), "--model", str(tmp_path / "w.skops"),
+                     "--n-components", "4"]) == 0
+    finally:
+        path.unlink()
+    assert "mirror images help models of body parts only" in capsys.readouterr().out
 
 
 # the 6-component model of one walk and its mirror image predicts 2-3 of the duck's
