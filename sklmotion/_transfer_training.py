@@ -16,6 +16,7 @@ import warnings
 import numpy as np
 
 from sklmotion._mesh import mesh_edges
+from sklmotion._warnings import user_stacklevel
 from sklmotion.densify import DTWDensifier
 from sklmotion.limbs import apply_limb_priors, fit_limb_priors
 from sklmotion.mirror import mirror_map
@@ -101,7 +102,7 @@ def training_mirrors(model, src, tgt, seg_s, seg_t, source_rest, target_rest):
             if model.mirror is True:
                 raise ValueError(message)
             warnings.warn(f"{message}; the training pairs are not mirrored", UserWarning,
-                          stacklevel=3)  # the caller of MotionTransfer.fit
+                          stacklevel=user_stacklevel())
             return None
         maps.append(found)
     return tuple(maps)

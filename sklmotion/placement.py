@@ -92,6 +92,7 @@ from sklmotion._placement_scales import (
 from sklmotion._planting import planted_path
 from sklmotion._root_point import hip_joints, hips_path, path_mismatch, root_path, root_points
 from sklmotion._validation import Interval, Options, check_params
+from sklmotion._warnings import user_stacklevel
 
 __all__ = [
     "GroundedPlacement",
@@ -127,7 +128,8 @@ def _warn_training_cuts(cuts: list, n_left_out: int) -> None:
         f"the body jumps in one frame ({where}{more}; faster than {_CUT_SPEED:g} body "
         "heights per second): a cut in the capture or a pose recorded elsewhere, such as "
         "a calibration frame; the placement is fitted on each pair's longest stretch "
-        f"without one ({n_left_out} matched frames left out)", UserWarning, stacklevel=3)
+        f"without one ({n_left_out} matched frames left out)", UserWarning,
+        stacklevel=user_stacklevel())
 
 
 class GroundedPlacement(BaseEstimator):
@@ -569,7 +571,7 @@ class GroundedPlacement(BaseEstimator):
             f"{' and more' if len(cuts) > 3 else ''} (faster than {_CUT_SPEED:g} body "
             "heights per second): a cut or a pose recorded elsewhere; each stretch between "
             "jumps is placed as a motion of its own, starting where the source's does",
-            UserWarning, stacklevel=2)
+            UserWarning, stacklevel=user_stacklevel())
         bounds = np.r_[0, cuts + 1, n]
         pieces = [self._place_stretch(Vs[a:b], A[a:b], fps,
                                       initial_rotation if a == 0 else None,

@@ -154,9 +154,10 @@ def test_mirror_options_and_rest_poses_are_checked(data):
     # a rest pose that is not symmetric: "auto" warns and learns the captured pairs only
     posed = data.target.vertices.copy()
     posed[data.target.segmentation.parts["left_arm"]] += [0.0, 0.0, 0.2]
-    with pytest.warns(UserWarning, match="target_rest is not a symmetric pose"):
+    with pytest.warns(UserWarning, match="target_rest is not a symmetric pose") as rec:
         model = MotionTransfer(n_components=6, random_state=0).fit(
             *args, **segs, source_rest=data.source.vertices, target_rest=posed)
+    assert rec[0].filename == __file__  # names the call of fit, not sklmotion's line
     assert not model.mirrored_
     with pytest.raises(ValueError, match="target_rest is not a symmetric pose"):
         MotionTransfer(n_components=6, mirror=True).fit(

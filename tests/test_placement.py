@@ -462,8 +462,9 @@ def test_a_source_that_jumps_between_two_frames_is_placed_as_two_motions(data, p
     R, T, contacts = placement.place(walk, shapes, fps)
     cut = np.concatenate([walk[:1] + [0.0, 2.0, 0.0], walk])
     heights = f"{2.0 / placement.source_height_:.2g} body heights"
-    with pytest.warns(UserWarning, match=rf"between frames 0 and 1 \({heights}\)"):
+    with pytest.warns(UserWarning, match=rf"between frames 0 and 1 \({heights}\)") as rec:
         R2, T2, contacts2 = placement.place(cut, np.concatenate([shapes[:1], shapes]), fps)
+    assert rec[0].filename == __file__  # the warning names the caller's line
     assert len(R2) == len(T2) == len(contacts2) == len(walk) + 1
     np.testing.assert_array_equal(R2[1:], R)
     np.testing.assert_array_equal(T2[1:], T)

@@ -467,3 +467,15 @@ def test_hips_found_when_the_legs_are_segmented_finer(data):
         thigh = next(c for c in seg_t.children(seg_t.root)
                      if np.isin(seg_t.parts[c], limb).all() and "leg" in c)
         assert np.isin(seg_t.parts[f"{thigh}_shin"], limb).all()
+
+
+def test_a_warning_from_deep_inside_names_the_user_s_call(data, model):
+    # a calibration frame 2 m away before the walk: the placement warns from three calls
+    # down, and the warning names this line, not one of sklmotion's own
+    src = data.test[0].source
+    cut = MeshSequence(np.concatenate([src.vertices[:1] + [0.0, 2.0, 0.0], src.vertices]),
+                       src.faces, fps=src.fps)
+    with pytest.warns(UserWarning, match="the source body jumps in one frame") as rec:
+        model.transfer(cut)
+    jump = [w for w in rec if "jumps in one frame" in str(w.message)]
+    assert jump and all(w.filename == __file__ for w in jump)

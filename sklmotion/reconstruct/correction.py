@@ -73,6 +73,7 @@ from sklearn.utils.validation import check_is_fitted
 
 from sklmotion._mesh import face_adjacency
 from sklmotion._validation import Bool, Interval, Options, check_params
+from sklmotion._warnings import user_stacklevel
 from sklmotion.procrustes import apply_rigid, rigid_align
 from sklmotion.reconstruct._triangle_rotations import edges_soa, in_plane_rotation, local_frames
 from sklmotion.reconstruct.poisson import PoissonSolver, triangle_frames
@@ -577,15 +578,16 @@ class PartCorrector(BaseEstimator):
             out[sl], bad = self._correct_batch(P[sl])
             n_bad += bad
         if n_bad and (self.warn_degenerate if warn is None else warn):
-            self.warn_degenerate_triangles(n_bad, len(P), stacklevel=3)
+            self.warn_degenerate_triangles(n_bad, len(P))
         return (out, n_bad) if return_n_degenerate else out
 
-    def warn_degenerate_triangles(self, n_bad: int, n_frames: int, stacklevel: int = 2):
+    def warn_degenerate_triangles(self, n_bad: int, n_frames: int):
         """Issue the :class:`DegenerateTriangleWarning` of ``n_bad`` regularised
-        (frame, triangle) pairs over ``n_frames`` frames of this part."""
+        (frame, triangle) pairs over ``n_frames`` frames of this part (naming the
+        caller's line outside sklmotion)."""
         warnings.warn(degenerate_triangles_message({self._label: (n_bad, len(self.faces_))},
                                                    n_frames),
-                      DegenerateTriangleWarning, stacklevel=stacklevel)
+                      DegenerateTriangleWarning, stacklevel=user_stacklevel())
 
     def _correct_batch(self, P: np.ndarray) -> tuple[np.ndarray, int]:
         n_b = len(P)

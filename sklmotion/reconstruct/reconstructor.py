@@ -35,6 +35,7 @@ from sklearn.base import BaseEstimator
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from sklmotion._validation import Bool, Interval, check_params
+from sklmotion._warnings import user_stacklevel
 from sklmotion.procrustes import apply_rigid
 from sklmotion.reconstruct.correction import (
     DegenerateTriangleWarning,
@@ -321,7 +322,7 @@ class MeshReconstructor(BaseEstimator):
                 counts[f"part {name!r}"] = (n_bad, len(corrector.faces_))
         if counts:
             warnings.warn(degenerate_triangles_message(counts, n_frames),
-                          DegenerateTriangleWarning, stacklevel=2)
+                          DegenerateTriangleWarning, stacklevel=user_stacklevel())
         if self.placement and rigid is not None:
             out = self._place(out, rigid, initial_rotation, initial_translation,
                               sequence_lengths)
