@@ -205,6 +205,7 @@ def load_pairs_file(path: str | os.PathLike) -> dict:
 def _load_rest(value, base: Path, first, where: str) -> np.ndarray:
     """The vertices of a rest-pose mesh file named in the pairs file, checked to be the
     mesh of ``first`` (the subject's first capture)."""
+    from sklmotion.fingerprint import mesh_fingerprint
     from sklmotion.io import read_mesh
 
     mesh = _resolve(base, value, where)
@@ -216,18 +217,9 @@ def _load_rest(value, base: Path, first, where: str) -> np.ndarray:
         raise UsageError(f"{where} {value!r} has {len(vertices)} vertices; the captures "
                          f"have {first.n_vertices}: it must be the same mesh in its rest "
                          "pose")
-    if not _same_triangles(faces, first.faces):
+    n = first.n_vertices
+    if mesh_fingerprint(faces, n).digest != mesh_fingerprint(first.faces, n).digest:
         raise UsageError(f"{where} {value!r} has other triangles than the captures (the "
                          "same number of vertices in another order?): it must be the same "
                          "mesh in its rest pose")
     return vertices
-
-
-def _same_triangles(a, b) -> bool:
-    """Whether two face arrays hold the same triangles (in any order and rotation)."""
-    def canonical(faces):
-        faces = np.sort(np.asarray(faces, dtype=np.int64), axis=1)
-        return faces[np.lexsort(faces.T[::-1])]
-
-    return len(a) == len(b) and np.array_equal(canonical(a), canonical(b))
-
