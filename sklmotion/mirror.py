@@ -175,17 +175,17 @@ def mirror_map(vertices, faces, segmentation: Segmentation | None = None,
         thigh), and the plane must swap the body's sides: of the planes
         :func:`symmetry_plane` tries, the best one that pairs some part with another
         (a slim body can be nearly as symmetric front to back).
-
-    Raises
-    ------
-    ValueError
-        When no plane pairs the parts off so.
     random_state : int, default=0
         See :func:`symmetry_plane`.
 
     Returns
     -------
     MirrorMap
+
+    Raises
+    ------
+    ValueError
+        When no plane pairs the parts off so.
     """
     V = np.asarray(vertices, dtype=float)
     F = np.asarray(faces, dtype=np.int64)
@@ -224,16 +224,10 @@ def mirror_map(vertices, faces, segmentation: Segmentation | None = None,
     everything = np.arange(len(V))
     project(everything, _reflect(V, normal, offset))
     _relax_collapsed(V, F, points, project)
-    tri = triangles
-    weights = igl.barycentric_coordinates(points, V[tri[:, 0]], V[tri[:, 1]], V[tri[:, 2]])
+    weights = igl.barycentric_coordinates(points, *(V[triangles[:, j]] for j in range(3)))
     squared = np.sum((points - _reflect(V, normal, offset)) ** 2, axis=1)
     return MirrorMap(triangles, weights, normal, float(offset),
                      float(np.sqrt(squared.mean())), partners)
-
-
-def _area(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    return 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]),
-                                axis=1)
 
 
 def _relax_collapsed(V, F, points, project, min_ratio: float = 0.25, n_iter: int = 10):
@@ -243,9 +237,9 @@ def _relax_collapsed(V, F, points, project, min_ratio: float = 0.25, n_iter: int
     projected back onto the surface, for up to ``n_iter`` rounds."""
     adjacency = igl.adjacency_matrix(F).tocsr()
     degree = np.maximum(np.asarray(adjacency.sum(axis=1)).ravel(), 1)
-    rest = np.maximum(_area(V, F), 1e-300)
+    rest = np.maximum(igl.doublearea(V, F), 1e-300)
     for _ in range(n_iter):
-        collapsed = _area(points, F) < min_ratio * rest
+        collapsed = igl.doublearea(points, F) < min_ratio * rest
         if not collapsed.any():
             return
         corners = np.unique(F[collapsed])
