@@ -242,19 +242,19 @@ def ground_contacts(frames, feet, up, floor, fps, speed_tol: float = 0.05,
         if len(V) > 1:
             speed[0] = speed[1]
         slow = speed < speed_tol * body_height
+        path = np.cumsum(step, axis=0)  # the sole's slip, its rolling left out
         for length in range(2, min(span, len(V) - 1) + 1):
-            slow |= _still_stretches(step, length, speed_tol * body_height * length / fps)
+            slow |= _still_stretches(path, length, speed_tol * body_height * length / fps)
         out[:, k] = slow & (h[:, idx].min(axis=1) - lowest < height_tol * body_height)
     return out
 
 
-def _still_stretches(step, span: int, reach: float) -> np.ndarray:
-    """Frames within a stretch of ``span`` steps over which the path the steps add up to
-    stays in a box of diagonal ``reach`` (per frame ``(n,)`` bool)."""
-    path = np.cumsum(step, axis=0)  # the sole's slip, its rolling left out
+def _still_stretches(path, span: int, reach: float) -> np.ndarray:
+    """Frames within a stretch of ``span`` steps over which ``path`` (one point per
+    frame) stays in a box of diagonal ``reach`` (per frame ``(n,)`` bool)."""
     boxes = np.lib.stride_tricks.sliding_window_view(path, span + 1, axis=0)
     still = np.linalg.norm(np.ptp(boxes, axis=-1), axis=-1) < reach
-    return np.convolve(still.astype(float), np.ones(span + 1))[:len(step)] > 0
+    return np.convolve(still.astype(float), np.ones(span + 1))[:len(path)] > 0
 
 
 def through_floor(lift, foot_lift, tol: float) -> np.ndarray:
