@@ -141,7 +141,7 @@ def _step_fit(ctx: DemoContext) -> None:
     # quick demo, whose one walk is its own mirror image but for the phase
     rests = {} if ctx.quick else dict(source_rest=ds.source.vertices,
                                       target_rest=ds.target.vertices)
-    ctx.model = MotionTransfer(random_state=ctx.seed).fit(
+    ctx.model = MotionTransfer(random_state=ctx.seed, mirror=False if ctx.quick else "auto").fit(
         [p.source for p in ds.train], [p.target for p in ds.train],
         [p.keyposes for p in ds.train], source_segmentation=ds.source.segmentation,
         target_segmentation=ds.target.segmentation, **rests)

@@ -19,16 +19,13 @@ from sklmotion._mesh import mesh_edges
 from sklmotion._warnings import user_stacklevel
 from sklmotion.densify import DTWDensifier
 from sklmotion.limbs import apply_limb_priors, fit_limb_priors
-from sklmotion.mirror import mirror_map
+from sklmotion.mirror import SYMMETRY_TOLERANCE, mirror_map, symmetric_frame
 from sklmotion.parts import BodyPartPCA
 from sklmotion.rigid import RigidDisplacementEncoder, rigid_displacements
 from sklmotion.sequence import stack_sequences
 
 __all__ = ["fit_subject_encoders", "fit_densifier", "training_mirrors", "training_targets"]
 
-# a rest pose whose mirror image is further than this from it (RMS, share of its size)
-# is not symmetric enough to mirror the training motions with
-_MIRROR_TOLERANCE = 0.01
 # a rest pose of the captures' mesh: its edge lengths over a captured frame's spread
 # 1.2-1.3-fold (10-90%) on synthetic and realistic subjects, 10-50-fold in another order
 _REST_EDGE_SPREAD = 2.0
@@ -63,49 +60,64 @@ def fit_densifier(model, Zs, Zt, source_lengths, target_lengths, keyposes) -> DT
 
 
 def training_mirrors(model, src, tgt, seg_s, seg_t, source_rest, target_rest):
-    """``(source MirrorMap, target MirrorMap)`` a MotionTransfer being fitted (its unit
-    scales set; ``src``, ``tgt`` its training motions in model units, ``seg_s``,
-    ``seg_t`` their segmentations) mirrors its training pairs with, or None
-    (``mirror=False``; with ``"auto"``: no rest poses, the whole-body mode, or a rest
-    pose too far from symmetric, with a warning)."""
+    """``(maps, poses)`` for a MotionTransfer being fitted (its unit scales set; ``src``,
+    ``tgt`` its training motions in model units, ``seg_s``, ``seg_t`` their
+    segmentations): ``maps`` the (source, target) MirrorMaps it mirrors its training
+    pairs with, or None; ``poses`` (its ``mirror_poses_``) what each map was found on.
+
+    The maps are found on the rest poses given, or, without them, on each subject's
+    training frame nearest its mirror image (:func:`~sklmotion.mirror.symmetric_frame`).
+    ``maps`` is None with ``mirror=False``, and with ``"auto"`` in the whole-body mode,
+    or when a pose is too far from symmetric (a warning for a rest pose given; an error
+    with ``mirror=True``)."""
     if model.mirror is False:
-        return None
+        return None, {}
     if (source_rest is None) != (target_rest is None):
         raise ValueError("give source_rest and target_rest both, or neither")
-    if source_rest is None:
-        if model.mirror is True:
-            raise ValueError("mirror=True needs each subject's mesh in a symmetric pose "
-                             "(a rest pose): pass source_rest and target_rest to fit")
-        return None
     if model.mirror == "auto" and len(seg_s.names) == 1:
-        return None  # whole-body mode: one PCA of every pose and its mirror image lost more
-    maps = []
+        return None, {}  # whole-body mode: one PCA of every pose and its mirror image lost more
+    maps, poses = [], {}
     for who, rest, seqs, seg in (("source", source_rest, src, seg_s),
                                  ("target", target_rest, tgt, seg_t)):
-        V = np.asarray(rest, dtype=float)
-        if V.shape != (seqs[0].n_vertices, 3) or not np.isfinite(V).all():
-            raise ValueError(f"{who}_rest must be the {who} mesh's {seqs[0].n_vertices} "
-                             f"finite vertices, shape ({seqs[0].n_vertices}, 3); got "
-                             f"shape {V.shape}")
-        _check_same_mesh(V, seqs[0], who)
-        V = V * getattr(model, f"{who}_unit_scale_")
+        if rest is None:
+            k, f, _ = symmetric_frame(seqs, seg)
+            V, what = seqs[k].vertices[f], f"frame {f} of training motion {k}"
+            poses[who] = {"sequence": k, "frame": f}
+        else:
+            V = np.asarray(rest, dtype=float)
+            if V.shape != (seqs[0].n_vertices, 3) or not np.isfinite(V).all():
+                raise ValueError(f"{who}_rest must be the {who} mesh's {seqs[0].n_vertices} "
+                                 f"finite vertices, shape ({seqs[0].n_vertices}, 3); got "
+                                 f"shape {V.shape}")
+            _check_same_mesh(V, seqs[0], who)
+            V, what = V * getattr(model, f"{who}_unit_scale_"), f"{who}_rest"
+            poses[who] = {"sequence": None, "frame": None}
         size = float(np.ptp(V, axis=0).max())
         try:
             found = mirror_map(V, seqs[0].faces, seg, random_state=0)
-            problem = None if found.residual <= _MIRROR_TOLERANCE * size else (
+            poses[who]["asymmetry"] = found.residual / size
+            problem = None if found.residual <= SYMMETRY_TOLERANCE * size else (
                 f"its mirror image is {found.residual / size:.1%} of its size away from "
-                f"it (RMS; at most {_MIRROR_TOLERANCE:.0%})")
+                f"it (RMS; at most {SYMMETRY_TOLERANCE:.0%})")
         except ValueError as exc:
+            poses[who]["asymmetry"] = float("inf")
             problem = str(exc)
         if problem is not None:
+            if rest is None:
+                if model.mirror is True:
+                    raise ValueError(
+                        f"mirror=True: no training frame of the {who} is a symmetric pose "
+                        f"(the nearest, {what}: {problem}); pass source_rest and "
+                        "target_rest to fit, each subject's mesh in a rest pose")
+                return None, poses  # captures without a symmetric moment: nothing to say
             message = f"{who}_rest is not a symmetric pose: {problem}"
             if model.mirror is True:
                 raise ValueError(message)
             warnings.warn(f"{message}; the training pairs are not mirrored", UserWarning,
                           stacklevel=user_stacklevel())
-            return None
+            return None, poses
         maps.append(found)
-    return tuple(maps)
+    return tuple(maps), poses
 
 
 def _check_same_mesh(rest: np.ndarray, first, who: str) -> None:

@@ -57,12 +57,42 @@ from sklmotion._cli_checks import (
 from sklmotion._cli_errors import USER_ERRORS, UsageError, check_can_draw
 from sklmotion._demo import DEMO_STEPS, DemoContext, demo_outputs, run_demo
 from sklmotion._pairs_file import load_pairs_file
+from sklmotion.mirror import SYMMETRY_TOLERANCE
 
 __all__ = ["main", "build_parser", "DemoContext", "DEMO_STEPS", "UsageError", "USER_ERRORS",
            "demo_outputs", "load_pairs_file"]
 
 
 # ------------------------------------------------------------------- own captures
+
+
+def mirror_summary(model, data: dict, pairs: str) -> str:
+    """Whether the fitted ``model`` learnt its training pairs' mirror images, and from
+    what poses (``data``: :func:`load_pairs_file`'s, of the pairs file ``pairs``)."""
+    poses = model.mirror_poses_
+
+    def found_on(who: str) -> str:
+        pose = poses[who]
+        where = "its rest pose" if pose["sequence"] is None else \
+            f"frame {pose['frame']} of {data[who][pose['sequence']].name!r}"
+        if not np.isfinite(pose["asymmetry"]):
+            return f"{who}: {where}, which no plane swapping its sides fits"
+        return f"{who}: {where}, {pose['asymmetry']:.2%} of its size from its mirror image"
+
+    add = (f"\"source_rest\" and \"target_rest\" in {pairs}, each subject's mesh in a "
+           "symmetric rest pose, add their mirror images")
+    if model.mirrored_:
+        return ("mirrored: their left-right mirror images are learnt too, mapped on ("
+                + "; ".join(found_on(w) for w in ("source", "target")) + ")")
+    if data["source_segmentation"] is None:
+        return ("not mirrored: the mirror images help models of body parts only (give "
+                "the segmentations)")
+    if data["source_rest"] is None:
+        far = [w for w in ("source", "target") if w in poses]
+        return (f"not mirrored: no training frame is a symmetric pose (the nearest, "
+                f"{found_on(far[-1])}; at most {SYMMETRY_TOLERANCE:.0%}); {add}")
+    return "not mirrored (see the warning above)"
+
 
 
 def run_fit(args: argparse.Namespace) -> int:
@@ -90,16 +120,7 @@ def run_fit(args: argparse.Namespace) -> int:
     print(f"  {len(model.dense_)} dense frame pairs, fitted in "
           f"{time.perf_counter() - t0:.1f} s", flush=True)
     note_unit_scale(model)
-    if model.mirrored_:
-        mirrored = "mirrored: their left-right mirror images are learnt too"
-    elif data["source_rest"] is None:
-        mirrored = (f"not mirrored (\"source_rest\" and \"target_rest\" in {args.pairs}, "
-                    "each subject's mesh in a symmetric rest pose, add their mirror images)")
-    elif data["source_segmentation"] is None:
-        mirrored = ("not mirrored: the mirror images help models of body parts only (give "
-                    "the segmentations)")
-    else:
-        mirrored = "not mirrored (see the warning above)"
+    mirrored = mirror_summary(model, data, args.pairs)
     print(f"  training pairs {mirrored}", flush=True)
     placement = model.placement_
     if placement is not None:

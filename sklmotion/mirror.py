@@ -10,7 +10,9 @@ a training motion did with the right one is not far from the training poses.
 Mirroring a motion needs, per vertex, the point of the surface where its mirror image
 lies (:func:`mirror_map`), found once on a pose of the subject that is itself symmetric
 (a rest pose: standing, arms in a T or an A); in any other pose the two sides are not
-where each other's mirror image is. :func:`symmetry_plane` finds the plane,
+where each other's mirror image is. Without a rest pose, :func:`symmetric_frame`
+finds the captured frame nearest its mirror image (a calibration T-pose at the start of
+a take, or a moment of standing still). :func:`symmetry_plane` finds the plane,
 :func:`mirror_frames` and :func:`mirror_sequence` mirror frames.
 
 Examples
@@ -40,10 +42,21 @@ from scipy.spatial import cKDTree
 from sklmotion.segmentation import Segmentation
 from sklmotion.sequence import MeshSequence
 
-__all__ = ["MirrorMap", "symmetry_plane", "mirror_map", "mirror_frames", "mirror_sequence"]
+__all__ = ["MirrorMap", "SYMMETRY_TOLERANCE", "symmetry_plane", "mirror_map", "symmetric_frame",
+           "mirror_frames", "mirror_sequence"]
+
+#: A pose whose mirror image is further than this from it (RMS distance over its size,
+#: ``MirrorMap.residual`` over its largest extent) is not symmetric enough to mirror
+#: motions with (:class:`~sklmotion.MotionTransfer`'s ``mirror``). Rest poses are
+#: 0.02-0.06% off, calibration T-poses 0.3-0.4%, the most symmetric moments of walks
+#: and jumps 0.7-1.1%.
+SYMMETRY_TOLERANCE = 0.01
 
 # vertices the plane search reads (closest points of the reflected ones on the mesh)
 _PLANE_SAMPLES = 1500
+# and those of the quicker search that ranks the frames of a capture (symmetric_frame)
+_SCREEN_SAMPLES = 200
+_SCREEN_ITERATIONS = 40
 
 
 @dataclass(frozen=True)
@@ -106,40 +119,51 @@ def symmetry_plane(vertices, faces, random_state=0) -> tuple[np.ndarray, float, 
     return _candidate_planes(vertices, faces, random_state)[0]
 
 
-def _candidate_planes(vertices, faces, random_state) -> list:
+def _candidate_planes(vertices, faces, random_state, n_samples: int = _PLANE_SAMPLES,
+                      max_iter: int = 400, accept=None, n_starts: int = 3) -> list:
     """Each principal axis of the vertices as the start of a plane search, the planes
-    found ``(normal, offset, residual)``, best first (see :func:`symmetry_plane`)."""
+    found ``(normal, offset, residual)``, best first (see :func:`symmetry_plane`).
+    With ``accept(normal, offset)``, only starting planes it accepts are searched from;
+    of those, the ``n_starts`` that fit best at the start."""
     V = np.asarray(vertices, dtype=float)
     F = np.asarray(faces, dtype=np.int64)
     rng = np.random.default_rng(random_state)
-    sample = V[rng.choice(len(V), min(len(V), _PLANE_SAMPLES), replace=False)]
+    sample = V[rng.choice(len(V), min(len(V), n_samples), replace=False)]
     centre = V.mean(axis=0)
     size = float(np.ptp(V, axis=0).max())
     # the surface sampled at its vertices and triangle centroids (a tree built once; the
     # exact closest points of the map come after)
     surface = cKDTree(np.vstack([V, V[F].mean(axis=1)]))
-    found_planes = []
-    for axis in np.linalg.svd(V - centre, full_matrices=False)[2]:
+
+    def searched_from(axis):
         helper = np.eye(3)[int(np.argmin(np.abs(axis)))]
         b1 = np.cross(axis, helper)
         b1 /= np.linalg.norm(b1)
         b2 = np.cross(axis, b1)
 
-        def plane(p, axis=axis, b1=b1, b2=b2):
+        def plane(p):
             n = axis + p[0] * b1 + p[1] * b2
             n /= np.linalg.norm(n)
             return n, float(n @ centre + p[2] * size)
 
-        def cost(p, plane=plane):
-            n, d = plane(p)
-            distance = surface.query(_reflect(sample, n, d))[0]
+        def cost(p):
+            distance = surface.query(_reflect(sample, *plane(p)))[0]
             return float(np.sqrt(np.mean(distance ** 2)))
 
+        return plane, cost
+
+    starts = []
+    for axis in np.linalg.svd(V - centre, full_matrices=False)[2]:
+        plane, cost = searched_from(axis)
+        if accept is None or accept(*plane(np.zeros(3))):
+            starts.append((cost(np.zeros(3)), plane, cost))
+    found_planes = []
+    for _, plane, cost in sorted(starts, key=lambda s: s[0])[:n_starts]:
         start = np.zeros(3)
         simplex = np.array([start, [0.05, 0, 0], [0, 0.05, 0], [0, 0, 0.02]])
         found = minimize(cost, start, method="Nelder-Mead",
                          options={"initial_simplex": simplex, "xatol": 1e-6, "fatol": 1e-9,
-                                  "maxiter": 400})
+                                  "maxiter": max_iter})
         found_planes.append((*plane(found.x), float(found.fun)))
     return sorted(found_planes, key=lambda p: p[2])
 
@@ -244,6 +268,96 @@ def _relax_collapsed(V, F, points, project, min_ratio: float = 0.25, n_iter: int
             return
         corners = np.unique(F[collapsed])
         project(corners, (adjacency @ points)[corners] / degree[corners, None])
+
+
+def symmetric_frame(sequences, segmentation: Segmentation | None = None,
+                    max_candidates: int = 40, random_state=0) -> tuple[int, int, float]:
+    """The captured frame whose pose is nearest its own mirror image.
+
+    A rest pose is what :func:`mirror_map` is best found on; captures often hold a
+    pose nearly as good (a calibration T-pose at the start of a take, a moment of
+    standing still). Up to ``max_candidates`` frames spread over the motions (the first
+    and last of each among them) are ranked by a quick plane search (a few hundred
+    reflected vertices, :func:`symmetry_plane`'s measure), and the frames between
+    the three best and their neighbours are searched by halving the step. So a
+    symmetric pose is found at the start or end of a motion, or held for longer than
+    the ranked frames' spacing (the motions' frames over ``max_candidates``); one
+    passing frame between two posed ones may be missed.
+
+    Parameters
+    ----------
+    sequences : list of MeshSequence
+        One subject's motions (one mesh).
+    segmentation : Segmentation, optional
+        With it, only planes that swap the body's sides count (as in
+        :func:`mirror_map`).
+    max_candidates : int, default=40
+        Frames ranked before the search around the best ones.
+    random_state : int, default=0
+        Picks the reflected vertices.
+
+    Returns
+    -------
+    sequence : int
+        Index of the motion in ``sequences``.
+    frame : int
+        Index of the frame in it.
+    asymmetry : float
+        RMS distance of its reflected vertices from its surface, over its size (its
+        largest extent): about ``mirror_map(...).residual / size`` of that frame
+        (infinite when no plane swaps its sides).
+
+    Examples
+    --------
+    >>> from sklmotion.datasets import make_subject
+    >>> from sklmotion.sequence import MeshSequence
+    >>> body = make_subject(random_state=0)
+    >>> lean = body.vertices + [0.0, 0.0, 0.2] * body.vertices[:, [1]]  # a leaning pose
+    >>> seq = MeshSequence(np.stack([lean, body.vertices, lean]), body.faces, fps=25)
+    >>> sequence, frame, asymmetry = symmetric_frame([seq], body.segmentation)
+    >>> sequence, frame, bool(asymmetry < 0.005)
+    (0, 1, True)
+    """
+    if not sequences:
+        raise ValueError("symmetric_frame needs at least one sequence")
+    faces = np.asarray(sequences[0].faces, dtype=np.int64)
+    lengths = [q.n_frames for q in sequences]
+    stride = max(1, int(np.ceil(sum(lengths) / max(int(max_candidates), 1))))
+    scores: dict = {}
+
+    def score(k: int, f: int) -> float:
+        if (k, f) not in scores:
+            scores[(k, f)] = _asymmetry(sequences[k].vertices[f], faces, segmentation,
+                                        random_state)
+        return scores[(k, f)]
+
+    for k, n in enumerate(lengths):
+        for f in sorted({*range(0, n, stride), n - 1}):
+            score(k, f)
+    best = sorted(scores, key=scores.get)[:3]
+    for k, f in best:  # the frames between a good candidate and its neighbours
+        step = stride // 2
+        while step >= 1:
+            f = min((g for g in (f - step, f, f + step) if 0 <= g < lengths[k]),
+                    key=lambda g, k=k: score(k, g))
+            step //= 2
+    k, f = min(scores, key=scores.get)
+    return k, f, scores[(k, f)]
+
+
+def _asymmetry(vertices, faces, segmentation, random_state) -> float:
+    """The quick plane search's residual over the body's size, searched from the
+    principal axis whose plane fits best of those that swap the body's sides (any,
+    without a segmentation); inf when none does."""
+    V = np.asarray(vertices, dtype=float)
+    size = max(float(np.ptp(V, axis=0).max()), 1e-300)
+
+    def swaps_sides(normal, offset):
+        return segmentation is None or _partners(V, segmentation, normal, offset) is not None
+
+    planes = _candidate_planes(V, faces, random_state, _SCREEN_SAMPLES, _SCREEN_ITERATIONS,
+                               accept=swaps_sides, n_starts=1)
+    return planes[0][2] / size if planes else float("inf")
 
 
 def mirror_frames(frames, mirror: MirrorMap) -> np.ndarray:

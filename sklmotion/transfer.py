@@ -207,22 +207,27 @@ class MotionTransfer(BaseEstimator):
     mirror : {"auto", True, False}, default="auto"
         Also learn the left-right mirror image of every training pair, both subjects
         mirrored (:mod:`sklmotion.mirror`), so that a new motion doing with one arm or
-        leg what a training motion did with the other is near the training poses. Needs
-        each subject's mesh in a symmetric pose (``source_rest`` and ``target_rest`` of
-        :meth:`fit`). ``"auto"``: mirror when they are given and nearly symmetric (their
-        mirror images within 1% of their size, RMS), else warn and learn the captured
-        pairs only, and not in the whole-body mode (no segmentations: one PCA of the
-        whole body then has to hold every pose and its mirror image, and on the
-        synthetic set 3 of its 5 novel motions got 8-21% worse); ``True``: mirror (an
-        error instead of the warning), whole body too; ``False``: never. The
-        world placement, the start offset and the part correction's meshes read the
-        captured pairs only (a mirror image starts on the other side; its triangles
-        are resampled), and a motion is held out together with its mirror image where
-        the fit holds training motions out. On the eight pairs of a realistic
-        development set (MakeHuman bodies posed by real motion capture, 82 unseen
-        motions in both directions) it cut the shape RMSE by 8.6% (geometric mean;
-        better on 60, worse by more than 10% on 4) and the placed RMSE by 4.4%; the fit
-        took 1.6-3.2 times as long.
+        leg what a training motion did with the other is near the training poses. The
+        mirror maps are found on each subject's mesh in a symmetric pose: the rest
+        poses given to :meth:`fit` (``source_rest``, ``target_rest``), or else the
+        training frame nearest its own mirror image
+        (:func:`~sklmotion.mirror.symmetric_frame`: a calibration T-pose at the start
+        of a take, the moment before a jump). ``"auto"``: mirror when both poses are
+        within :data:`~sklmotion.mirror.SYMMETRY_TOLERANCE` (1% of their size, RMS) of
+        their mirror images (a rest pose given that is not: a warning), and not in the
+        whole-body mode (no segmentations: one PCA of the whole body then has to hold
+        every pose and its mirror image, and on the synthetic set 3 of its 5 novel
+        motions got 8-21% worse); ``True``: mirror (an error where ``"auto"`` would
+        not), whole body too; ``False``: never. ``mirror_poses_`` says which poses were
+        used. The world placement, the start offset and the part correction's meshes
+        read the captured pairs only (a mirror image starts on the other side; its
+        triangles are resampled), and a motion is held out together with its mirror
+        image where the fit holds training motions out. On the eight pairs of a
+        realistic development set (MakeHuman bodies posed by real motion capture, 82
+        unseen motions in both directions) it cut the shape RMSE by 8.6% with the rest
+        poses (geometric mean; better on 60, worse by more than 10% on 4) and the placed
+        RMSE by 4.4%; without them, from the most symmetric training frames,
+        SHAPE_NOREST; the fit took 1.6-3.2 times as long.
     max_pairs : int or None, default=None
         Cap on the dense training pairs the regressor is fitted on (long captures are
         redundant in time): every keypose row kept, the rest spread uniformly in time over
@@ -279,6 +284,13 @@ class MotionTransfer(BaseEstimator):
     mirrored_ : bool
         Whether the training pairs' mirror images were learnt (``mirror``); ``dense_``
         then holds them after the captured pairs (pair ``k + n`` mirrors pair ``k``).
+    mirror_poses_ : dict
+        ``"source"`` / ``"target"`` -> ``{"sequence": k, "frame": f, "asymmetry": a}``:
+        the pose each subject's mirror map was found on, frame ``f`` of its training
+        motion ``k`` (both None for the rest pose given) and its distance from its
+        mirror image over its size (:data:`~sklmotion.mirror.SYMMETRY_TOLERANCE`); for
+        the subjects looked at, also when no pose was symmetric enough. Empty with
+        ``mirror=False`` and in the whole-body mode with ``"auto"``.
     placement_ : GroundedPlacement or None
         Fitted with ``placement="grounded"``.
     target_leg_weights_ : list of (int, ndarray, ndarray) or None
@@ -460,8 +472,9 @@ class MotionTransfer(BaseEstimator):
             Each subject's mesh in a symmetric pose (a rest pose: standing, arms in a T
             or an A), in the captures' vertex order (any unit): where each vertex's
             mirror image lies is found on it, to add the mirror image of every training
-            pair (``mirror``). One whose edges are not, up to a scale, about as long as
-            the first training frame's (another vertex order) is refused.
+            pair (``mirror``; without them, on the most symmetric training frames).
+            One whose edges are not, up to a scale, about as long as the first training
+            frame's (another vertex order) is refused.
 
         Returns
         -------
@@ -478,7 +491,8 @@ class MotionTransfer(BaseEstimator):
         tgt = [scaled_sequence(q, self.target_unit_scale_) for q in tgt]
         self.source_size_ = float(np.median([sequence_height(q) for q in src]))
         n_motions = len(src)
-        mirrors = training_mirrors(self, src, tgt, seg_s, seg_t, source_rest, target_rest)
+        mirrors, self.mirror_poses_ = training_mirrors(self, src, tgt, seg_s, seg_t,
+                                                       source_rest, target_rest)
         self.mirrored_ = mirrors is not None
         if self.mirrored_:  # the mirror images after the motions, the same keyposes
             src = src + [mirror_sequence(q, mirrors[0]) for q in src]

@@ -152,6 +152,23 @@ def test_fit_mirrors_the_pairs_with_the_rest_poses_of_the_pairs_file(tmp_path, d
     finally:
         path.unlink()
     assert "mirror images help models of body parts only" in capsys.readouterr().out
+    # no rest poses: the most symmetric training frames are looked for; the quick demo's
+    # one walk has none (its best frame, which fit names, is over 1% from symmetric)
+    plain = {k: v for k, v in spec.items() if not k.endswith("_rest")}
+    path = root / "plain_pairs.json"
+    path.write_text(json.dumps(plain))
+    try:
+        assert main(["fit", str(path), "--model", str(tmp_path / "p.skops"),
+                     "--n-components", "6"]) == 0
+    finally:
+        path.unlink()
+    out = capsys.readouterr().out
+    model = load_model(tmp_path / "p.skops")
+    assert not model.mirrored_
+    who, pose = list(model.mirror_poses_.items())[-1]
+    assert pose["asymmetry"] > 0.01
+    assert f"no training frame is a symmetric pose (the nearest, {who}: frame " \
+        f"{pose['frame']} of " in out and f"{pose['asymmetry']:.2%}" in out
 
 
 # the 6-component model of one walk and its mirror image predicts 2-3 of the duck's

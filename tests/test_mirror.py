@@ -7,8 +7,15 @@ import pytest
 from _datasets import small_transfer_dataset
 from scipy.spatial.transform import Rotation
 
-from sklmotion import MotionTransfer
-from sklmotion.mirror import mirror_frames, mirror_map, mirror_sequence, symmetry_plane
+from sklmotion import MeshSequence, MotionTransfer
+from sklmotion.mirror import (
+    SYMMETRY_TOLERANCE,
+    mirror_frames,
+    mirror_map,
+    mirror_sequence,
+    symmetric_frame,
+    symmetry_plane,
+)
 
 
 @pytest.fixture(scope="module")
@@ -100,7 +107,7 @@ def mirrored(data):
 
 
 def test_mirrored_training_doubles_the_pairs_but_not_the_world_placement(data, mirrored):
-    plain = _fit(data)
+    plain = _fit(data, mirror=False)
     assert mirrored.mirrored_ and not plain.mirrored_
     n = len(data.train)
     assert set(np.unique(mirrored.dense_.pair)) == set(range(2 * n))
@@ -131,9 +138,79 @@ def test_a_mirrored_training_motion_is_transferred_like_its_mirror_image(data, m
     assert np.median(shape) < 0.01 * size
 
 
+def _arm_raised(sequence, segmentation, lift=0.2):
+    V = sequence.vertices.copy()
+    V[:, segmentation.parts["left_arm"]] += [0.0, 0.0, lift]
+    return MeshSequence(V, sequence.faces, fps=sequence.fps, name=sequence.name)
+
+
+def test_symmetric_frame_finds_the_one_symmetric_pose(data):
+    # every frame posed with one arm raised but a calibration pose held for 0.4 s, and
+    # a take starting in it: the rest pose, turned and moved
+    subject = data.source
+    seg = subject.segmentation
+    motions = [_arm_raised(p.source, seg) for p in data.train]
+    R = Rotation.from_rotvec([0.0, 0.7, 0.0]).as_matrix()
+    held = motions[1].vertices.copy()
+    held[20:30] = subject.vertices @ R.T + [1.0, 0.0, -0.5]
+    motions[1] = MeshSequence(held, motions[1].faces, fps=motions[1].fps)
+    k, f, asymmetry = symmetric_frame(motions, seg)
+    assert k == 1 and 20 <= f < 30
+    size = np.ptp(subject.vertices, axis=0).max()
+    rest = mirror_map(subject.vertices, subject.faces, seg).residual / size
+    assert asymmetry < 3 * rest + 0.002
+    first = motions[2].vertices.copy()
+    first[0] = subject.vertices + [0.0, 0.1, 0.3]
+    motions[1] = _arm_raised(data.train[1].source, seg)
+    motions[2] = MeshSequence(first, motions[2].faces, fps=motions[2].fps)
+    assert symmetric_frame(motions, seg)[:2] == (2, 0)
+    # without them the best frame is a posed one, far from symmetric
+    motions[2] = _arm_raised(data.train[2].source, seg)
+    assert symmetric_frame(motions, seg)[2] > SYMMETRY_TOLERANCE
+
+
+def test_without_rest_poses_the_most_symmetric_training_frames_are_mirrored(data, mirrored):
+    # the synthetic motions hold moments as symmetric as the rest pose (a jump's take-off)
+    found = _fit(data)
+    assert found.mirrored_
+    for who, subject in (("source", data.source), ("target", data.target)):
+        pose = found.mirror_poses_[who]
+        assert pose["sequence"] is not None and pose["asymmetry"] < SYMMETRY_TOLERANCE
+        assert mirrored.mirror_poses_[who]["sequence"] is None  # the rest pose given
+        # the map found on that frame pairs the rest pose's vertices as the rest's own map
+        seq = getattr(data.train[pose["sequence"]], who)
+        maps = [mirror_map(V, subject.faces, subject.segmentation)
+                for V in (subject.vertices, seq.vertices[pose["frame"]])]
+        partner = [np.einsum("vjc,vj->vc", subject.vertices[m.triangles], m.weights)
+                   for m in maps]
+        size = np.ptp(subject.vertices, axis=0).max()
+        assert np.median(np.linalg.norm(partner[0] - partner[1], axis=1)) < 0.01 * size
+    test = data.test[0].source
+    a, b = found.transfer(test).vertices, mirrored.transfer(test).vertices
+    size = np.ptp(data.target.vertices, axis=0).max()
+    assert np.sqrt(np.mean(np.sum((a - b) ** 2, axis=-1))) < 0.02 * size
+
+
+def test_captures_without_a_symmetric_moment_are_not_mirrored(data):
+    pairs = data.train
+    raised = [_arm_raised(p.source, data.source.segmentation) for p in pairs]
+    args = (raised, [p.target for p in pairs], [p.keyposes for p in pairs])
+    segs = dict(source_segmentation=data.source.segmentation,
+                target_segmentation=data.target.segmentation)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)  # "auto" says nothing: nothing to mirror
+        model = MotionTransfer(n_components=6, random_state=0).fit(*args, **segs)
+    assert not model.mirrored_
+    assert model.mirror_poses_["source"]["asymmetry"] > SYMMETRY_TOLERANCE
+    with pytest.raises(ValueError, match="no training frame of the source is a symmetric"):
+        MotionTransfer(n_components=6, mirror=True).fit(*args, **segs)
+    # their rest poses given, they are
+    assert MotionTransfer(n_components=6, random_state=0).fit(
+        *args, **segs, source_rest=data.source.vertices,
+        target_rest=data.target.vertices).mirrored_
+
+
 def test_mirror_options_and_rest_poses_are_checked(data):
-    with pytest.raises(ValueError, match="source_rest and target_rest"):
-        _fit(data, mirror=True)
     pairs = data.train
     args = ([p.source for p in pairs], [p.target for p in pairs], [p.keyposes for p in pairs])
     segs = dict(source_segmentation=data.source.segmentation,
