@@ -226,8 +226,10 @@ class MotionTransfer(BaseEstimator):
         realistic development set (MakeHuman bodies posed by real motion capture, 82
         unseen motions in both directions) it cut the shape RMSE by 8.6% with the rest
         poses (geometric mean; better on 60, worse by more than 10% on 4) and the placed
-        RMSE by 4.4%; without them, from the most symmetric training frames,
-        SHAPE_NOREST; the fit took 1.6-3.2 times as long.
+        RMSE by 4.4%; without them, from the most symmetric training frames (T-poses
+        0.3-0.4% and jump take-offs 0.7-0.9% from symmetric; on one pair none within
+        1%), by 8.0% and 4.3% (better on 52, worse by more than 10% on 1); the fit
+        takes 2.5-3 times as long.
     max_pairs : int or None, default=None
         Cap on the dense training pairs the regressor is fitted on (long captures are
         redundant in time): every keypose row kept, the rest spread uniformly in time over
