@@ -2,9 +2,10 @@
 A training motion and its mirror image
 ======================================
 
-What ``MotionTransfer(mirror="auto")`` adds to the training pairs when it is given each
-subject's rest pose: the same motion performed the other way round, the left arm doing
-what the right one did.
+What ``MotionTransfer(mirror="auto")`` adds to the training pairs: the same motion
+performed the other way round, the left arm doing what the right one did. The mirror
+maps are found on each subject's rest pose, as here, or without one on its most
+symmetric training frame (:func:`sklmotion.mirror.symmetric_frame`).
 
 Builds the default subject pair, finds each subject's symmetry plane and mirror map on
 its rest pose (:func:`sklmotion.mirror.mirror_map`: every part mapped onto its partner,
