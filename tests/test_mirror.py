@@ -185,6 +185,16 @@ def test_without_rest_poses_the_most_symmetric_training_frames_are_mirrored(data
                    for m in maps]
         size = np.ptp(subject.vertices, axis=0).max()
         assert np.median(np.linalg.norm(partner[0] - partner[1], axis=1)) < 0.01 * size
+    # `sklmotion fit` names the frames (and the rest poses of the other model)
+    from sklmotion.cli import mirror_summary
+
+    captures = {"source": [p.source for p in data.train], "target": [p.target for p in data.train],
+                "source_segmentation": data.source.segmentation, "source_rest": None}
+    pose = found.mirror_poses_["target"]
+    name = data.train[pose["sequence"]].target.name
+    assert f"target: frame {pose['frame']} of {name!r}, {pose['asymmetry']:.2%} of its " \
+        "size" in mirror_summary(found, captures, "pairs.json")
+    assert "source: its rest pose" in mirror_summary(mirrored, captures, "pairs.json")
     test = data.test[0].source
     a, b = found.transfer(test).vertices, mirrored.transfer(test).vertices
     size = np.ptp(data.target.vertices, axis=0).max()
