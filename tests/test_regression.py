@@ -266,11 +266,14 @@ def test_random_state_determinism_and_n_jobs():
     # the same process: bit for bit
     np.testing.assert_array_equal(a.predict(X), b.predict(X))
     assert [k.theta.tolist() for k in a.kernels_] == [k.theta.tolist() for k in b.kernels_]
-    # worker processes may run BLAS with another number of threads (summation order):
-    # the same optimum to round-off
-    np.testing.assert_allclose(a.predict(X), c.predict(X), rtol=1e-9, atol=1e-12)
+    # worker processes may run BLAS with another number of threads (summation order),
+    # and L-BFGS then stops a few 1e-7 away: the same optimum (with one BLAS thread
+    # everywhere, as in CI, bit for bit; with two in this process, 4e-7 in a
+    # log-hyperparameter and 8e-8 in predictions of size 2.6)
+    pa = a.predict(X)
+    np.testing.assert_allclose(pa, c.predict(X), rtol=1e-6, atol=1e-6 * np.abs(pa).max())
     for ka, kc in zip(a.kernels_, c.kernels_, strict=True):
-        np.testing.assert_allclose(ka.theta, kc.theta, rtol=1e-7, atol=1e-9)
+        np.testing.assert_allclose(ka.theta, kc.theta, rtol=1e-6, atol=1e-5)
 
 
 # --------------------------------------------------------------------------- bad inputs
