@@ -1,4 +1,5 @@
-"""asv benchmarks: the mirror map of a rest pose and a mirrored motion.
+"""asv benchmarks: the mirror map of a rest pose, a mirrored motion, and the search for
+the most symmetric training frame.
 
 ``MotionTransfer(mirror="auto")`` finds one map per subject at fit and mirrors every
 training motion with it. The subject is the default synthetic target (5000 vertices);
@@ -44,3 +45,28 @@ class MirrorMap:
         from sklmotion.mirror import mirror_sequence
 
         mirror_sequence(self.walk, self.map)
+
+
+class SymmetricFrame:
+    """:func:`sklmotion.mirror.symmetric_frame` over a subject's training motions (the
+    default synthetic target's walk, jog and jump: 456 frames of 5000 vertices), as
+    ``fit`` runs it when no rest pose is given: 40 frames ranked, then the step halved
+    around the best three (``max_candidates=40``, the default), against ranking every
+    frame (``max_candidates=456``)."""
+
+    params = ([40, 456],)
+    param_names = ["max_candidates"]
+    timeout = 300
+
+    def setup(self, max_candidates):
+        from sklmotion.datasets import make_transfer_dataset
+
+        data = make_transfer_dataset(random_state=0, train_kinds=("walk", "jog", "jump"),
+                                     test_kinds=())
+        self.subject = data.target
+        self.motions = [p.target for p in data.train]
+
+    def time_symmetric_frame(self, max_candidates):
+        from sklmotion.mirror import symmetric_frame
+
+        symmetric_frame(self.motions, self.subject.segmentation, max_candidates)
