@@ -128,40 +128,31 @@ def test_fit_mirrors_the_pairs_with_the_rest_poses_of_the_pairs_file(tmp_path, d
                                                    vertices[order]) + "".join(
         f"f {a} {b} {c}\n" for a, b, c in np.argsort(order)[faces] + 1))
     (root / "shuffled_rest.obj").write_bytes((tmp_path / "shuffled.obj").read_bytes())
+    def fit(pairs: dict, model: str, *options: str) -> int:
+        """``sklmotion fit`` on a pairs file holding ``pairs``, beside the demo's data."""
+        path = root / "test_pairs.json"
+        path.write_text(json.dumps(pairs))
+        try:
+            return main(["fit", str(path), "--model", str(tmp_path / model), *options])
+        finally:
+            path.unlink()
+
     for change, message in (({"target_rest": None}, "source_rest is given but not "
                                                     "target_rest"),
                             ({"target_rest": "source_rest.obj"}, "it must be the same mesh"),
                             ({"target_rest": "shuffled_rest.obj"}, "other triangles")):
-        bad = {**spec, **change}
-        bad = {k: v for k, v in bad.items() if v is not None}
-        path = root / "bad_pairs.json"
-        path.write_text(json.dumps(bad))
-        try:
-            assert main(["fit", str(path), "--model", str(tmp_path / "m.skops")]) == 2
-        finally:
-            path.unlink()
+        bad = {k: v for k, v in {**spec, **change}.items() if v is not None}
+        assert fit(bad, "m.skops") == 2
         assert message in capsys.readouterr().err
     (root / "shuffled_rest.obj").unlink()
     # whole-body mode (no segmentations): the rest poses are read, the pairs not mirrored
     whole = {k: v for k, v in spec.items() if not k.endswith("_segmentation")}
-    path = root / "whole_pairs.json"
-    path.write_text(json.dumps(whole))
-    try:
-        assert main(["fit", str(path), "--model", str(tmp_path / "w.skops"),
-                     "--n-components", "4"]) == 0
-    finally:
-        path.unlink()
+    assert fit(whole, "w.skops", "--n-components", "4") == 0
     assert "mirror images help models of body parts only" in capsys.readouterr().out
     # no rest poses: the most symmetric training frames are looked for; the quick demo's
     # one walk has none (its best frame, which fit names, is over 1% from symmetric)
     plain = {k: v for k, v in spec.items() if not k.endswith("_rest")}
-    path = root / "plain_pairs.json"
-    path.write_text(json.dumps(plain))
-    try:
-        assert main(["fit", str(path), "--model", str(tmp_path / "p.skops"),
-                     "--n-components", "6"]) == 0
-    finally:
-        path.unlink()
+    assert fit(plain, "p.skops", "--n-components", "6") == 0
     out = capsys.readouterr().out
     model = load_model(tmp_path / "p.skops")
     assert not model.mirrored_
