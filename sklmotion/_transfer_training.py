@@ -81,7 +81,7 @@ def training_mirrors(model, src, tgt, seg_s, seg_t, source_rest, target_rest):
                                  ("target", target_rest, tgt, seg_t)):
         if rest is None:
             k, f, _ = symmetric_frame(seqs, seg)
-            V, what = seqs[k].vertices[f], f"frame {f} of training motion {k}"
+            V = seqs[k].vertices[f]
             poses[who] = {"sequence": k, "frame": f}
         else:
             V = np.asarray(rest, dtype=float)
@@ -90,7 +90,7 @@ def training_mirrors(model, src, tgt, seg_s, seg_t, source_rest, target_rest):
                                  f"finite vertices, shape ({seqs[0].n_vertices}, 3); got "
                                  f"shape {V.shape}")
             _check_same_mesh(V, seqs[0], who)
-            V, what = V * getattr(model, f"{who}_unit_scale_"), f"{who}_rest"
+            V = V * getattr(model, f"{who}_unit_scale_")
             poses[who] = {"sequence": None, "frame": None}
         size = float(np.ptp(V, axis=0).max())
         try:
@@ -107,7 +107,8 @@ def training_mirrors(model, src, tgt, seg_s, seg_t, source_rest, target_rest):
                 if model.mirror is True:
                     raise ValueError(
                         f"mirror=True: no training frame of the {who} is a symmetric pose "
-                        f"(the nearest, {what}: {problem}); pass source_rest and "
+                        f"(the nearest, frame {poses[who]['frame']} of training motion "
+                        f"{poses[who]['sequence']}: {problem}); pass source_rest and "
                         "target_rest to fit, each subject's mesh in a rest pose")
                 return None, poses  # captures without a symmetric moment: nothing to say
             message = f"{who}_rest is not a symmetric pose: {problem}"

@@ -73,8 +73,11 @@ def mirror_summary(model, data: dict, pairs: str) -> str:
 
     def found_on(who: str) -> str:
         pose = poses[who]
-        where = "its rest pose" if pose["sequence"] is None else \
-            f"frame {pose['frame']} of {data[who][pose['sequence']].name!r}"
+        if pose["sequence"] is None:
+            where = "its rest pose"
+        else:
+            seq = data[who][pose["sequence"]]
+            where = f"frame {pose['frame']} of {seq.metadata.get('source', seq.name)!r}"
         if not np.isfinite(pose["asymmetry"]):
             return f"{who}: {where}, which no plane swapping its sides fits"
         return f"{who}: {where}, {pose['asymmetry']:.2%} of its size from its mirror image"
@@ -92,7 +95,6 @@ def mirror_summary(model, data: dict, pairs: str) -> str:
         return (f"not mirrored: no training frame is a symmetric pose (the nearest, "
                 f"{found_on(far[-1])}; at most {SYMMETRY_TOLERANCE:.0%}); {add}")
     return "not mirrored (see the warning above)"
-
 
 
 def run_fit(args: argparse.Namespace) -> int:
