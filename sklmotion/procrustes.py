@@ -60,8 +60,11 @@ def rigid_align(
         w = w / w.sum()
     cs = w @ S3  # (n_frames or 1, 3) weighted centroids
     ct = w @ T3
-    # Cross-covariance as one batched matmul (the 3-operand einsum is 2x slower).
-    H = np.matmul((S3 - cs[:, None]).transpose(0, 2, 1) * w, T3 - ct[:, None])
+    # Cross-covariance sum_v w_v (s_v - cs)(t_v - ct)^T = S^T W T - cs ct^T: one batched
+    # matmul on the inputs as they are (centring copies of every frame first took 5x as
+    # long). The subtraction costs the rotation about 1e-16 (distance from the origin /
+    # size)^2: 1e-10 for a body a thousand sizes away.
+    H = np.matmul(S3.transpose(0, 2, 1), T3 * w[:, None]) - cs[:, :, None] * ct[:, None, :]
     U, _, Vt = np.linalg.svd(H)
     d = np.sign(np.linalg.det(np.einsum("fab,fbc->fac", U, Vt)))
     d[d == 0] = 1.0
@@ -96,7 +99,8 @@ def generalized_procrustes(
     mean = F[0].copy()
     for _ in range(max_iter):
         R, t = rigid_align(F, mean)
-        new = apply_rigid(F, R, t).mean(axis=0)
+        # the mean of the aligned frames, without building them
+        new = np.einsum("fvk,fjk->vj", F, R, optimize=True) / len(F) + t.mean(axis=0)
         R0, t0 = rigid_align(new, F[0])
         new = apply_rigid(new, R0, t0)
         shift = np.sqrt(np.mean(np.sum((new - mean) ** 2, axis=1)))

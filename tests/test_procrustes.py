@@ -19,6 +19,21 @@ def test_rigid_align_matches_scipy_align_vectors():
     np.testing.assert_allclose(t, ct - R @ cs, atol=1e-10)
 
 
+@pytest.mark.parametrize("offset", [1e3, 1e4])
+def test_rigid_align_far_from_the_origin(offset):
+    # the cross-covariance is formed without centring copies (S^T W T - cs ct^T), which
+    # costs about 1e-16 (offset / size)^2 of the rotation: 1e-10 a thousand sizes away
+    rng = np.random.default_rng(5)
+    src = rng.normal(size=(300, 3))
+    R0 = Rotation.random(random_state=6).as_matrix()
+    far = np.array([offset, -0.5 * offset, 0.25 * offset])
+    R, t = rigid_align(src + far, (src @ R0.T) + 2 * far)
+    tol = 1e-15 * offset ** 2
+    np.testing.assert_allclose(R, R0, atol=max(tol, 1e-12))
+    np.testing.assert_allclose((src + far) @ R.T + t, src @ R0.T + 2 * far,
+                               atol=max(tol, 1e-12) * offset)
+
+
 def test_batched_equals_single_and_is_proper_rotation():
     rng = np.random.default_rng(0)
     frames = rng.normal(size=(6, 30, 3))
