@@ -370,8 +370,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="where to write the model: a .skops file (safe to share); a "
                           ".joblib/.pkl name writes a pickle instead, which loads only with "
                           "--trust-model")
-    fit.add_argument("--n-components", type=int_at_least(1), default=20,
-                     help="PCA coefficients per body part (default 20)")
+    fit.add_argument("--n-components", type=int_at_least(1), default=40,
+                     help="PCA coefficients per body part (default 40)")
     fit.add_argument("--keypose-tolerance", type=int_at_least(0), default=2,
                      help="frames a clicked keypose may be off; each is moved within that "
                           "to where the motions match best (default 2; 0: exact keyposes)")

@@ -81,8 +81,14 @@ class MotionTransfer(BaseEstimator):
 
     Parameters
     ----------
-    n_components : int or dict, default=20
+    n_components : int or dict, default=40
         PCA coefficients per body part (both subjects); see :class:`~sklmotion.parts.BodyPartPCA`.
+        Why 40, not the paper's 20: on 82 unseen motions of a realistic development
+        set (MakeHuman bodies posed by real motion capture, both directions) it cut the
+        shape RMSE by 5.4% (geometric mean; better on 68, worse by more than 10% on two
+        arm-folding motions) and the placed RMSE by 2.6%, at the same fit and transfer
+        speed; 30 gave 3.4%, 60 6.1%. On the synthetic demo it is within 1 mm (push
+        24.5 -> 25.5 mm). Capped, with a warning, at the training frames less one.
     part_alignment : {"rigid", "none"}, default="rigid"
         ``"rigid"``: each part aligned to its reference before PCA, the limbs placed back
         relative to the torso as ``child_placement`` says (the paper); ``"none"``: parts kept
@@ -377,7 +383,7 @@ class MotionTransfer(BaseEstimator):
 
     def __init__(
         self,
-        n_components=20,
+        n_components=40,
         part_alignment: str = "rigid",
         child_placement: bool | str = "joint",
         kernel=None,
