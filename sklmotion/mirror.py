@@ -245,11 +245,11 @@ def mirror_map(vertices, faces, segmentation: Segmentation | None = None,
             triangles[idx[sub]] = surfaces[part][nearest]
             points[idx[sub]] = on
 
-    everything = np.arange(len(V))
-    project(everything, _reflect(V, normal, offset))
+    reflected = _reflect(V, normal, offset)
+    project(np.arange(len(V)), reflected)
     _relax_collapsed(V, F, points, project)
     weights = igl.barycentric_coordinates(points, *(V[triangles[:, j]] for j in range(3)))
-    squared = np.sum((points - _reflect(V, normal, offset)) ** 2, axis=1)
+    squared = np.sum((points - reflected) ** 2, axis=1)
     return MirrorMap(triangles, weights, normal, float(offset),
                      float(np.sqrt(squared.mean())), partners)
 
